@@ -1,0 +1,96 @@
+//! The application shell: a [`World`] plus two schedules, [`Update`] (time and
+//! motion) and [`Render`] (GPU passes), and the [`Plugin`] trait through which
+//! every feature adds its resources and systems. This mirrors bevy_app's shape
+//! without pulling in the rest of Bevy.
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
+use bevy_ecs::system::ScheduleSystem;
+
+/// Schedule for gameplay: time, motion and anything users add. GPU-free.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Update;
+
+/// Schedule for the GPU: prepare, passes, submit and readback, in
+/// [`crate::render::RenderSet`] order.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct Render;
+
+/// A feature of the engine: adds resources and systems to an [`App`].
+pub trait Plugin {
+    /// Adds this feature to `app`.
+    fn build(&self, app: &mut App);
+}
+
+/// A world and its schedules.
+pub struct App {
+    /// All entities and resources.
+    pub world: World,
+}
+
+impl Default for App {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl App {
+    /// An empty app with empty [`Update`] and [`Render`] schedules.
+    pub fn new() -> Self {
+        let mut world = World::new();
+        world.add_schedule(Schedule::new(Update));
+        world.add_schedule(Schedule::new(Render));
+        Self { world }
+    }
+
+    /// Adds a plugin.
+    pub fn add_plugin(&mut self, plugin: impl Plugin) -> &mut Self {
+        plugin.build(self);
+        self
+    }
+
+    /// Adds systems to a schedule.
+    pub fn add_systems<M>(
+        &mut self,
+        schedule: impl ScheduleLabel,
+        systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
+    ) -> &mut Self {
+        self.world
+            .schedule_scope(schedule, |_, s| {
+                s.add_systems(systems);
+            });
+        self
+    }
+
+    /// Runs `f` on a schedule, to configure sets or build settings.
+    pub fn edit_schedule(
+        &mut self,
+        schedule: impl ScheduleLabel,
+        f: impl FnOnce(&mut Schedule),
+    ) -> &mut Self {
+        self.world.schedule_scope(schedule, |_, s| f(s));
+        self
+    }
+
+    /// Inserts a resource.
+    pub fn insert_resource<R: Resource>(&mut self, resource: R) -> &mut Self {
+        self.world.insert_resource(resource);
+        self
+    }
+
+    /// Runs the [`Update`] schedule once: advances time and moves everything.
+    pub fn update(&mut self) {
+        self.world.run_schedule(Update);
+    }
+
+    /// Runs the [`Render`] schedule once: records, submits and (if asked) reads back a frame.
+    pub fn render(&mut self) {
+        self.world.run_schedule(Render);
+    }
+
+    /// One whole frame: [`App::update`] then [`App::render`].
+    pub fn frame(&mut self) {
+        self.update();
+        self.render();
+    }
+}

@@ -1,0 +1,95 @@
+//! Camera and light matrices, with wgpu's conventions (right-handed world,
+//! clip-space depth in [0, 1]) and a look-at that never degenerates.
+
+use glam::camera::rh::proj::directx;
+use glam::camera::rh::view::look_at_mat4;
+use glam::{Mat4, Vec3};
+
+use super::components::{Camera, ShadowBox};
+
+/// Below this |forward × up| the preferred up is treated as parallel to the view.
+const PARALLEL_EPS: f32 = 1e-4;
+
+/// An up vector usable with `forward`: `up` itself unless it is (nearly)
+/// parallel to `forward`, else the world axis least aligned with `forward`.
+/// Fixes the original's NaN when a light or camera looks straight down.
+pub fn usable_up(forward: Vec3, up: Vec3) -> Vec3 {
+    let f = forward.normalize_or_zero();
+    let u = up.normalize_or(Vec3::Y);
+    if f.cross(u).length() > PARALLEL_EPS {
+        return u;
+    }
+    let a = f.abs();
+    if a.x <= a.y && a.x <= a.z {
+        Vec3::X
+    } else if a.y <= a.z {
+        Vec3::Y
+    } else {
+        Vec3::Z
+    }
+}
+
+/// Right-handed view matrix from `eye` towards `target`; finite for every
+/// `eye ≠ target`, whatever `up` is.
+pub fn look_at(eye: Vec3, target: Vec3, up: Vec3) -> Mat4 {
+    let forward = target - eye;
+    look_at_mat4(eye, target, usable_up(forward, up))
+}
+
+/// The camera's view matrix.
+pub fn view_from_world(camera: &Camera) -> Mat4 {
+    look_at(camera.eye, camera.target, camera.up)
+}
+
+/// The camera's perspective projection for a target of `aspect` = width / height.
+pub fn clip_from_view(camera: &Camera, aspect: f32) -> Mat4 {
+    directx::perspective(camera.fov_y, aspect.max(1e-6), camera.near, camera.far)
+}
+
+/// The camera's clip-from-world matrix.
+pub fn camera_clip_from_world(camera: &Camera, aspect: f32) -> Mat4 {
+    clip_from_view(camera, aspect) * view_from_world(camera)
+}
+
+/// A shadow-casting light's clip-from-world: an orthographic box from the
+/// light's position looking at the box's target.
+pub fn light_clip_from_world(light_position: Vec3, shadow_box: &ShadowBox) -> Mat4 {
+    let b = shadow_box;
+    let proj = directx::orthographic(-b.half_width, b.half_width, -b.half_height, b.half_height, b.near, b.far);
+    proj * look_at(light_position, b.target, Vec3::Y)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn look_at_straight_down_is_finite_and_orthonormal() {
+        for (eye, target) in [
+            (Vec3::new(0.0, 10.0, 0.0), Vec3::ZERO),
+            (Vec3::new(0.0, -3.0, 0.0), Vec3::ZERO),
+            (Vec3::new(1.0, 5.0, 1.0), Vec3::new(1.0, -5.0, 1.0)),
+        ] {
+            let m = look_at(eye, target, Vec3::Y);
+            assert!(m.is_finite(), "look_at({eye}, {target}) has NaN: {m}");
+            let r = glam::Mat3::from_mat4(m);
+            let err = (r * r.transpose() - glam::Mat3::IDENTITY).to_cols_array().iter().fold(0f32, |a, b| a.max(b.abs()));
+            assert!(err < 1e-5, "rotation part not orthonormal (err {err})");
+            // The target is straight ahead: on the view's -Z axis.
+            let t = m.transform_point3(target);
+            assert!(t.x.abs() < 1e-4 && t.y.abs() < 1e-4 && t.z < 0.0, "target maps to {t}");
+        }
+    }
+
+    #[test]
+    fn light_box_maps_its_corners_to_clip_bounds() {
+        let b = ShadowBox::default();
+        let light = Vec3::new(5.0, 5.0, 0.0);
+        let m = light_clip_from_world(light, &b);
+        let f = (b.target - light).normalize();
+        let near_centre = m.project_point3(light + f * b.near);
+        let far_centre = m.project_point3(light + f * b.far);
+        assert!(near_centre.z.abs() < 1e-5 && (far_centre.z - 1.0).abs() < 1e-5);
+        assert!(near_centre.truncate().length() < 1e-5);
+    }
+}

@@ -1,0 +1,63 @@
+//! The GPU-free core: components, time, motion, meshes, math and the default
+//! scene. Nothing here touches a device, so a test can tick a bare `World`
+//! with [`CorePlugin`] and assert on the motion.
+
+pub mod components;
+pub mod math;
+pub mod mesh;
+pub mod motion;
+pub mod noise;
+pub mod scene;
+pub mod time;
+
+use bevy_ecs::prelude::*;
+
+use crate::app::{App, Plugin, Update};
+
+/// Order of the [`Update`] schedule, configured once, chained:
+/// time first, then motion, then world matrices from the moved transforms.
+#[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
+pub enum MotionSet {
+    /// [`time::advance_time`]: sets [`time::Time`] from the [`time::Clock`].
+    Time,
+    /// Wander, spin, orbit and colour cycles, each its own system.
+    Motion,
+    /// [`components::GlobalTransform`] from [`components::Transform`].
+    Propagate,
+}
+
+/// Adds time, the scene resources and the motion systems.
+pub struct CorePlugin;
+
+impl Plugin for CorePlugin {
+    fn build(&self, app: &mut App) {
+        if !app.world.contains_resource::<time::Clock>() {
+            app.insert_resource(time::Clock::Manual);
+        }
+        app.world.init_resource::<time::Time>();
+        app.world.init_resource::<components::Ripple>();
+        app.world.init_resource::<components::ShadowSettings>();
+        app.edit_schedule(Update, |s| {
+            s.configure_sets((MotionSet::Time, MotionSet::Motion, MotionSet::Propagate).chain());
+        });
+        app.add_systems(Update, time::advance_time.in_set(MotionSet::Time));
+        // Wander and spin both write `Transform` (translation and rotation), orbit
+        // writes the lights' translation: their order is fixed here rather than
+        // left to the executor, so the schedule has no ambiguity.
+        app.add_systems(
+            Update,
+            (
+                motion::wander_system,
+                motion::spin_system,
+                motion::orbit_system,
+                motion::color_cycle_system,
+            )
+                .chain()
+                .in_set(MotionSet::Motion),
+        );
+        app.add_systems(
+            Update,
+            components::propagate_transforms.in_set(MotionSet::Propagate),
+        );
+    }
+}

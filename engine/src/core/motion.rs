@@ -1,0 +1,198 @@
+//! Motion as data: wander, spin, orbit and colour cycles, each a component with
+//! its own system. Every system evaluates its closed form at
+//! [`Time::seconds`] in f64, reducing angles with [`phase`] before narrowing
+//! to f32, so motion is exact and the same at any time however it is reached.
+
+use bevy_ecs::prelude::*;
+use glam::{DVec3, Quat, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::components::{PointLight, Transform};
+use super::time::{Time, phase};
+use crate::error::SceneError;
+
+/// One term `amplitude · sin(rate · t + phase)`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SineTerm {
+    /// Amplitude, world units.
+    pub amplitude: f64,
+    /// Angular rate, radians per second.
+    pub rate: f64,
+    /// Phase offset, radians.
+    pub phase: f64,
+}
+
+impl SineTerm {
+    /// A term.
+    pub const fn new(amplitude: f64, rate: f64, phase: f64) -> Self {
+        Self {
+            amplitude,
+            rate,
+            phase,
+        }
+    }
+
+    /// Its value at time `t`.
+    pub fn at(&self, t: f64) -> f64 {
+        self.amplitude * phase(t, self.rate, self.phase).sin()
+    }
+}
+
+/// Sums of sines per axis added to `origin`: the sphere's unpredictable path.
+#[derive(Component, Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Wander {
+    /// Centre of the motion.
+    pub origin: Vec3,
+    /// Terms for x, y and z.
+    pub axes: [Vec<SineTerm>; 3],
+}
+
+impl Wander {
+    /// The original program's path: x = 2 sin t + 1.5 sin 1.73t + sin 0.73t,
+    /// and y, z the same rates with its phases.
+    pub fn seed() -> Self {
+        let terms = |p: [f64; 3]| {
+            vec![
+                SineTerm::new(2.0, 1.0, p[0]),
+                SineTerm::new(1.5, 1.73, p[1]),
+                SineTerm::new(1.0, 0.73, p[2]),
+            ]
+        };
+        Self {
+            origin: Vec3::ZERO,
+            axes: [
+                terms([0.0, 0.0, 0.0]),
+                terms([1.0, 0.5, 1.2]),
+                terms([2.0, 1.0, 0.3]),
+            ],
+        }
+    }
+
+    /// Position at time `t`, f64.
+    pub fn position_at(&self, t: f64) -> DVec3 {
+        let sum = |terms: &[SineTerm]| terms.iter().map(|s| s.at(t)).sum::<f64>();
+        self.origin.as_dvec3() + DVec3::new(sum(&self.axes[0]), sum(&self.axes[1]), sum(&self.axes[2]))
+    }
+
+    /// Per-axis bound Σ|aᵢ| of the offset from `origin`.
+    pub fn bound(&self) -> DVec3 {
+        let b = |terms: &[SineTerm]| terms.iter().map(|s| s.amplitude.abs()).sum::<f64>();
+        DVec3::new(b(&self.axes[0]), b(&self.axes[1]), b(&self.axes[2]))
+    }
+
+    /// Checks that every term is finite.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        SceneError::finite_vec3("wander.origin", self.origin)?;
+        for term in self.axes.iter().flatten() {
+            SceneError::finite("wander.amplitude", term.amplitude)?;
+            SceneError::finite("wander.rate", term.rate)?;
+            SceneError::finite("wander.phase", term.phase)?;
+        }
+        Ok(())
+    }
+}
+
+/// Rotation about `axis` by `rate · t + phase`.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Spin {
+    /// Rotation axis (normalised when used).
+    pub axis: Vec3,
+    /// Radians per second.
+    pub rate: f64,
+    /// Angle at t = 0, radians.
+    pub phase: f64,
+}
+
+impl Spin {
+    /// Orientation at `t`. The angle is reduced mod 2π in f64 first.
+    pub fn rotation_at(&self, t: f64) -> Quat {
+        let axis = self.axis.try_normalize().unwrap_or(Vec3::Y);
+        Quat::from_axis_angle(axis, phase(t, self.rate, self.phase) as f32)
+    }
+}
+
+/// Circular motion in a horizontal plane: `centre + (r cos(ωt+φ), h, r sin(ωt+φ))`.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Orbit {
+    /// Centre of the circle (its height is added to `height`).
+    pub centre: Vec3,
+    /// Radius, world units.
+    pub radius: f64,
+    /// Height above `centre`.
+    pub height: f64,
+    /// ω, radians per second; negative orbits the other way.
+    pub angular_speed: f64,
+    /// φ, radians.
+    pub phase: f64,
+}
+
+impl Orbit {
+    /// Position at `t`, f64.
+    pub fn position_at(&self, t: f64) -> DVec3 {
+        let a = phase(t, self.angular_speed, self.phase);
+        self.centre.as_dvec3() + DVec3::new(self.radius * a.cos(), self.height, self.radius * a.sin())
+    }
+}
+
+/// A light colour cycling per channel: `mean + amplitude · sin(rate · t + phaseₖ)`.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ColorCycle {
+    /// Radians per second.
+    pub rate: f64,
+    /// Phase per channel (r, g, b), radians.
+    pub phases: [f64; 3],
+    /// Mean value.
+    pub mean: f64,
+    /// Amplitude.
+    pub amplitude: f64,
+}
+
+impl ColorCycle {
+    /// The original's cycle, `½(sin(t + βₖ) + 1)`.
+    pub fn half_sine(phases: [f64; 3]) -> Self {
+        Self {
+            rate: 1.0,
+            phases,
+            mean: 0.5,
+            amplitude: 0.5,
+        }
+    }
+
+    /// Colour at `t`.
+    pub fn color_at(&self, t: f64) -> Vec3 {
+        let c = |p: f64| (self.mean + self.amplitude * phase(t, self.rate, p).sin()) as f32;
+        Vec3::new(c(self.phases[0]), c(self.phases[1]), c(self.phases[2]))
+    }
+}
+
+/// Moves [`Wander`] entities' translation.
+pub fn wander_system(time: Res<Time>, mut query: Query<(&Wander, &mut Transform)>) {
+    let t = time.seconds;
+    for (wander, mut transform) in &mut query {
+        transform.translation = wander.position_at(t).as_vec3();
+    }
+}
+
+/// Turns [`Spin`] entities.
+pub fn spin_system(time: Res<Time>, mut query: Query<(&Spin, &mut Transform)>) {
+    let t = time.seconds;
+    for (spin, mut transform) in &mut query {
+        transform.rotation = spin.rotation_at(t);
+    }
+}
+
+/// Moves [`Orbit`] entities' translation.
+pub fn orbit_system(time: Res<Time>, mut query: Query<(&Orbit, &mut Transform)>) {
+    let t = time.seconds;
+    for (orbit, mut transform) in &mut query {
+        transform.translation = orbit.position_at(t).as_vec3();
+    }
+}
+
+/// Sets the colour of lights with a [`ColorCycle`].
+pub fn color_cycle_system(time: Res<Time>, mut query: Query<(&ColorCycle, &mut PointLight)>) {
+    let t = time.seconds;
+    for (cycle, mut light) in &mut query {
+        light.color = cycle.color_at(t);
+    }
+}

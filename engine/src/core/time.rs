@@ -1,0 +1,75 @@
+//! Scene time as f64 seconds, and the clocks that drive it.
+//!
+//! Every moving quantity is a closed-form function of [`Time::seconds`], never
+//! accumulated step by step, so the frame at time T is the same whichever way
+//! the clock got there. Angles sent to the GPU are reduced with [`phase`] in
+//! f64 first, so no f32 ever holds a large time (the original's point 7).
+
+use std::f64::consts::TAU;
+use std::time::Instant;
+
+use bevy_ecs::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The current scene time.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Time {
+    /// Seconds since the scene's start.
+    pub seconds: f64,
+    /// Seconds since the previous update (0 on the first).
+    pub delta: f64,
+    /// How many updates have run.
+    pub ticks: u64,
+}
+
+/// Where [`Time`] comes from.
+#[derive(Resource, Debug, Clone, Copy, PartialEq)]
+pub enum Clock {
+    /// The wall clock since `start`, times `scale` (the interactive window).
+    Real {
+        /// When the scene started.
+        start: Instant,
+        /// Speed factor.
+        scale: f64,
+    },
+    /// Update n is at `start + n * step` (headless animation): a product, not a
+    /// running sum, so frame n's time has no accumulated rounding.
+    Fixed {
+        /// Time of the first update.
+        start: f64,
+        /// Seconds per update.
+        step: f64,
+    },
+    /// Time changes only when set with [`Time::set_seconds`] (tests, `render --time`).
+    Manual,
+}
+
+impl Time {
+    /// Sets the time directly (with [`Clock::Manual`], it stays there).
+    pub fn set_seconds(&mut self, seconds: f64) {
+        self.delta = seconds - self.seconds;
+        self.seconds = seconds;
+    }
+}
+
+/// `(rate * t + offset) mod 2π`, in f64: the angle of a periodic term, reduced
+/// before it is narrowed to f32 anywhere.
+pub fn phase(t: f64, rate: f64, offset: f64) -> f64 {
+    (rate * t + offset).rem_euclid(TAU)
+}
+
+/// Sets [`Time`] from the [`Clock`]. Runs first in the update schedule.
+pub fn advance_time(clock: Res<Clock>, mut time: ResMut<Time>) {
+    let next = match *clock {
+        Clock::Real { start, scale } => start.elapsed().as_secs_f64() * scale,
+        Clock::Fixed { start, step } => start + time.ticks as f64 * step,
+        Clock::Manual => {
+            // Set from outside; `set_seconds` already recorded the delta.
+            time.ticks += 1;
+            return;
+        }
+    };
+    time.delta = if time.ticks == 0 { 0.0 } else { next - time.seconds };
+    time.seconds = next;
+    time.ticks += 1;
+}

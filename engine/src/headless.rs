@@ -1,0 +1,150 @@
+//! Headless rendering: an [`App`] with the core and render plugins over an
+//! offscreen target, for `game render`, tests and benchmarks. The frame at a
+//! given time is a pure function of the scene and that time, so it is
+//! reproducible bit for bit on the same adapter.
+
+use bevy_ecs::prelude::*;
+
+use crate::app::App;
+use crate::core::CorePlugin;
+use crate::core::scene::{DefaultScene, spawn_default_scene};
+use crate::core::time::{Clock, Time};
+use crate::error::{EngineError, SceneError};
+use crate::render::capture::{Capture, CaptureRequest, CapturedFrame};
+use crate::render::compute::{ComputeJob, ComputeResult};
+use crate::render::context::GpuContext;
+use crate::render::frame::{FrameStats, FrameTarget};
+use crate::render::{RenderPlugin, RenderSettings};
+use crate::state::SceneState;
+
+/// Size and format of a headless target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeadlessOptions {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Target format: `Rgba8UnormSrgb` for pictures, `Rgba16Float` for linear values.
+    pub format: wgpu::TextureFormat,
+    /// Requested MSAA samples.
+    pub msaa: u32,
+}
+
+impl Default for HeadlessOptions {
+    /// The original's 800 × 600, sRGB, with the engine's default 4× MSAA.
+    fn default() -> Self {
+        Self {
+            width: 800,
+            height: 600,
+            format: wgpu::TextureFormat::Rgba8UnormSrgb,
+            msaa: RenderSettings::default().msaa,
+        }
+    }
+}
+
+/// An app rendering into an offscreen texture.
+pub struct HeadlessRenderer {
+    /// The app: add entities, systems and resources through `app.world`.
+    pub app: App,
+    ctx: GpuContext,
+    frames: u64,
+}
+
+impl HeadlessRenderer {
+    /// A renderer on a new device (the best adapter of the backend order) with an empty scene.
+    pub fn new(options: HeadlessOptions) -> Result<Self, EngineError> {
+        Self::with_context(GpuContext::new_headless()?, options)
+    }
+
+    /// A renderer on an existing device, with an empty scene.
+    pub fn with_context(ctx: GpuContext, options: HeadlessOptions) -> Result<Self, EngineError> {
+        SceneError::count("msaa", u64::from(options.msaa), 1, 16)?;
+        let target = FrameTarget::offscreen(&ctx, options.width, options.height, options.format)?;
+        let mut app = App::new();
+        app.insert_resource(ctx.clone())
+            .insert_resource(target)
+            .insert_resource(Clock::Manual)
+            .insert_resource(RenderSettings {
+                msaa: options.msaa,
+                ..RenderSettings::default()
+            });
+        app.add_plugin(CorePlugin).add_plugin(RenderPlugin);
+        ctx.take_errors("creating the renderer")?;
+        Ok(Self { app, ctx, frames: 0 })
+    }
+
+    /// A renderer with the default scene spawned.
+    pub fn with_default_scene(options: HeadlessOptions) -> Result<(Self, DefaultScene), EngineError> {
+        let mut renderer = Self::new(options)?;
+        let scene = spawn_default_scene(&mut renderer.app.world);
+        Ok((renderer, scene))
+    }
+
+    /// The world.
+    pub fn world(&mut self) -> &mut World {
+        &mut self.app.world
+    }
+
+    /// The device.
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// Sets the scene time (finite seconds) and runs the update schedule.
+    pub fn set_time(&mut self, seconds: f64) -> Result<(), EngineError> {
+        SceneError::finite("time", seconds)?;
+        self.app.world.resource_mut::<Time>().set_seconds(seconds);
+        self.app.update();
+        Ok(())
+    }
+
+    /// Renders one frame (no readback of pixels).
+    pub fn render(&mut self) -> Result<(), EngineError> {
+        self.app.render();
+        self.frames += 1;
+        self.ctx.take_errors(&format!("rendering frame {}", self.frames))
+    }
+
+    /// Renders the current state and reads its pixels back.
+    pub fn capture(&mut self) -> Result<Capture, EngineError> {
+        self.app.world.resource_mut::<CaptureRequest>().0 = true;
+        self.render()?;
+        self.app
+            .world
+            .resource_mut::<CapturedFrame>()
+            .0
+            .take()
+            .ok_or_else(|| EngineError::Readback("the frame could not be read back (see the log)".into()))
+    }
+
+    /// Sets the time, updates and captures: the frame at `seconds`.
+    pub fn render_at(&mut self, seconds: f64) -> Result<Capture, EngineError> {
+        self.set_time(seconds)?;
+        self.capture()
+    }
+
+    /// The compute job's result; with `wait`, blocks until an in-flight run is read back.
+    pub fn compute_result(&mut self, wait: bool) -> Option<Vec<u32>> {
+        let world = &mut self.app.world;
+        if wait && world.contains_resource::<ComputeJob>() {
+            world.resource_scope(|world, mut job: Mut<ComputeJob>| {
+                world.resource_scope(|world, mut result: Mut<ComputeResult>| {
+                    let ctx = world.resource::<GpuContext>().clone();
+                    let mut stats = world.resource_mut::<FrameStats>();
+                    job.wait(&ctx, &mut result, &mut stats);
+                });
+            });
+        }
+        world.get_resource::<ComputeResult>().and_then(|r| r.values.clone())
+    }
+
+    /// Counters of the last frame.
+    pub fn stats(&self) -> FrameStats {
+        *self.app.world.resource::<FrameStats>()
+    }
+
+    /// The exact scene state, as `--state` writes it.
+    pub fn state(&mut self) -> SceneState {
+        SceneState::capture(&mut self.app.world)
+    }
+}

@@ -1,0 +1,242 @@
+//! The device: instance, adapter choice, device and queue, and the capture of
+//! GPU errors so that a validation or out-of-memory error becomes an
+//! [`EngineError`] naming what the engine was doing, not a silent log line.
+//!
+//! Backend order: `WGPU_BACKEND` when set; else DX12, Vulkan, GL on Windows;
+//! Metal then Vulkan/GL on macOS; Vulkan then GL elsewhere. On Linux without a
+//! GPU the same order finds Mesa's lavapipe (Vulkan) or llvmpipe (GL).
+
+use std::sync::{Arc, Mutex};
+
+use bevy_ecs::prelude::*;
+use wgpu::Backends;
+use wgpu::wgt::WgpuHasDisplayHandle;
+
+use crate::error::EngineError;
+
+/// GPU errors reported by wgpu's uncaptured-error handler, drained by
+/// [`GpuContext::take_errors`].
+#[derive(Debug, Clone, Default)]
+pub struct GpuErrorLog(Arc<Mutex<Vec<String>>>);
+
+impl GpuErrorLog {
+    fn push(&self, message: String) {
+        if let Ok(mut log) = self.0.lock() {
+            log.push(message);
+        }
+    }
+
+    fn take(&self) -> Vec<String> {
+        self.0.lock().map(|mut l| std::mem::take(&mut *l)).unwrap_or_default()
+    }
+}
+
+/// Everything needed to talk to the GPU. Cheap to clone (wgpu handles are shared).
+#[derive(Resource, Clone)]
+pub struct GpuContext {
+    /// The instance the adapter came from.
+    pub instance: wgpu::Instance,
+    /// The chosen adapter.
+    pub adapter: wgpu::Adapter,
+    /// The device.
+    pub device: wgpu::Device,
+    /// Its queue.
+    pub queue: wgpu::Queue,
+    /// Adapter name, backend, driver.
+    pub info: wgpu::AdapterInfo,
+    errors: GpuErrorLog,
+    lost: Arc<Mutex<Option<String>>>,
+}
+
+/// What to create a context with.
+#[derive(Default)]
+pub struct GpuOptions {
+    /// Backends to try in this order; `None` means `WGPU_BACKEND` or the platform order.
+    pub backends: Option<Vec<Backends>>,
+    /// The window system connection, needed by GL to present (winit's `OwnedDisplayHandle`).
+    pub display: Option<Box<dyn WgpuHasDisplayHandle>>,
+}
+
+/// The platform's preferred backend order.
+pub fn platform_backend_order() -> Vec<Backends> {
+    if cfg!(windows) {
+        vec![Backends::DX12, Backends::VULKAN, Backends::GL]
+    } else if cfg!(target_os = "macos") {
+        vec![Backends::METAL, Backends::VULKAN, Backends::GL]
+    } else {
+        vec![Backends::VULKAN, Backends::GL]
+    }
+}
+
+/// The backend order to use: `WGPU_BACKEND` (e.g. `vulkan`, `gl`, `dx12,vulkan`) or the platform's.
+pub fn backend_order() -> Vec<Backends> {
+    match Backends::from_env() {
+        Some(chosen) if !chosen.is_empty() => platform_backend_order()
+            .into_iter()
+            .chain([Backends::METAL, Backends::DX12, Backends::BROWSER_WEBGPU])
+            .filter(|b| chosen.contains(*b))
+            .fold(Vec::new(), |mut v, b| {
+                if !v.contains(&b) {
+                    v.push(b);
+                }
+                v
+            }),
+        _ => platform_backend_order(),
+    }
+}
+
+fn backend_names(order: &[Backends]) -> String {
+    let name = |b: &Backends| {
+        [
+            (Backends::VULKAN, "Vulkan"),
+            (Backends::GL, "GL"),
+            (Backends::DX12, "DX12"),
+            (Backends::METAL, "Metal"),
+            (Backends::BROWSER_WEBGPU, "WebGPU"),
+        ]
+        .iter()
+        .filter(|(flag, _)| b.contains(*flag))
+        .map(|(_, n)| *n)
+        .collect::<Vec<_>>()
+        .join("+")
+    };
+    let names: Vec<String> = order.iter().map(name).collect();
+    if names.is_empty() {
+        "none (WGPU_BACKEND names no backend this build supports)".into()
+    } else {
+        names.join(", ")
+    }
+}
+
+/// Ranks adapters: real GPUs before software ones.
+fn device_type_rank(t: wgpu::DeviceType) -> u8 {
+    match t {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Other => 3,
+        wgpu::DeviceType::Cpu => 4,
+    }
+}
+
+/// Creates the instance for `options`.
+pub fn create_instance(options: GpuOptions) -> (wgpu::Instance, Vec<Backends>) {
+    let order = options.backends.unwrap_or_else(backend_order);
+    let all = order.iter().fold(Backends::empty(), |acc, b| acc | *b);
+    let mut desc = match options.display {
+        Some(display) => wgpu::InstanceDescriptor::new_with_display_handle(display),
+        None => wgpu::InstanceDescriptor::new_without_display_handle(),
+    };
+    desc.backends = all;
+    desc.flags = wgpu::InstanceFlags::from_build_config().with_env();
+    (wgpu::Instance::new(desc), order)
+}
+
+impl GpuContext {
+    /// A context with no surface (headless rendering).
+    pub fn new_headless() -> Result<Self, EngineError> {
+        let (instance, order) = create_instance(GpuOptions::default());
+        pollster::block_on(Self::from_instance(instance, &order, None))
+    }
+
+    /// Chooses an adapter from `instance`, backend by backend in `order`, that
+    /// can present to `surface` if given, and creates its device.
+    pub async fn from_instance(
+        instance: wgpu::Instance,
+        order: &[Backends],
+        surface: Option<&wgpu::Surface<'_>>,
+    ) -> Result<Self, EngineError> {
+        let mut chosen = None;
+        for backend in order {
+            let mut adapters: Vec<wgpu::Adapter> = instance
+                .enumerate_adapters(*backend)
+                .await
+                .into_iter()
+                .filter(|a| surface.is_none_or(|s| a.is_surface_supported(s)))
+                .collect();
+            adapters.sort_by_key(|a| device_type_rank(a.get_info().device_type));
+            if let Some(a) = adapters.into_iter().next() {
+                chosen = Some(a);
+                break;
+            }
+        }
+        let adapter = chosen.ok_or_else(|| EngineError::NoAdapter {
+            tried: backend_names(order),
+        })?;
+        let info = adapter.get_info();
+        log::info!("adapter: {} ({:?}, {:?}, driver {} {})", info.name, info.backend, info.device_type, info.driver, info.driver_info);
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("engine device"),
+                required_features: wgpu::Features::empty(),
+                required_limits: adapter.limits(),
+                ..Default::default()
+            })
+            .await
+            .map_err(|source| EngineError::RequestDevice {
+                adapter: format!("{} ({:?})", info.name, info.backend),
+                source,
+            })?;
+        let errors = GpuErrorLog::default();
+        let sink = errors.clone();
+        device.on_uncaptured_error(Arc::new(move |e: wgpu::Error| {
+            log::error!("GPU error: {e}");
+            sink.push(e.to_string());
+        }));
+        let lost = Arc::new(Mutex::new(None));
+        let lost_sink = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            if let Ok(mut l) = lost_sink.lock() {
+                *l = Some(format!("{reason:?}: {message}"));
+            }
+        });
+        Ok(Self {
+            instance,
+            adapter,
+            device,
+            queue,
+            info,
+            errors,
+            lost,
+        })
+    }
+
+    /// A one-line description: adapter name and backend.
+    pub fn describe(&self) -> String {
+        format!("{} ({:?}, {:?})", self.info.name, self.info.backend, self.info.device_type)
+    }
+
+    /// Errors reported since the last call, as one [`EngineError`] naming `doing`.
+    pub fn take_errors(&self, doing: &str) -> Result<(), EngineError> {
+        if let Some(reason) = self.lost.lock().ok().and_then(|l| l.clone()) {
+            return Err(EngineError::DeviceLost(reason));
+        }
+        let errors = self.errors.take();
+        if errors.is_empty() {
+            Ok(())
+        } else {
+            Err(EngineError::Gpu {
+                doing: doing.to_string(),
+                message: errors.join("; "),
+            })
+        }
+    }
+
+    /// Whether the adapter can render `format` with `samples` per pixel.
+    pub fn supports_samples(&self, format: wgpu::TextureFormat, samples: u32) -> bool {
+        samples == 1
+            || self
+                .adapter
+                .get_texture_format_features(format)
+                .flags
+                .sample_count_supported(samples)
+    }
+
+    /// Whether compute shaders are available (always, except on old GL).
+    pub fn supports_compute(&self) -> bool {
+        self.adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+    }
+}

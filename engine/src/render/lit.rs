@@ -1,0 +1,369 @@
+//! The lit ripple pass: every object shaded by every light with its shadow
+//! map, into a multisampled colour target resolved into the frame's output.
+//!
+//! Pipelines are specialised through WGSL `override` constants (`RIPPLE`,
+//! `NOISE_KIND`) and cached per [`LitKey`]; each is created once.
+
+use std::collections::HashMap;
+
+use bevy_ecs::prelude::*;
+
+use super::bindings;
+use super::context::GpuContext;
+use super::frame::{FrameEncoder, FrameStats, FrameTarget};
+use super::meshes::{MeshCache, vertex_layout};
+use super::prepare::{DrawList, ObjectUniforms, PreparedLights, ViewUniforms, draw_item};
+use super::shaders;
+use super::shadow::{ShadowMaps, prepare_shadow_maps};
+use super::{RenderSet, RenderSettings};
+use crate::app::{App, Plugin, Render};
+use crate::core::components::{NoiseKind, Ripple};
+
+/// Depth format of the lit pass.
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Adds the lit pass.
+pub struct LitPlugin;
+
+impl Plugin for LitPlugin {
+    fn build(&self, app: &mut App) {
+        let ctx = app.world.resource::<GpuContext>().clone();
+        let pipelines = LitPipelines::new(&ctx, &app.world.resource::<ObjectUniforms>().layout);
+        app.insert_resource(pipelines)
+            .insert_resource(LitTargets::default())
+            .insert_resource(LitBindGroup::default());
+        app.add_systems(Render, prepare_lit.in_set(RenderSet::Prepare).after(prepare_shadow_maps));
+        app.add_systems(Render, lit_pass.in_set(RenderSet::Lit));
+    }
+}
+
+/// What a lit pipeline is specialised on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct LitKey {
+    /// Colour target format.
+    pub format: wgpu::TextureFormat,
+    /// MSAA samples.
+    pub samples: u32,
+    /// The ripple variant (`RIPPLE` override).
+    pub ripple: bool,
+    /// Noise (`NOISE_KIND` override).
+    pub noise: NoiseKind,
+}
+
+/// Layouts, the module, and the pipeline cache.
+#[derive(Resource)]
+pub struct LitPipelines {
+    /// Layout of group 0 (view, lights, shadow maps, sampler).
+    pub view_layout: wgpu::BindGroupLayout,
+    layout: wgpu::PipelineLayout,
+    module: wgpu::ShaderModule,
+    cache: HashMap<LitKey, wgpu::RenderPipeline>,
+}
+
+impl LitPipelines {
+    fn new(ctx: &GpuContext, object_layout: &wgpu::BindGroupLayout) -> Self {
+        let uniform = |binding| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let view_layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("lit view layout"),
+            entries: &[
+                uniform(bindings::lit_view::VIEW),
+                uniform(bindings::lit_view::LIGHTS),
+                wgpu::BindGroupLayoutEntry {
+                    binding: bindings::lit_view::SHADOW_MAPS,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2Array,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: bindings::lit_view::SHADOW_SAMPLER,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+            ],
+        });
+        let mut groups = [None, None];
+        groups[bindings::group::VIEW as usize] = Some(&view_layout);
+        groups[bindings::group::OBJECT as usize] = Some(object_layout);
+        let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("lit pipeline layout"),
+            bind_group_layouts: &groups,
+            immediate_size: 0,
+        });
+        Self {
+            view_layout,
+            layout,
+            module: shaders::LIT_MODULE.create(&ctx.device),
+            cache: HashMap::new(),
+        }
+    }
+
+    /// Creates the pipeline for `key` unless cached; returns whether it was created.
+    pub fn ensure(&mut self, ctx: &GpuContext, key: LitKey) -> bool {
+        if self.cache.contains_key(&key) {
+            return false;
+        }
+        let constants = [
+            ("RIPPLE", if key.ripple { 1.0 } else { 0.0 }),
+            ("NOISE_KIND", match key.noise {
+                NoiseKind::Value => 0.0,
+                NoiseKind::SeedHash => 1.0,
+            }),
+        ];
+        let options = wgpu::PipelineCompilationOptions {
+            constants: &constants,
+            ..Default::default()
+        };
+        let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some(if key.ripple { "lit pipeline (ripple)" } else { "lit pipeline" }),
+            layout: Some(&self.layout),
+            vertex: wgpu::VertexState {
+                module: &self.module,
+                entry_point: Some("vs_lit"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout())],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: Some(wgpu::Face::Back),
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: DEPTH_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::Less),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: wgpu::MultisampleState {
+                count: key.samples,
+                ..Default::default()
+            },
+            fragment: Some(wgpu::FragmentState {
+                module: &self.module,
+                entry_point: Some("fs_lit"),
+                compilation_options: options,
+                targets: &[Some(key.format.into())],
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        self.cache.insert(key, pipeline);
+        true
+    }
+
+    /// The cached pipeline for `key`.
+    pub fn get(&self, key: &LitKey) -> Option<&wgpu::RenderPipeline> {
+        self.cache.get(key)
+    }
+
+    /// How many pipelines exist.
+    pub fn len(&self) -> usize {
+        self.cache.len()
+    }
+
+    /// Whether none exists yet.
+    pub fn is_empty(&self) -> bool {
+        self.cache.is_empty()
+    }
+}
+
+/// The multisampled colour and depth targets, sized to the frame's output.
+#[derive(Resource, Default)]
+pub struct LitTargets {
+    color: Option<wgpu::TextureView>,
+    depth: Option<wgpu::TextureView>,
+    size: (u32, u32),
+    format: Option<wgpu::TextureFormat>,
+    /// Samples per pixel actually used (the request, or the most the adapter supports below it).
+    pub samples: u32,
+}
+
+/// The lit pass's group 0 bind group, rebuilt when the shadow maps are recreated.
+#[derive(Resource, Default)]
+pub struct LitBindGroup {
+    group: Option<wgpu::BindGroup>,
+    generation: Option<u64>,
+}
+
+/// The most samples ≤ `requested` that the adapter supports for both targets.
+pub fn effective_samples(ctx: &GpuContext, format: wgpu::TextureFormat, requested: u32) -> u32 {
+    [16, 8, 4, 2, 1]
+        .into_iter()
+        .filter(|&s| s <= requested.max(1))
+        .find(|&s| ctx.supports_samples(format, s) && ctx.supports_samples(DEPTH_FORMAT, s))
+        .unwrap_or(1)
+}
+
+/// Resizes targets, creates pipelines this frame needs, rebuilds the bind group.
+#[allow(clippy::too_many_arguments)]
+pub fn prepare_lit(
+    ctx: Res<GpuContext>,
+    target: Res<FrameTarget>,
+    settings: Res<RenderSettings>,
+    ripple: Res<Ripple>,
+    draws: Res<DrawList>,
+    uniforms: Res<ViewUniforms>,
+    maps: Res<ShadowMaps>,
+    mut pipelines: ResMut<LitPipelines>,
+    mut targets: ResMut<LitTargets>,
+    mut bind_group: ResMut<LitBindGroup>,
+    mut stats: ResMut<FrameStats>,
+) {
+    if target.width == 0 || target.height == 0 {
+        return;
+    }
+    let samples = effective_samples(&ctx, target.format, settings.msaa);
+    if samples != settings.msaa && targets.samples != samples {
+        log::warn!("{}× MSAA is not supported for {:?} here; using {samples}×", settings.msaa, target.format);
+    }
+    let size = (target.width, target.height);
+    if targets.size != size || targets.samples != samples || targets.format != Some(target.format) {
+        let make = |label, format, usage| {
+            ctx.device
+                .create_texture(&wgpu::TextureDescriptor {
+                    label: Some(label),
+                    size: wgpu::Extent3d {
+                        width: size.0,
+                        height: size.1,
+                        depth_or_array_layers: 1,
+                    },
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format,
+                    usage,
+                    view_formats: &[],
+                })
+                .create_view(&wgpu::TextureViewDescriptor::default())
+        };
+        targets.color = (samples > 1).then(|| make("lit colour (MSAA)", target.format, wgpu::TextureUsages::RENDER_ATTACHMENT));
+        targets.depth = Some(make("lit depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT));
+        targets.size = size;
+        targets.samples = samples;
+        targets.format = Some(target.format);
+        stats.resources_created += 1 + u32::from(samples > 1);
+    }
+    for ripple_variant in [false, true] {
+        if draws.items.iter().any(|d| d.ripple == ripple_variant) {
+            let key = LitKey {
+                format: target.format,
+                samples,
+                ripple: ripple_variant,
+                noise: ripple.noise,
+            };
+            if pipelines.ensure(&ctx, key) {
+                stats.pipelines_created += 1;
+            }
+        }
+    }
+    if bind_group.generation != Some(maps.generation) {
+        bind_group.group = Some(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("lit view"),
+            layout: &pipelines.view_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: bindings::lit_view::VIEW,
+                    resource: uniforms.view.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: bindings::lit_view::LIGHTS,
+                    resource: uniforms.lights.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: bindings::lit_view::SHADOW_MAPS,
+                    resource: wgpu::BindingResource::TextureView(&maps.array_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: bindings::lit_view::SHADOW_SAMPLER,
+                    resource: wgpu::BindingResource::Sampler(&maps.sampler),
+                },
+            ],
+        }));
+        bind_group.generation = Some(maps.generation);
+    }
+}
+
+/// Records the lit pass: clear, draw every object, resolve into the output.
+#[allow(clippy::too_many_arguments)]
+pub fn lit_pass(
+    target: Res<FrameTarget>,
+    settings: Res<RenderSettings>,
+    ripple: Res<Ripple>,
+    prepared: Res<PreparedLights>,
+    pipelines: Res<LitPipelines>,
+    targets: Res<LitTargets>,
+    bind_group: Res<LitBindGroup>,
+    draws: Res<DrawList>,
+    meshes: Res<MeshCache>,
+    objects: Res<ObjectUniforms>,
+    mut encoder: ResMut<FrameEncoder>,
+    mut stats: ResMut<FrameStats>,
+) {
+    let (Some(encoder), Some(output), Some(depth), Some(group)) =
+        (encoder.get(), target.view.as_ref(), targets.depth.as_ref(), bind_group.group.as_ref())
+    else {
+        return;
+    };
+    let (view, resolve_target) = match &targets.color {
+        Some(msaa) => (msaa, Some(output)),
+        None => (output, None),
+    };
+    let [r, g, b, a] = settings.clear_color;
+    let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("lit pass"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                // The multisampled target is only needed until it is resolved.
+                store: if resolve_target.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
+            },
+        })],
+        depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+            view: depth,
+            depth_ops: Some(wgpu::Operations {
+                load: wgpu::LoadOp::Clear(1.0),
+                store: wgpu::StoreOp::Discard,
+            }),
+            stencil_ops: None,
+        }),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    stats.passes += 1;
+    if !prepared.has_camera {
+        return;
+    }
+    pass.set_bind_group(bindings::group::VIEW, group, &[]);
+    for ripple_variant in [false, true] {
+        let key = LitKey {
+            format: target.format,
+            samples: targets.samples,
+            ripple: ripple_variant,
+            noise: ripple.noise,
+        };
+        let Some(pipeline) = pipelines.get(&key) else {
+            continue;
+        };
+        pass.set_pipeline(pipeline);
+        for item in draws.items.iter().filter(|i| i.ripple == ripple_variant) {
+            draw_item(&mut pass, item, &meshes, &objects, &mut stats);
+        }
+    }
+}

@@ -1,0 +1,120 @@
+//! GPU meshes, built once per distinct shape and shared: equal spheres (same
+//! radius and bands) use one vertex and index buffer.
+
+use std::collections::HashMap;
+
+use bevy_ecs::prelude::*;
+use wgpu::util::DeviceExt;
+
+use super::context::GpuContext;
+use crate::core::mesh::MeshData;
+use crate::error::SceneError;
+
+/// Identifies a mesh by the parameters it is built from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum MeshKey {
+    /// A UV sphere.
+    Sphere {
+        /// `radius.to_bits()`.
+        radius_bits: u32,
+        /// Latitude bands.
+        lat: u32,
+        /// Longitude bands.
+        lon: u32,
+    },
+    /// A plane.
+    Plane {
+        /// `half_extent.x.to_bits()`.
+        x_bits: u32,
+        /// `half_extent.y.to_bits()`.
+        z_bits: u32,
+    },
+}
+
+/// A mesh on the GPU: interleaved position + normal, u32 indices.
+pub struct GpuMesh {
+    /// Vertex buffer.
+    pub vertices: wgpu::Buffer,
+    /// Index buffer.
+    pub indices: wgpu::Buffer,
+    /// Index count.
+    pub index_count: u32,
+}
+
+/// Bytes per vertex: position and normal, three f32 each.
+pub const VERTEX_STRIDE: u64 = 24;
+
+/// Vertex attributes: `@location(0) position`, `@location(1) normal`.
+pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 2] =
+    wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+
+/// The vertex buffer layout every pipeline uses.
+pub fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
+    wgpu::VertexBufferLayout {
+        array_stride: VERTEX_STRIDE,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &VERTEX_ATTRIBUTES,
+    }
+}
+
+/// All meshes built so far.
+#[derive(Resource, Default)]
+pub struct MeshCache {
+    meshes: HashMap<MeshKey, GpuMesh>,
+}
+
+impl MeshCache {
+    /// The mesh for `key`, if built.
+    pub fn get(&self, key: &MeshKey) -> Option<&GpuMesh> {
+        self.meshes.get(key)
+    }
+
+    /// Number of distinct meshes.
+    pub fn len(&self) -> usize {
+        self.meshes.len()
+    }
+
+    /// Whether no mesh was built.
+    pub fn is_empty(&self) -> bool {
+        self.meshes.is_empty()
+    }
+
+    /// Builds and uploads the mesh for `key` unless present; returns the bytes uploaded.
+    pub fn ensure(
+        &mut self,
+        ctx: &GpuContext,
+        key: MeshKey,
+        build: impl FnOnce() -> Result<MeshData, SceneError>,
+    ) -> Result<u64, SceneError> {
+        if self.meshes.contains_key(&key) {
+            return Ok(0);
+        }
+        let data = build()?;
+        let interleaved: Vec<[f32; 6]> = data
+            .positions
+            .iter()
+            .zip(&data.normals)
+            .map(|(p, n)| [p[0], p[1], p[2], n[0], n[1], n[2]])
+            .collect();
+        let vertices = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mesh vertices"),
+            contents: bytemuck::cast_slice(&interleaved),
+            usage: wgpu::BufferUsages::VERTEX,
+        });
+        let indices = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mesh indices"),
+            contents: bytemuck::cast_slice(&data.indices),
+            usage: wgpu::BufferUsages::INDEX,
+        });
+        let bytes = vertices.size() + indices.size();
+        self.meshes.insert(
+            key,
+            GpuMesh {
+                vertices,
+                indices,
+                index_count: data.indices.len() as u32,
+            },
+        );
+        Ok(bytes)
+    }
+}

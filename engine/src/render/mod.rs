@@ -1,0 +1,106 @@
+//! The render side: a [`crate::Render`] schedule whose passes are systems in
+//! [`RenderSet`]s, configured once and chained. Each feature is a plugin that
+//! adds its own resources and systems; [`RenderPlugin`] adds them all.
+//!
+//! Requires a [`context::GpuContext`] and a [`frame::FrameTarget`] resource.
+
+pub mod bindings;
+pub mod capture;
+pub mod compute;
+pub mod context;
+pub mod frame;
+pub mod gpu_types;
+pub mod lit;
+pub mod meshes;
+pub mod prepare;
+pub mod shaders;
+pub mod shadow;
+pub mod surface;
+
+use bevy_ecs::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::app::{App, Plugin, Render};
+
+/// The order of a frame. Configured once, chained; systems join with `.in_set`.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RenderSet {
+    /// Start the encoder; components → `Gpu*` uploads; targets, meshes, pipelines.
+    Prepare,
+    /// One depth pass per shadow-casting light.
+    Shadow,
+    /// The lit ripple pass into the frame's output.
+    Lit,
+    /// The compute job, when its inputs are new.
+    Compute,
+    /// Readback copies, then `queue.submit`.
+    Submit,
+    /// Collect readbacks: poll for the compute result; wait only for a requested capture.
+    Readback,
+}
+
+/// Frame-wide render settings.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RenderSettings {
+    /// Requested MSAA samples (1, 2, 4, 8); the adapter may give fewer.
+    pub msaa: u32,
+    /// Clear colour, linear RGBA (the original's black).
+    pub clear_color: [f64; 4],
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            msaa: 4,
+            clear_color: [0.0, 0.0, 0.0, 1.0],
+        }
+    }
+}
+
+/// Adds every render feature: prepare, shadow, lit, compute, capture.
+pub struct RenderPlugin;
+
+impl Plugin for RenderPlugin {
+    fn build(&self, app: &mut App) {
+        let ctx = app.world.resource::<context::GpuContext>().clone();
+        app.edit_schedule(Render, |s| {
+            s.configure_sets(
+                (
+                    RenderSet::Prepare,
+                    RenderSet::Shadow,
+                    RenderSet::Lit,
+                    RenderSet::Compute,
+                    RenderSet::Submit,
+                    RenderSet::Readback,
+                )
+                    .chain(),
+            );
+        });
+        app.world.init_resource::<RenderSettings>();
+        app.world.init_resource::<frame::FrameEncoder>();
+        app.world.init_resource::<frame::FrameStats>();
+        app.world.init_resource::<meshes::MeshCache>();
+        app.world.init_resource::<prepare::DrawList>();
+        app.world.init_resource::<prepare::PreparedLights>();
+        app.world.init_resource::<prepare::ReportedInvalid>();
+        app.world.init_resource::<capture::CaptureRequest>();
+        app.world.init_resource::<capture::CapturedFrame>();
+        app.world.init_resource::<capture::CaptureInFlight>();
+        app.insert_resource(prepare::ViewUniforms::new(&ctx));
+        app.insert_resource(prepare::ObjectUniforms::new(&ctx));
+        app.add_systems(
+            Render,
+            (frame::begin_frame, prepare::prepare_view_and_lights, prepare::prepare_objects)
+                .chain()
+                .in_set(RenderSet::Prepare),
+        );
+        app.add_systems(
+            Render,
+            (capture::encode_capture, frame::submit_frame).chain().in_set(RenderSet::Submit),
+        );
+        app.add_plugin(shadow::ShadowPlugin);
+        app.add_plugin(lit::LitPlugin);
+        app.add_plugin(compute::ComputePlugin);
+        app.add_systems(Render, capture::finish_capture.in_set(RenderSet::Readback));
+    }
+}

@@ -1,0 +1,305 @@
+//! Shadow maps: one depth layer per shadow-casting light, rendered from that
+//! light with its orthographic box, and sampled by the lit pass through a
+//! comparison sampler. Depth bias (constant and slope-scaled) is part of the
+//! pipeline and follows [`ShadowSettings`].
+//!
+//! The map is created in the state it is used in (render attachment, then
+//! texture binding): wgpu tracks the transitions, so the original's wrong
+//! first barrier cannot happen here.
+
+use bevy_ecs::prelude::*;
+
+use super::bindings;
+use super::context::GpuContext;
+use super::frame::{FrameEncoder, FrameStats};
+use super::gpu_types::{GpuShadowView, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
+use super::meshes::{MeshCache, vertex_layout};
+use super::prepare::{DrawList, ObjectUniforms, PreparedLights, draw_item, prepare_objects};
+use super::shaders;
+use super::RenderSet;
+use crate::app::{App, Plugin, Render};
+use crate::core::components::ShadowSettings;
+
+/// Depth format of the shadow maps.
+pub const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Adds shadow maps and the shadow pass.
+pub struct ShadowPlugin;
+
+impl Plugin for ShadowPlugin {
+    fn build(&self, app: &mut App) {
+        let ctx = app.world.resource::<GpuContext>().clone();
+        let maps = ShadowMaps::new(&ctx);
+        let pipeline = ShadowPipeline::new(&ctx, &app.world.resource::<ObjectUniforms>().layout, &maps.view_layout);
+        app.insert_resource(maps).insert_resource(pipeline);
+        app.add_systems(Render, prepare_shadow_maps.in_set(RenderSet::Prepare).after(prepare_objects));
+        app.add_systems(Render, shadow_pass.in_set(RenderSet::Shadow));
+    }
+}
+
+/// The depth map array and the per-light view uniforms.
+#[derive(Resource)]
+pub struct ShadowMaps {
+    /// Array texture, one layer per casting light (1 × 1 with one layer when there are none).
+    pub texture: wgpu::Texture,
+    /// View of all layers, for sampling.
+    pub array_view: wgpu::TextureView,
+    /// One view per layer, for rendering.
+    pub layer_views: Vec<wgpu::TextureView>,
+    /// Side in texels.
+    pub size: u32,
+    /// Layers in use this frame.
+    pub active_layers: u32,
+    /// The comparison sampler.
+    pub sampler: wgpu::Sampler,
+    /// Bumped whenever the texture is recreated, so bind groups over it are rebuilt.
+    pub generation: u64,
+    /// Layout of the shadow pass's group 0.
+    pub view_layout: wgpu::BindGroupLayout,
+    /// One `GpuShadowView` per layer, at `UNIFORM_STRIDE`.
+    pub view_buffer: wgpu::Buffer,
+    /// Bind group over `view_buffer`.
+    pub view_bind_group: wgpu::BindGroup,
+}
+
+impl ShadowMaps {
+    fn new(ctx: &GpuContext) -> Self {
+        let view_layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow view layout"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: bindings::shadow_view::SHADOW_VIEW,
+                visibility: wgpu::ShaderStages::VERTEX,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Uniform,
+                    has_dynamic_offset: true,
+                    min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<GpuShadowView>() as u64),
+                },
+                count: None,
+            }],
+        });
+        let view_buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("shadow views"),
+            size: MAX_SHADOW_LIGHTS as u64 * UNIFORM_STRIDE,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let view_bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shadow views"),
+            layout: &view_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: bindings::shadow_view::SHADOW_VIEW,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: &view_buffer,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(std::mem::size_of::<GpuShadowView>() as u64),
+                }),
+            }],
+        });
+        let sampler = ctx.device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow comparison sampler"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+        let (texture, array_view, layer_views) = Self::create_texture(ctx, 1, 1);
+        Self {
+            texture,
+            array_view,
+            layer_views,
+            size: 1,
+            active_layers: 0,
+            sampler,
+            generation: 0,
+            view_layout,
+            view_buffer,
+            view_bind_group,
+        }
+    }
+
+    fn create_texture(ctx: &GpuContext, size: u32, layers: u32) -> (wgpu::Texture, wgpu::TextureView, Vec<wgpu::TextureView>) {
+        let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow maps"),
+            size: wgpu::Extent3d {
+                width: size,
+                height: size,
+                depth_or_array_layers: layers,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: SHADOW_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let array_view = texture.create_view(&wgpu::TextureViewDescriptor {
+            label: Some("shadow maps (array)"),
+            dimension: Some(wgpu::TextureViewDimension::D2Array),
+            ..Default::default()
+        });
+        let layer_views = (0..layers)
+            .map(|layer| {
+                texture.create_view(&wgpu::TextureViewDescriptor {
+                    label: Some("shadow map layer"),
+                    dimension: Some(wgpu::TextureViewDimension::D2),
+                    base_array_layer: layer,
+                    array_layer_count: Some(1),
+                    ..Default::default()
+                })
+            })
+            .collect();
+        (texture, array_view, layer_views)
+    }
+}
+
+/// The depth-only pipeline, rebuilt when the bias settings change.
+#[derive(Resource)]
+pub struct ShadowPipeline {
+    layout: wgpu::PipelineLayout,
+    module: wgpu::ShaderModule,
+    /// The pipeline.
+    pub pipeline: wgpu::RenderPipeline,
+    bias: (i32, u32),
+}
+
+impl ShadowPipeline {
+    fn new(ctx: &GpuContext, object_layout: &wgpu::BindGroupLayout, view_layout: &wgpu::BindGroupLayout) -> Self {
+        let mut groups = [None, None];
+        groups[bindings::group::VIEW as usize] = Some(view_layout);
+        groups[bindings::group::OBJECT as usize] = Some(object_layout);
+        let layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("shadow pipeline layout"),
+            bind_group_layouts: &groups,
+            immediate_size: 0,
+        });
+        let module = shaders::SHADOW_MODULE.create(&ctx.device);
+        let settings = ShadowSettings::default();
+        let pipeline = Self::create(ctx, &layout, &module, &settings);
+        Self {
+            layout,
+            module,
+            pipeline,
+            bias: (settings.constant_bias, settings.slope_bias.to_bits()),
+        }
+    }
+
+    fn create(ctx: &GpuContext, layout: &wgpu::PipelineLayout, module: &wgpu::ShaderModule, s: &ShadowSettings) -> wgpu::RenderPipeline {
+        ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow pipeline"),
+            layout: Some(layout),
+            vertex: wgpu::VertexState {
+                module,
+                entry_point: Some("vs_shadow"),
+                compilation_options: Default::default(),
+                buffers: &[Some(vertex_layout())],
+            },
+            primitive: wgpu::PrimitiveState {
+                cull_mode: Some(wgpu::Face::Back),
+                ..Default::default()
+            },
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: SHADOW_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: Default::default(),
+                bias: wgpu::DepthBiasState {
+                    constant: s.constant_bias,
+                    slope_scale: s.slope_bias,
+                    clamp: 0.0,
+                },
+            }),
+            multisample: Default::default(),
+            fragment: None,
+            multiview_mask: None,
+            cache: None,
+        })
+    }
+}
+
+/// Sizes the map array for this frame's casting lights and uploads their views;
+/// rebuilds the pipeline if the bias changed.
+pub fn prepare_shadow_maps(
+    ctx: Res<GpuContext>,
+    settings: Res<ShadowSettings>,
+    prepared: Res<PreparedLights>,
+    mut maps: ResMut<ShadowMaps>,
+    mut pipeline: ResMut<ShadowPipeline>,
+    mut stats: ResMut<FrameStats>,
+) {
+    let layers = prepared.shadow_layers.len() as u32;
+    let size = if layers == 0 {
+        1
+    } else {
+        settings.map_size.clamp(16, ctx.device.limits().max_texture_dimension_2d)
+    };
+    let want_layers = layers.max(1);
+    if maps.size != size || maps.layer_views.len() as u32 != want_layers {
+        let (texture, array_view, layer_views) = ShadowMaps::create_texture(&ctx, size, want_layers);
+        maps.texture = texture;
+        maps.array_view = array_view;
+        maps.layer_views = layer_views;
+        maps.size = size;
+        maps.generation += 1;
+        stats.resources_created += 1;
+    }
+    maps.active_layers = layers;
+    for (layer, clip) in prepared.shadow_layers.iter().enumerate() {
+        let view = GpuShadowView { clip_from_world: *clip };
+        ctx.queue.write_buffer(&maps.view_buffer, layer as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(&view));
+        stats.bytes_uploaded += std::mem::size_of::<GpuShadowView>() as u64;
+    }
+    let bias = (settings.constant_bias, settings.slope_bias.to_bits());
+    if pipeline.bias != bias {
+        let rebuilt = ShadowPipeline::create(&ctx, &pipeline.layout, &pipeline.module, &settings);
+        pipeline.pipeline = rebuilt;
+        pipeline.bias = bias;
+        stats.pipelines_created += 1;
+    }
+}
+
+/// Records one depth pass per casting light, drawing every shadow caster.
+/// No casting light: no pass.
+#[allow(clippy::too_many_arguments)]
+pub fn shadow_pass(
+    maps: Res<ShadowMaps>,
+    pipeline: Res<ShadowPipeline>,
+    draws: Res<DrawList>,
+    meshes: Res<MeshCache>,
+    objects: Res<ObjectUniforms>,
+    mut encoder: ResMut<FrameEncoder>,
+    mut stats: ResMut<FrameStats>,
+) {
+    let Some(encoder) = encoder.get() else {
+        return;
+    };
+    if maps.active_layers == 0 {
+        return;
+    }
+    encoder.push_debug_group("shadow passes");
+    for layer in 0..maps.active_layers {
+        let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some("shadow pass"),
+            color_attachments: &[],
+            depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                view: &maps.layer_views[layer as usize],
+                depth_ops: Some(wgpu::Operations {
+                    load: wgpu::LoadOp::Clear(1.0),
+                    store: wgpu::StoreOp::Store,
+                }),
+                stencil_ops: None,
+            }),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        stats.passes += 1;
+        pass.set_pipeline(&pipeline.pipeline);
+        pass.set_bind_group(bindings::group::VIEW, &maps.view_bind_group, &[(u64::from(layer) * UNIFORM_STRIDE) as u32]);
+        for item in draws.items.iter().filter(|i| i.casts_shadow) {
+            draw_item(&mut pass, item, &meshes, &objects, &mut stats);
+        }
+    }
+    encoder.pop_debug_group();
+}

@@ -1,0 +1,110 @@
+//! Command-line interface: `game [window flags]` and `game render [flags]`.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// The seed scene — a wandering, spinning, rippling sphere under two orbiting
+/// coloured lights, casting a real shadow — in a window or headless.
+#[derive(Parser, Debug)]
+#[command(version, about, long_about = None, args_conflicts_with_subcommands = true)]
+pub struct Cli {
+    /// Headless rendering instead of a window.
+    #[command(subcommand)]
+    pub command: Option<Command>,
+    /// Window options (when no subcommand is given).
+    #[command(flatten)]
+    pub window: WindowArgs,
+}
+
+/// Subcommands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Render frames headless to a PNG (and the scene state to JSON).
+    Render(RenderArgs),
+}
+
+/// Presentation modes.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PresentMode {
+    /// Vsync, never tears (always supported).
+    Fifo,
+    /// Low latency without tearing, where supported.
+    Mailbox,
+    /// No vsync; may tear.
+    Immediate,
+}
+
+impl From<PresentMode> for wgpu::PresentMode {
+    fn from(m: PresentMode) -> Self {
+        match m {
+            PresentMode::Fifo => wgpu::PresentMode::Fifo,
+            PresentMode::Mailbox => wgpu::PresentMode::Mailbox,
+            PresentMode::Immediate => wgpu::PresentMode::Immediate,
+        }
+    }
+}
+
+/// Options of the interactive window.
+#[derive(Args, Debug, Clone)]
+pub struct WindowArgs {
+    /// Window width in logical pixels.
+    #[arg(long, default_value_t = 800, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub width: u32,
+    /// Window height in logical pixels.
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub height: u32,
+    /// MSAA samples per pixel (the adapter may support fewer).
+    #[arg(long, default_value_t = 4, value_parser = parse_msaa)]
+    pub msaa: u32,
+    /// How frames are presented.
+    #[arg(long, value_enum, default_value_t = PresentMode::Fifo)]
+    pub present_mode: PresentMode,
+    /// Close the window by itself after this many frames (for tests and demos).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
+    pub exit_after_frames: Option<u64>,
+}
+
+/// Options of `game render`.
+#[derive(Args, Debug, Clone)]
+pub struct RenderArgs {
+    /// Image width in pixels.
+    #[arg(long, default_value_t = 800, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub width: u32,
+    /// Image height in pixels.
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub height: u32,
+    /// Scene time of the first frame, seconds.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_time)]
+    pub time: f64,
+    /// Frames to render, `--step` seconds apart; the files written are of the last.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub frames: u64,
+    /// Seconds between frames.
+    #[arg(long, default_value_t = 1.0 / 60.0, value_parser = parse_time)]
+    pub step: f64,
+    /// MSAA samples per pixel.
+    #[arg(long, default_value_t = 4, value_parser = parse_msaa)]
+    pub msaa: u32,
+    /// Where to write the PNG.
+    #[arg(long, default_value = "frame.png")]
+    pub out: PathBuf,
+    /// Where to write the exact scene state of the last frame, as JSON.
+    #[arg(long)]
+    pub state: Option<PathBuf>,
+}
+
+fn parse_msaa(s: &str) -> Result<u32, String> {
+    match s.parse::<u32>() {
+        Ok(n @ (1 | 2 | 4 | 8 | 16)) => Ok(n),
+        _ => Err(format!("{s:?} is not a sample count: use 1, 2, 4, 8 or 16")),
+    }
+}
+
+fn parse_time(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t.is_finite() && t >= 0.0 => Ok(t),
+        Ok(t) => Err(format!("{t} is not a time: use a finite number of seconds ≥ 0")),
+        Err(e) => Err(format!("{s:?} is not a number: {e}")),
+    }
+}

@@ -1,0 +1,28 @@
+//! `game`: the seed scene in a window (the default), or rendered headless
+//! with `game render`. Exit codes: 0 success, 2 invalid input (bad flags or
+//! values, no display), 3 a failure at run time (no adapter, GPU error, I/O).
+
+mod cli;
+mod output;
+mod render_cmd;
+mod window;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn,engine=info,game=info")).init();
+    let cli = cli::Cli::parse();
+    let result = match cli.command {
+        Some(cli::Command::Render(args)) => render_cmd::run(&args),
+        None => window::run(&cli.window),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(e.exit_code())
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! `game render`: the default scene headless, at a given time, to PNG and JSON.
+
+use std::time::Instant;
+
+use engine::headless::{HeadlessOptions, HeadlessRenderer};
+
+use crate::cli::RenderArgs;
+use crate::output::{AppError, check_writable, write_atomic, write_png};
+
+/// Renders `args.frames` frames and writes the last.
+pub fn run(args: &RenderArgs) -> Result<(), AppError> {
+    check_writable(&args.out)?;
+    if let Some(state) = &args.state {
+        check_writable(state)?;
+    }
+    let options = HeadlessOptions {
+        width: args.width,
+        height: args.height,
+        msaa: args.msaa,
+        ..HeadlessOptions::default()
+    };
+    let (mut renderer, _scene) = HeadlessRenderer::with_default_scene(options)?;
+    eprintln!("adapter: {}", renderer.context().describe());
+
+    let mut last = None;
+    let mut times = Vec::with_capacity(args.frames as usize);
+    for k in 0..args.frames {
+        // A product, not a running sum: frame k's time has no accumulated rounding.
+        let t = args.time + k as f64 * args.step;
+        let start = Instant::now();
+        if k + 1 == args.frames {
+            last = Some(renderer.render_at(t)?);
+        } else {
+            renderer.set_time(t)?;
+            renderer.render()?;
+        }
+        times.push(start.elapsed().as_secs_f64());
+        if args.frames >= 10 && (k + 1) % (args.frames / 10).max(1) == 0 {
+            eprintln!("frame {}/{}", k + 1, args.frames);
+        }
+    }
+    let capture = last.ok_or_else(|| AppError::Runtime("no frame was rendered".into()))?;
+    write_png(&args.out, &capture.to_rgba8())?;
+    eprintln!("wrote {}", args.out.display());
+
+    if let Some(path) = &args.state {
+        renderer.compute_result(true);
+        write_atomic(path, renderer.state().to_json().as_bytes())?;
+        eprintln!("wrote {}", path.display());
+    }
+    let total: f64 = times.iter().sum();
+    eprintln!(
+        "{} frame(s) of {}x{} in {:.1} ms ({:.2} ms per frame; the last includes its readback)",
+        args.frames,
+        args.width,
+        args.height,
+        total * 1e3,
+        total * 1e3 / args.frames as f64
+    );
+    Ok(())
+}

@@ -1,0 +1,223 @@
+//! The interactive window: winit's event loop driving the engine's app with
+//! the real clock, presenting through the engine's surface state machine.
+//! Resizes (0 × 0 and minimise included) never panic; nothing renders while
+//! minimised; a lost device ends the loop with a clear message.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use engine::core::CorePlugin;
+use engine::core::scene::spawn_default_scene;
+use engine::core::time::Clock;
+use engine::render::context::{GpuContext, GpuOptions, create_instance};
+use engine::render::frame::FrameTarget;
+use engine::render::surface::{Acquired, SurfaceState};
+use engine::render::{RenderPlugin, RenderSettings};
+use engine::{App, EngineError};
+use winit::application::ApplicationHandler;
+use winit::dpi::LogicalSize;
+use winit::event::{ElementState, WindowEvent};
+use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::keyboard::{Key, NamedKey};
+use winit::window::{Window, WindowId};
+
+use crate::cli::WindowArgs;
+use crate::output::AppError;
+
+/// Opens the window and runs until it is closed.
+pub fn run(args: &WindowArgs) -> Result<(), AppError> {
+    let event_loop = EventLoop::new().map_err(|e| {
+        AppError::Usage(format!(
+            "cannot open a window ({e}). Without a display, render headless instead: \
+             `game render --time 3 --out frame.png`, or run under Xvfb (`xvfb-run game`)"
+        ))
+    })?;
+    let (instance, order) = create_instance(GpuOptions {
+        backends: None,
+        display: Some(Box::new(event_loop.owned_display_handle())),
+    });
+    let mut handler = WindowApp {
+        args: args.clone(),
+        instance: Some((instance, order)),
+        running: None,
+        error: None,
+    };
+    event_loop
+        .run_app(&mut handler)
+        .map_err(|e| AppError::Runtime(format!("event loop: {e}")))?;
+    match handler.error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
+
+struct WindowApp {
+    args: WindowArgs,
+    instance: Option<(wgpu::Instance, Vec<wgpu::Backends>)>,
+    running: Option<Running>,
+    error: Option<AppError>,
+}
+
+struct Running {
+    window: Arc<Window>,
+    surface: SurfaceState,
+    ctx: GpuContext,
+    app: App,
+    frames: u64,
+    fps_since: Instant,
+    fps_frames: u32,
+}
+
+impl Running {
+    fn new(event_loop: &ActiveEventLoop, args: &WindowArgs, instance: wgpu::Instance, order: &[wgpu::Backends]) -> Result<Self, AppError> {
+        let attributes = Window::default_attributes()
+            .with_title("engine — seed scene")
+            .with_inner_size(LogicalSize::new(args.width, args.height));
+        let window = Arc::new(
+            event_loop
+                .create_window(attributes)
+                .map_err(|e| AppError::Runtime(format!("cannot create the window: {e}")))?,
+        );
+        let surface = instance
+            .create_surface(window.clone())
+            .map_err(|e| AppError::Runtime(format!("cannot create a surface for the window: {e}")))?;
+        let ctx = pollster::block_on(GpuContext::from_instance(instance, order, Some(&surface)))?;
+        log::info!("window on {}", ctx.describe());
+        let size = window.inner_size();
+        let surface = SurfaceState::new(&ctx, surface, size.width, size.height, args.present_mode.into())?;
+        let mut app = App::new();
+        app.insert_resource(ctx.clone())
+            .insert_resource(FrameTarget {
+                texture: None,
+                view: None,
+                width: surface.config.width,
+                height: surface.config.height,
+                format: surface.config.format,
+            })
+            .insert_resource(Clock::Real {
+                start: Instant::now(),
+                scale: 1.0,
+            })
+            .insert_resource(RenderSettings {
+                msaa: args.msaa,
+                ..RenderSettings::default()
+            });
+        app.add_plugin(CorePlugin).add_plugin(RenderPlugin);
+        spawn_default_scene(&mut app.world);
+        Ok(Self {
+            window,
+            surface,
+            ctx,
+            app,
+            frames: 0,
+            fps_since: Instant::now(),
+            fps_frames: 0,
+        })
+    }
+
+    fn resize(&mut self, width: u32, height: u32) {
+        self.surface.resize(&self.ctx, width, height);
+        if !self.surface.is_minimized() {
+            let mut target = self.app.world.resource_mut::<FrameTarget>();
+            target.width = self.surface.config.width;
+            target.height = self.surface.config.height;
+        }
+    }
+
+    /// One frame. Returns an error only for what ends the program (device lost).
+    fn frame(&mut self) -> Result<(), EngineError> {
+        self.app.update();
+        let frame = match self.surface.acquire(&self.ctx) {
+            Acquired::Frame(frame) => frame,
+            Acquired::Skip(reason) => {
+                log::debug!("frame skipped: {reason}");
+                return self.ctx.take_errors("acquiring the window surface");
+            }
+        };
+        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
+        {
+            let mut target = self.app.world.resource_mut::<FrameTarget>();
+            target.texture = Some(frame.texture.clone());
+            target.view = Some(view);
+            target.width = frame.texture.width();
+            target.height = frame.texture.height();
+        }
+        self.app.render();
+        {
+            let mut target = self.app.world.resource_mut::<FrameTarget>();
+            target.texture = None;
+            target.view = None;
+        }
+        self.surface.present(&self.ctx, frame);
+        self.frames += 1;
+        self.fps_frames += 1;
+        let elapsed = self.fps_since.elapsed().as_secs_f64();
+        if elapsed >= 1.0 {
+            let fps = f64::from(self.fps_frames) / elapsed;
+            self.window.set_title(&format!("engine — seed scene — {fps:.0} fps — {}", self.ctx.describe()));
+            self.fps_since = Instant::now();
+            self.fps_frames = 0;
+        }
+        match self.ctx.take_errors(&format!("rendering window frame {}", self.frames)) {
+            Err(EngineError::Gpu { doing, message }) => {
+                // A validation error is a bug to report, not a reason to close the window.
+                log::error!("GPU error while {doing}: {message}");
+                Ok(())
+            }
+            other => other,
+        }
+    }
+}
+
+impl ApplicationHandler for WindowApp {
+    fn resumed(&mut self, event_loop: &ActiveEventLoop) {
+        if self.running.is_some() {
+            return;
+        }
+        let Some((instance, order)) = self.instance.take() else {
+            return;
+        };
+        match Running::new(event_loop, &self.args, instance, &order) {
+            Ok(running) => {
+                running.window.request_redraw();
+                self.running = Some(running);
+            }
+            Err(e) => {
+                self.error = Some(e);
+                event_loop.exit();
+            }
+        }
+    }
+
+    fn window_event(&mut self, event_loop: &ActiveEventLoop, _id: WindowId, event: WindowEvent) {
+        let Some(running) = self.running.as_mut() else {
+            return;
+        };
+        match event {
+            WindowEvent::CloseRequested => event_loop.exit(),
+            WindowEvent::Resized(size) => running.resize(size.width, size.height),
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
+                if event.logical_key == Key::Named(NamedKey::Escape) {
+                    event_loop.exit();
+                }
+            }
+            WindowEvent::RedrawRequested => {
+                if let Err(e) = running.frame() {
+                    self.error = Some(AppError::Runtime(format!("{e}; the window closes")));
+                    event_loop.exit();
+                    return;
+                }
+                if self.args.exit_after_frames.is_some_and(|n| running.frames >= n) {
+                    event_loop.exit();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
+        if let Some(running) = &self.running {
+            running.window.request_redraw();
+        }
+    }
+}

@@ -1,0 +1,60 @@
+// The view, the lights and their shadow maps, and the seed's shadow rule.
+// Rust twins: GpuView, GpuLight, GpuLights.
+
+const MAX_LIGHTS: u32 = 8u;
+
+struct View {
+    clip_from_world: mat4x4<f32>,
+    eye: vec4<f32>,
+    ripple_amplitude: f32,
+    ripple_frequency: f32,
+    // (time * speed) mod 2π, reduced in f64 on the CPU: no large time reaches the GPU.
+    ripple_phase: f32,
+    noise_scale: f32,
+    light_count: u32,
+    shadow_factor: f32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+struct Light {
+    // Orthographic clip_from_world of its shadow map (unused when shadow_layer < 0).
+    clip_from_world: mat4x4<f32>,
+    position: vec4<f32>,
+    // colour × intensity.
+    radiance: vec4<f32>,
+    // colour × ambient fraction.
+    ambient: vec4<f32>,
+    shadow_layer: i32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+struct Lights {
+    items: array<Light, MAX_LIGHTS>,
+}
+
+@group(0) @binding(0) var<uniform> view: View;
+@group(0) @binding(1) var<uniform> lights: Lights;
+@group(0) @binding(2) var shadow_maps: texture_depth_2d_array;
+@group(0) @binding(3) var shadow_sampler: sampler_comparison;
+
+// How much of `light`'s direct contribution reaches `world`: 1 when lit,
+// view.shadow_factor in shadow. As the seed document says, a point outside the
+// light's box (x, y outside [0, 1] or depth outside [0, 1]) counts as in
+// shadow. The comparison sampler filters 2 × 2 texels (hardware PCF).
+fn shadow_visibility(light: Light, world: vec3<f32>) -> f32 {
+    if light.shadow_layer < 0 {
+        return 1.0;
+    }
+    let clip = light.clip_from_world * vec4<f32>(world, 1.0);
+    let ndc = clip.xyz / clip.w;
+    let uv = vec2<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    let inside = all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0)) && ndc.z >= 0.0 && ndc.z <= 1.0;
+    if !inside {
+        return view.shadow_factor;
+    }
+    let lit = textureSampleCompareLevel(shadow_maps, shadow_sampler, uv, light.shadow_layer, ndc.z);
+    return mix(view.shadow_factor, 1.0, lit);
+}
