@@ -1,1 +1,132 @@
-//! stub
+//! Helpers for the workspace tests: an independent pinhole camera and ray
+//! intersections (written from the textbook, not from the engine's math, so
+//! that agreement with the renderer means something), and a place to write
+//! the images of a failing test.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::path::PathBuf;
+
+use engine::render::context::{GpuContext, backend_order};
+use glam::Vec3;
+
+/// A device on every adapter this machine has, one per backend (`WGPU_BACKEND`
+/// narrows the list): tests run on each, so they pass on lavapipe and llvmpipe alike.
+pub fn adapters() -> Vec<GpuContext> {
+    let found: Vec<GpuContext> = backend_order()
+        .into_iter()
+        .filter_map(|b| GpuContext::new_headless_on(&[b]).ok())
+        .collect();
+    assert!(
+        !found.is_empty(),
+        "no graphics adapter: install mesa-vulkan-drivers (lavapipe) or Mesa's GL drivers (llvmpipe)"
+    );
+    let names: Vec<String> = found.iter().map(GpuContext::describe).collect();
+    eprintln!("testing on: {}", names.join("; "));
+    found
+}
+
+/// A pinhole camera: rays through pixel centres, y down in the image.
+#[derive(Debug, Clone, Copy)]
+pub struct Pinhole {
+    pub eye: Vec3,
+    forward: Vec3,
+    right: Vec3,
+    up: Vec3,
+    tan_half: f32,
+    width: u32,
+    height: u32,
+}
+
+impl Pinhole {
+    pub fn new(eye: Vec3, target: Vec3, up: Vec3, fov_y: f32, width: u32, height: u32) -> Self {
+        let forward = (target - eye).normalize();
+        let right = forward.cross(up).normalize();
+        let up = right.cross(forward);
+        Self {
+            eye,
+            forward,
+            right,
+            up,
+            tan_half: (fov_y / 2.0).tan(),
+            width,
+            height,
+        }
+    }
+
+    /// Unit direction through the centre of pixel (x, y).
+    pub fn ray(&self, x: u32, y: u32) -> Vec3 {
+        let aspect = self.width as f32 / self.height as f32;
+        let sx = (2.0 * (x as f32 + 0.5) / self.width as f32 - 1.0) * self.tan_half * aspect;
+        let sy = (1.0 - 2.0 * (y as f32 + 0.5) / self.height as f32) * self.tan_half;
+        (self.forward + self.right * sx + self.up * sy).normalize()
+    }
+
+    /// Pixel coordinates of a world point (x right, y down), if in front.
+    pub fn project(&self, p: Vec3) -> Option<(f32, f32)> {
+        let d = p - self.eye;
+        let z = d.dot(self.forward);
+        if z <= 0.0 {
+            return None;
+        }
+        let aspect = self.width as f32 / self.height as f32;
+        let sx = d.dot(self.right) / z / (self.tan_half * aspect);
+        let sy = d.dot(self.up) / z / self.tan_half;
+        Some((
+            (sx + 1.0) * 0.5 * self.width as f32,
+            (1.0 - sy) * 0.5 * self.height as f32,
+        ))
+    }
+
+    /// Focal length in pixels.
+    pub fn focal_px(&self) -> f32 {
+        self.height as f32 / 2.0 / self.tan_half
+    }
+}
+
+/// Nearest t > 0 where the ray o + t·d (d unit) meets the sphere.
+pub fn ray_sphere(o: Vec3, d: Vec3, centre: Vec3, radius: f32) -> Option<f32> {
+    let oc = o - centre;
+    let b = oc.dot(d);
+    let c = oc.length_squared() - radius * radius;
+    let disc = b * b - c;
+    if disc < 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    [-b - s, -b + s].into_iter().find(|t| *t > 1e-4)
+}
+
+/// Signed distance, in pixels, by which the ray of a pixel passes inside the
+/// sphere's silhouette (positive inside).
+pub fn silhouette_margin_px(cam: &Pinhole, d: Vec3, centre: Vec3, radius: f32) -> f32 {
+    let oc = centre - cam.eye;
+    let along = oc.dot(d);
+    let miss = (oc - d * along).length();
+    (radius - miss) / along.max(1e-6) * cam.focal_px()
+}
+
+/// t > 0 where the ray meets the horizontal plane y = h.
+pub fn ray_plane_y(o: Vec3, d: Vec3, h: f32) -> Option<f32> {
+    if d.y.abs() < 1e-8 {
+        return None;
+    }
+    let t = (h - o.y) / d.y;
+    (t > 0.0).then_some(t)
+}
+
+/// A folder for the images of a failing test: `target/test-output/NAME`.
+pub fn failure_dir(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../target/test-output")
+        .join(name);
+    std::fs::create_dir_all(&dir).expect("create test output folder");
+    dir
+}
+
+/// Writes `image` into the failure folder of `test` and returns its path.
+pub fn save_failure_image(test: &str, file: &str, image: &image::RgbaImage) -> PathBuf {
+    let path = failure_dir(test).join(file);
+    image.save(&path).expect("write failure image");
+    path
+}

@@ -55,19 +55,14 @@ impl App {
         schedule: impl ScheduleLabel,
         systems: impl IntoScheduleConfigs<ScheduleSystem, M>,
     ) -> &mut Self {
-        self.world
-            .schedule_scope(schedule, |_, s| {
-                s.add_systems(systems);
-            });
+        self.world.schedule_scope(schedule, |_, s| {
+            s.add_systems(systems);
+        });
         self
     }
 
     /// Runs `f` on a schedule, to configure sets or build settings.
-    pub fn edit_schedule(
-        &mut self,
-        schedule: impl ScheduleLabel,
-        f: impl FnOnce(&mut Schedule),
-    ) -> &mut Self {
+    pub fn edit_schedule(&mut self, schedule: impl ScheduleLabel, f: impl FnOnce(&mut Schedule)) -> &mut Self {
         self.world.schedule_scope(schedule, |_, s| f(s));
         self
     }

@@ -76,12 +76,7 @@ impl SceneError {
         if (min..=max).contains(&value) {
             Ok(())
         } else {
-            Err(SceneError::CountOutOfRange {
-                field,
-                value,
-                min,
-                max,
-            })
+            Err(SceneError::CountOutOfRange { field, value, min, max })
         }
     }
 }

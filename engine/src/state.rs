@@ -141,19 +141,24 @@ pub struct SceneState {
 impl SceneState {
     /// Reads the state from `world`.
     pub fn capture(world: &mut World) -> Self {
-        let aspect = world.get_resource::<FrameTarget>().map_or(800.0 / 600.0, |t| t.aspect());
+        let aspect = world
+            .get_resource::<FrameTarget>()
+            .map_or(800.0 / 600.0, |t| t.aspect());
         let name = |n: Option<&Name>| n.map(|n| n.as_str().to_owned());
 
         let mut cameras: Vec<(Entity, CameraState)> = world
             .query::<(Entity, &Camera, Option<&Name>)>()
             .iter(world)
             .map(|(e, c, n)| {
-                (e, CameraState {
-                    name: name(n),
-                    camera: *c,
-                    view_from_world: math::view_from_world(c),
-                    clip_from_world: math::camera_clip_from_world(c, aspect),
-                })
+                (
+                    e,
+                    CameraState {
+                        name: name(n),
+                        camera: *c,
+                        view_from_world: math::view_from_world(c),
+                        clip_from_world: math::camera_clip_from_world(c, aspect),
+                    },
+                )
             })
             .collect();
         cameras.sort_by_key(|c| c.0);
@@ -172,50 +177,73 @@ impl SceneState {
             )>()
             .iter(world)
             .map(|(e, s, m, g, t, w, sp, caster, n)| {
-                (e, SphereState {
-                    name: name(n),
-                    sphere: *s,
-                    material: *m,
-                    transform: t.copied(),
-                    world_from_local: g.world_from_local,
-                    centre: g.translation(),
-                    wander: w.cloned(),
-                    spin: sp.copied(),
-                    casts_shadow: caster,
-                })
+                (
+                    e,
+                    SphereState {
+                        name: name(n),
+                        sphere: *s,
+                        material: *m,
+                        transform: t.copied(),
+                        world_from_local: g.world_from_local,
+                        centre: g.translation(),
+                        wander: w.cloned(),
+                        spin: sp.copied(),
+                        casts_shadow: caster,
+                    },
+                )
             })
             .collect();
         spheres.sort_by_key(|s| s.0);
 
         let mut planes: Vec<(Entity, PlaneState)> = world
-            .query::<(Entity, &Plane, &Material, &GlobalTransform, Has<ShadowCaster>, Option<&Name>)>()
+            .query::<(
+                Entity,
+                &Plane,
+                &Material,
+                &GlobalTransform,
+                Has<ShadowCaster>,
+                Option<&Name>,
+            )>()
             .iter(world)
             .map(|(e, p, m, g, caster, n)| {
-                (e, PlaneState {
-                    name: name(n),
-                    plane: *p,
-                    material: *m,
-                    world_from_local: g.world_from_local,
-                    casts_shadow: caster,
-                })
+                (
+                    e,
+                    PlaneState {
+                        name: name(n),
+                        plane: *p,
+                        material: *m,
+                        world_from_local: g.world_from_local,
+                        casts_shadow: caster,
+                    },
+                )
             })
             .collect();
         planes.sort_by_key(|p| p.0);
 
         let mut lights: Vec<(Entity, LightState)> = world
-            .query::<(Entity, &PointLight, &GlobalTransform, Option<&Orbit>, Option<&ColorCycle>, Option<&Name>)>()
+            .query::<(
+                Entity,
+                &PointLight,
+                &GlobalTransform,
+                Option<&Orbit>,
+                Option<&ColorCycle>,
+                Option<&Name>,
+            )>()
             .iter(world)
             .map(|(e, l, g, o, c, n)| {
-                (e, LightState {
-                    name: name(n),
-                    light: *l,
-                    position: g.translation(),
-                    orbit: o.copied(),
-                    color_cycle: c.copied(),
-                    shadow_clip_from_world: l
-                        .casts_shadow
-                        .then(|| math::light_clip_from_world(g.translation(), &l.shadow_box)),
-                })
+                (
+                    e,
+                    LightState {
+                        name: name(n),
+                        light: *l,
+                        position: g.translation(),
+                        orbit: o.copied(),
+                        color_cycle: c.copied(),
+                        shadow_clip_from_world: l
+                            .casts_shadow
+                            .then(|| math::light_clip_from_world(g.translation(), &l.shadow_box)),
+                    },
+                )
             })
             .collect();
         lights.sort_by_key(|l| l.0);

@@ -9,7 +9,7 @@ use std::time::Instant;
 use engine::core::CorePlugin;
 use engine::core::scene::spawn_default_scene;
 use engine::core::time::Clock;
-use engine::render::context::{GpuContext, GpuOptions, create_instance};
+use engine::render::context::{GpuContext, backend_names, backend_order, create_instance};
 use engine::render::frame::FrameTarget;
 use engine::render::surface::{Acquired, SurfaceState};
 use engine::render::{RenderPlugin, RenderSettings};
@@ -32,19 +32,22 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
              `game render --time 3 --out frame.png`, or run under Xvfb (`xvfb-run game`)"
         ))
     })?;
-    let (instance, order) = create_instance(GpuOptions {
-        backends: None,
-        display: Some(Box::new(event_loop.owned_display_handle())),
-    });
     let mut handler = WindowApp {
         args: args.clone(),
-        instance: Some((instance, order)),
+        display: Some(event_loop.owned_display_handle()),
         running: None,
         error: None,
     };
     event_loop
         .run_app(&mut handler)
         .map_err(|e| AppError::Runtime(format!("event loop: {e}")))?;
+    if let Some(running) = &handler.running {
+        eprintln!(
+            "window closed after {} presented frames on {}",
+            running.frames,
+            running.ctx.describe()
+        );
+    }
     match handler.error {
         Some(e) => Err(e),
         None => Ok(()),
@@ -53,7 +56,7 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
 
 struct WindowApp {
     args: WindowArgs,
-    instance: Option<(wgpu::Instance, Vec<wgpu::Backends>)>,
+    display: Option<winit::event_loop::OwnedDisplayHandle>,
     running: Option<Running>,
     error: Option<AppError>,
 }
@@ -69,7 +72,11 @@ struct Running {
 }
 
 impl Running {
-    fn new(event_loop: &ActiveEventLoop, args: &WindowArgs, instance: wgpu::Instance, order: &[wgpu::Backends]) -> Result<Self, AppError> {
+    fn new(
+        event_loop: &ActiveEventLoop,
+        args: &WindowArgs,
+        display: winit::event_loop::OwnedDisplayHandle,
+    ) -> Result<Self, AppError> {
         let attributes = Window::default_attributes()
             .with_title("engine — seed scene")
             .with_inner_size(LogicalSize::new(args.width, args.height));
@@ -78,10 +85,7 @@ impl Running {
                 .create_window(attributes)
                 .map_err(|e| AppError::Runtime(format!("cannot create the window: {e}")))?,
         );
-        let surface = instance
-            .create_surface(window.clone())
-            .map_err(|e| AppError::Runtime(format!("cannot create a surface for the window: {e}")))?;
-        let ctx = pollster::block_on(GpuContext::from_instance(instance, order, Some(&surface)))?;
+        let (surface, ctx) = Self::device_for(&window, display)?;
         log::info!("window on {}", ctx.describe());
         let size = window.inner_size();
         let surface = SurfaceState::new(&ctx, surface, size.width, size.height, args.present_mode.into())?;
@@ -113,6 +117,36 @@ impl Running {
             fps_since: Instant::now(),
             fps_frames: 0,
         })
+    }
+
+    /// Tries each backend in order: an instance (with the display, which GL
+    /// needs to present), a surface for the window, an adapter that can present to it.
+    fn device_for(
+        window: &Arc<Window>,
+        display: winit::event_loop::OwnedDisplayHandle,
+    ) -> Result<(wgpu::Surface<'static>, GpuContext), AppError> {
+        let order = backend_order();
+        let mut last_error = None;
+        for backend in &order {
+            let instance = create_instance(*backend, Some(Box::new(display.clone())));
+            let surface = match instance.create_surface(window.clone()) {
+                Ok(s) => s,
+                Err(e) => {
+                    last_error = Some(format!("{backend:?}: cannot create a surface: {e}"));
+                    continue;
+                }
+            };
+            match pollster::block_on(GpuContext::from_instance(instance, &[*backend], Some(&surface))) {
+                Ok(ctx) => return Ok((surface, ctx)),
+                Err(EngineError::NoAdapter { .. }) => continue,
+                Err(e) => return Err(e.into()),
+            }
+        }
+        Err(AppError::Runtime(format!(
+            "no adapter can present to this window (backends tried: {}){}",
+            backend_names(&order),
+            last_error.map(|e| format!("; {e}")).unwrap_or_default()
+        )))
     }
 
     fn resize(&mut self, width: u32, height: u32) {
@@ -154,7 +188,8 @@ impl Running {
         let elapsed = self.fps_since.elapsed().as_secs_f64();
         if elapsed >= 1.0 {
             let fps = f64::from(self.fps_frames) / elapsed;
-            self.window.set_title(&format!("engine — seed scene — {fps:.0} fps — {}", self.ctx.describe()));
+            self.window
+                .set_title(&format!("engine — seed scene — {fps:.0} fps — {}", self.ctx.describe()));
             self.fps_since = Instant::now();
             self.fps_frames = 0;
         }
@@ -174,10 +209,10 @@ impl ApplicationHandler for WindowApp {
         if self.running.is_some() {
             return;
         }
-        let Some((instance, order)) = self.instance.take() else {
+        let Some(display) = self.display.take() else {
             return;
         };
-        match Running::new(event_loop, &self.args, instance, &order) {
+        match Running::new(event_loop, &self.args, display) {
             Ok(running) => {
                 running.window.request_redraw();
                 self.running = Some(running);
@@ -196,10 +231,10 @@ impl ApplicationHandler for WindowApp {
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => running.resize(size.width, size.height),
-            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => {
-                if event.logical_key == Key::Named(NamedKey::Escape) {
-                    event_loop.exit();
-                }
+            WindowEvent::KeyboardInput { event, .. }
+                if event.state == ElementState::Pressed && event.logical_key == Key::Named(NamedKey::Escape) =>
+            {
+                event_loop.exit();
             }
             WindowEvent::RedrawRequested => {
                 if let Err(e) = running.frame() {

@@ -245,10 +245,7 @@ impl PointLight {
     /// Checks colour, intensity and ambient are finite and non-negative, and the box.
     pub fn validate(&self) -> Result<(), SceneError> {
         SceneError::finite_vec3("light.color", self.color)?;
-        for (field, v) in [
-            ("light.intensity", self.intensity),
-            ("light.ambient", self.ambient),
-        ] {
+        for (field, v) in [("light.intensity", self.intensity), ("light.ambient", self.ambient)] {
             SceneError::finite(field, f64::from(v))?;
             if v < 0.0 {
                 return Err(SceneError::Inconsistent {

@@ -55,7 +55,14 @@ pub fn camera_clip_from_world(camera: &Camera, aspect: f32) -> Mat4 {
 /// light's position looking at the box's target.
 pub fn light_clip_from_world(light_position: Vec3, shadow_box: &ShadowBox) -> Mat4 {
     let b = shadow_box;
-    let proj = directx::orthographic(-b.half_width, b.half_width, -b.half_height, b.half_height, b.near, b.far);
+    let proj = directx::orthographic(
+        -b.half_width,
+        b.half_width,
+        -b.half_height,
+        b.half_height,
+        b.near,
+        b.far,
+    );
     proj * look_at(light_position, b.target, Vec3::Y)
 }
 
@@ -73,7 +80,10 @@ mod tests {
             let m = look_at(eye, target, Vec3::Y);
             assert!(m.is_finite(), "look_at({eye}, {target}) has NaN: {m}");
             let r = glam::Mat3::from_mat4(m);
-            let err = (r * r.transpose() - glam::Mat3::IDENTITY).to_cols_array().iter().fold(0f32, |a, b| a.max(b.abs()));
+            let err = (r * r.transpose() - glam::Mat3::IDENTITY)
+                .to_cols_array()
+                .iter()
+                .fold(0f32, |a, b| a.max(b.abs()));
             assert!(err < 1e-5, "rotation part not orthonormal (err {err})");
             // The target is straight ahead: on the view's -Z axis.
             let t = m.transform_point3(target);

@@ -128,7 +128,10 @@ mod tests {
 
     #[test]
     fn plane_faces_up() {
-        let mesh = plane_mesh(&Plane { half_extent: glam::Vec2::new(3.0, 2.0) }).expect("mesh");
+        let mesh = plane_mesh(&Plane {
+            half_extent: glam::Vec2::new(3.0, 2.0),
+        })
+        .expect("mesh");
         for t in 0..2 {
             let [a, b, c] = tri(&mesh, t);
             assert!((b - a).cross(c - a).y > 0.0, "plane triangle {t} faces down");
@@ -138,13 +141,62 @@ mod tests {
     #[test]
     fn invalid_spheres_are_errors_naming_the_field() {
         let cases = [
-            (Sphere { radius: 1.0, lat_bands: 2, lon_bands: 40 }, "sphere.lat_bands"),
-            (Sphere { radius: 1.0, lat_bands: 40, lon_bands: 0 }, "sphere.lon_bands"),
-            (Sphere { radius: 0.0, lat_bands: 40, lon_bands: 40 }, "sphere.radius"),
-            (Sphere { radius: -1.0, lat_bands: 40, lon_bands: 40 }, "sphere.radius"),
-            (Sphere { radius: f32::NAN, lat_bands: 40, lon_bands: 40 }, "sphere.radius"),
-            (Sphere { radius: f32::INFINITY, lat_bands: 40, lon_bands: 40 }, "sphere.radius"),
-            (Sphere { radius: 1.0, lat_bands: 40, lon_bands: MAX_BANDS_PLUS_ONE }, "sphere.lon_bands"),
+            (
+                Sphere {
+                    radius: 1.0,
+                    lat_bands: 2,
+                    lon_bands: 40,
+                },
+                "sphere.lat_bands",
+            ),
+            (
+                Sphere {
+                    radius: 1.0,
+                    lat_bands: 40,
+                    lon_bands: 0,
+                },
+                "sphere.lon_bands",
+            ),
+            (
+                Sphere {
+                    radius: 0.0,
+                    lat_bands: 40,
+                    lon_bands: 40,
+                },
+                "sphere.radius",
+            ),
+            (
+                Sphere {
+                    radius: -1.0,
+                    lat_bands: 40,
+                    lon_bands: 40,
+                },
+                "sphere.radius",
+            ),
+            (
+                Sphere {
+                    radius: f32::NAN,
+                    lat_bands: 40,
+                    lon_bands: 40,
+                },
+                "sphere.radius",
+            ),
+            (
+                Sphere {
+                    radius: f32::INFINITY,
+                    lat_bands: 40,
+                    lon_bands: 40,
+                },
+                "sphere.radius",
+            ),
+            (
+                Sphere {
+                    radius: 1.0,
+                    lat_bands: 40,
+                    lon_bands: MAX_BANDS_PLUS_ONE,
+                },
+                "sphere.lon_bands",
+            ),
         ];
         for (sphere, field) in cases {
             let err = sphere_mesh(&sphere).expect_err("must be refused").to_string();
@@ -165,7 +217,10 @@ mod tests {
                 worst = worst.max(1.0 - ((a + b + c) / 3.0).length());
             }
             let bound = sphere_error_bound(1.0, bands) as f32;
-            assert!(worst > 0.0 && worst <= bound, "{bands} bands: centroid deviation {worst} vs bound {bound}");
+            assert!(
+                worst > 0.0 && worst <= bound,
+                "{bands} bands: centroid deviation {worst} vs bound {bound}"
+            );
         }
     }
 }

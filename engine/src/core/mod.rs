@@ -55,9 +55,6 @@ impl Plugin for CorePlugin {
                 .chain()
                 .in_set(MotionSet::Motion),
         );
-        app.add_systems(
-            Update,
-            components::propagate_transforms.in_set(MotionSet::Propagate),
-        );
+        app.add_systems(Update, components::propagate_transforms.in_set(MotionSet::Propagate));
     }
 }

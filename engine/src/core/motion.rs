@@ -25,11 +25,7 @@ pub struct SineTerm {
 impl SineTerm {
     /// A term.
     pub const fn new(amplitude: f64, rate: f64, phase: f64) -> Self {
-        Self {
-            amplitude,
-            rate,
-            phase,
-        }
+        Self { amplitude, rate, phase }
     }
 
     /// Its value at time `t`.
@@ -60,11 +56,7 @@ impl Wander {
         };
         Self {
             origin: Vec3::ZERO,
-            axes: [
-                terms([0.0, 0.0, 0.0]),
-                terms([1.0, 0.5, 1.2]),
-                terms([2.0, 1.0, 0.3]),
-            ],
+            axes: [terms([0.0, 0.0, 0.0]), terms([1.0, 0.5, 1.2]), terms([2.0, 1.0, 0.3])],
         }
     }
 

@@ -7,7 +7,7 @@
 //! | plane  | 20 × 20 at y = −6, below the sphere's lowest reach (−4.5 − 1) |
 //! | light 1 | orbit radius 5, height 5, ω = +1, colour ½(sin(t + βₖ) + 1), β = (0, 2.094, 4.188) |
 //! | light 2 | the same orbit with ω = −1, β = (1, 3, 5) |
-//! | camera | fov 45°, near 0.1, far 100; the original's (0, 0, −10) raised and pulled back to (0, 5, −13) to see the plane |
+//! | camera | fov 45°, near 0.1, far 100; the original's (0, 0, −10) raised to (0, 4, −11), looking at (0, −1.5, 0), to see the plane |
 
 use bevy_ecs::prelude::*;
 use glam::{Vec2, Vec3};
@@ -41,8 +41,8 @@ pub fn seed_sphere_material() -> Material {
 /// The default camera.
 pub fn default_camera() -> Camera {
     Camera {
-        eye: Vec3::new(0.0, 5.0, -13.0),
-        target: Vec3::new(0.0, -1.0, 0.0),
+        eye: Vec3::new(0.0, 4.0, -11.0),
+        target: Vec3::new(0.0, -1.5, 0.0),
         up: Vec3::Y,
         fov_y: 45f32.to_radians(),
         near: 0.1,

@@ -43,7 +43,12 @@ impl Capture {
                 let mut img = image::RgbaImage::new(self.width, self.height);
                 for (dst, src) in img.pixels_mut().zip(px) {
                     let enc = |c: f32| (linear_to_srgb(c) * 255.0 + 0.5) as u8;
-                    *dst = image::Rgba([enc(src[0]), enc(src[1]), enc(src[2]), (src[3].clamp(0.0, 1.0) * 255.0 + 0.5) as u8]);
+                    *dst = image::Rgba([
+                        enc(src[0]),
+                        enc(src[1]),
+                        enc(src[2]),
+                        (src[3].clamp(0.0, 1.0) * 255.0 + 0.5) as u8,
+                    ]);
                 }
                 img
             }
@@ -185,7 +190,7 @@ pub fn finish_capture(
             .collect(),
         ),
         F::Rgba32Float => CapturePixels::LinearF32(
-            rows.flat_map(|r| r.chunks(16).map(|p| bytemuck::pod_read_unaligned::<[f32; 4]>(p)))
+            rows.flat_map(|r| r.chunks(16).map(bytemuck::pod_read_unaligned::<[f32; 4]>))
                 .collect(),
         ),
         _ => {
@@ -212,5 +217,9 @@ pub fn finish_capture(
     drop(view);
     buffer.unmap();
     stats.readbacks += 1;
-    captured.0 = Some(Capture { width: w, height: h, pixels });
+    captured.0 = Some(Capture {
+        width: w,
+        height: h,
+        pixels,
+    });
 }

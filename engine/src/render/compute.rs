@@ -12,11 +12,11 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use bevy_ecs::prelude::*;
 
+use super::RenderSet;
 use super::bindings;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats};
 use super::shaders;
-use super::RenderSet;
 use crate::app::{App, Plugin, Render};
 
 /// Threads per workgroup (`@workgroup_size` in `compute.wgsl`).
@@ -89,9 +89,11 @@ impl ComputeResult {
     /// FNV-1a (64-bit) over the little-endian bytes of the values, for `--state`.
     pub fn checksum(&self) -> Option<u64> {
         self.values.as_ref().map(|v| {
-            v.iter().flat_map(|x| x.to_le_bytes()).fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
-                (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-            })
+            v.iter()
+                .flat_map(|x| x.to_le_bytes())
+                .fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+                    (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+                })
         })
     }
 }

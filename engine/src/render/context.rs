@@ -48,15 +48,6 @@ pub struct GpuContext {
     lost: Arc<Mutex<Option<String>>>,
 }
 
-/// What to create a context with.
-#[derive(Default)]
-pub struct GpuOptions {
-    /// Backends to try in this order; `None` means `WGPU_BACKEND` or the platform order.
-    pub backends: Option<Vec<Backends>>,
-    /// The window system connection, needed by GL to present (winit's `OwnedDisplayHandle`).
-    pub display: Option<Box<dyn WgpuHasDisplayHandle>>,
-}
-
 /// The platform's preferred backend order.
 pub fn platform_backend_order() -> Vec<Backends> {
     if cfg!(windows) {
@@ -85,7 +76,8 @@ pub fn backend_order() -> Vec<Backends> {
     }
 }
 
-fn backend_names(order: &[Backends]) -> String {
+/// Names of backends, for messages: "Vulkan, GL".
+pub fn backend_names(order: &[Backends]) -> String {
     let name = |b: &Backends| {
         [
             (Backends::VULKAN, "Vulkan"),
@@ -119,24 +111,38 @@ fn device_type_rank(t: wgpu::DeviceType) -> u8 {
     }
 }
 
-/// Creates the instance for `options`.
-pub fn create_instance(options: GpuOptions) -> (wgpu::Instance, Vec<Backends>) {
-    let order = options.backends.unwrap_or_else(backend_order);
-    let all = order.iter().fold(Backends::empty(), |acc, b| acc | *b);
-    let mut desc = match options.display {
+/// An instance for one backend (or a set), with the window system's display
+/// connection when a window will present (GL needs it; others ignore it).
+pub fn create_instance(backends: Backends, display: Option<Box<dyn WgpuHasDisplayHandle>>) -> wgpu::Instance {
+    let mut desc = match display {
         Some(display) => wgpu::InstanceDescriptor::new_with_display_handle(display),
         None => wgpu::InstanceDescriptor::new_without_display_handle(),
     };
-    desc.backends = all;
+    desc.backends = backends;
     desc.flags = wgpu::InstanceFlags::from_build_config().with_env();
-    (wgpu::Instance::new(desc), order)
+    wgpu::Instance::new(desc)
 }
 
 impl GpuContext {
-    /// A context with no surface (headless rendering).
+    /// A context with no surface (headless rendering). Each backend gets its
+    /// own instance, tried in order, so a machine with Vulkan never
+    /// initialises GL (and its EGL probing) at all.
     pub fn new_headless() -> Result<Self, EngineError> {
-        let (instance, order) = create_instance(GpuOptions::default());
-        pollster::block_on(Self::from_instance(instance, &order, None))
+        Self::new_headless_on(&backend_order())
+    }
+
+    /// A headless context on the first of `order` that has an adapter.
+    pub fn new_headless_on(order: &[Backends]) -> Result<Self, EngineError> {
+        for backend in order {
+            let instance = create_instance(*backend, None);
+            match pollster::block_on(Self::from_instance(instance, &[*backend], None)) {
+                Err(EngineError::NoAdapter { .. }) => continue,
+                other => return other,
+            }
+        }
+        Err(EngineError::NoAdapter {
+            tried: backend_names(order),
+        })
     }
 
     /// Chooses an adapter from `instance`, backend by backend in `order`, that
@@ -164,7 +170,14 @@ impl GpuContext {
             tried: backend_names(order),
         })?;
         let info = adapter.get_info();
-        log::info!("adapter: {} ({:?}, {:?}, driver {} {})", info.name, info.backend, info.device_type, info.driver, info.driver_info);
+        log::info!(
+            "adapter: {} ({:?}, {:?}, driver {} {})",
+            info.name,
+            info.backend,
+            info.device_type,
+            info.driver,
+            info.driver_info
+        );
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("engine device"),
@@ -203,7 +216,10 @@ impl GpuContext {
 
     /// A one-line description: adapter name and backend.
     pub fn describe(&self) -> String {
-        format!("{} ({:?}, {:?})", self.info.name, self.info.backend, self.info.device_type)
+        format!(
+            "{} ({:?}, {:?})",
+            self.info.name, self.info.backend, self.info.device_type
+        )
     }
 
     /// Errors reported since the last call, as one [`EngineError`] naming `doing`.

@@ -109,9 +109,10 @@ pub fn begin_frame(ctx: Res<GpuContext>, mut encoder: ResMut<FrameEncoder>, mut 
         frame: stats.frame + 1,
         ..FrameStats::default()
     };
-    encoder.0 = Some(ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
-        label: Some("frame"),
-    }));
+    encoder.0 = Some(
+        ctx.device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") }),
+    );
 }
 
 /// Submits the frame's commands. The CPU does not wait here.

@@ -32,7 +32,10 @@ impl Plugin for LitPlugin {
         app.insert_resource(pipelines)
             .insert_resource(LitTargets::default())
             .insert_resource(LitBindGroup::default());
-        app.add_systems(Render, prepare_lit.in_set(RenderSet::Prepare).after(prepare_shadow_maps));
+        app.add_systems(
+            Render,
+            prepare_lit.in_set(RenderSet::Prepare).after(prepare_shadow_maps),
+        );
         app.add_systems(Render, lit_pass.in_set(RenderSet::Lit));
     }
 }
@@ -118,17 +121,24 @@ impl LitPipelines {
         }
         let constants = [
             ("RIPPLE", if key.ripple { 1.0 } else { 0.0 }),
-            ("NOISE_KIND", match key.noise {
-                NoiseKind::Value => 0.0,
-                NoiseKind::SeedHash => 1.0,
-            }),
+            (
+                "NOISE_KIND",
+                match key.noise {
+                    NoiseKind::Value => 0.0,
+                    NoiseKind::SeedHash => 1.0,
+                },
+            ),
         ];
         let options = wgpu::PipelineCompilationOptions {
             constants: &constants,
             ..Default::default()
         };
         let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some(if key.ripple { "lit pipeline (ripple)" } else { "lit pipeline" }),
+            label: Some(if key.ripple {
+                "lit pipeline (ripple)"
+            } else {
+                "lit pipeline"
+            }),
             layout: Some(&self.layout),
             vertex: wgpu::VertexState {
                 module: &self.module,
@@ -227,7 +237,11 @@ pub fn prepare_lit(
     }
     let samples = effective_samples(&ctx, target.format, settings.msaa);
     if samples != settings.msaa && targets.samples != samples {
-        log::warn!("{}× MSAA is not supported for {:?} here; using {samples}×", settings.msaa, target.format);
+        log::warn!(
+            "{}× MSAA is not supported for {:?} here; using {samples}×",
+            settings.msaa,
+            target.format
+        );
     }
     let size = (target.width, target.height);
     if targets.size != size || targets.samples != samples || targets.format != Some(target.format) {
@@ -249,7 +263,13 @@ pub fn prepare_lit(
                 })
                 .create_view(&wgpu::TextureViewDescriptor::default())
         };
-        targets.color = (samples > 1).then(|| make("lit colour (MSAA)", target.format, wgpu::TextureUsages::RENDER_ATTACHMENT));
+        targets.color = (samples > 1).then(|| {
+            make(
+                "lit colour (MSAA)",
+                target.format,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+        });
         targets.depth = Some(make("lit depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT));
         targets.size = size;
         targets.samples = samples;
@@ -312,9 +332,12 @@ pub fn lit_pass(
     mut encoder: ResMut<FrameEncoder>,
     mut stats: ResMut<FrameStats>,
 ) {
-    let (Some(encoder), Some(output), Some(depth), Some(group)) =
-        (encoder.get(), target.view.as_ref(), targets.depth.as_ref(), bind_group.group.as_ref())
-    else {
+    let (Some(encoder), Some(output), Some(depth), Some(group)) = (
+        encoder.get(),
+        target.view.as_ref(),
+        targets.depth.as_ref(),
+        bind_group.group.as_ref(),
+    ) else {
         return;
     };
     let (view, resolve_target) = match &targets.color {
@@ -331,7 +354,11 @@ pub fn lit_pass(
             ops: wgpu::Operations {
                 load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
                 // The multisampled target is only needed until it is resolved.
-                store: if resolve_target.is_some() { wgpu::StoreOp::Discard } else { wgpu::StoreOp::Store },
+                store: if resolve_target.is_some() {
+                    wgpu::StoreOp::Discard
+                } else {
+                    wgpu::StoreOp::Store
+                },
             },
         })],
         depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {

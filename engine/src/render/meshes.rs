@@ -45,8 +45,7 @@ pub struct GpuMesh {
 pub const VERTEX_STRIDE: u64 = 24;
 
 /// Vertex attributes: `@location(0) position`, `@location(1) normal`.
-pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 2] =
-    wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
+pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
 
 /// The vertex buffer layout every pipeline uses.
 pub fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {

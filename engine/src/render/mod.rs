@@ -90,13 +90,19 @@ impl Plugin for RenderPlugin {
         app.insert_resource(prepare::ObjectUniforms::new(&ctx));
         app.add_systems(
             Render,
-            (frame::begin_frame, prepare::prepare_view_and_lights, prepare::prepare_objects)
+            (
+                frame::begin_frame,
+                prepare::prepare_view_and_lights,
+                prepare::prepare_objects,
+            )
                 .chain()
                 .in_set(RenderSet::Prepare),
         );
         app.add_systems(
             Render,
-            (capture::encode_capture, frame::submit_frame).chain().in_set(RenderSet::Submit),
+            (capture::encode_capture, frame::submit_frame)
+                .chain()
+                .in_set(RenderSet::Submit),
         );
         app.add_plugin(shadow::ShadowPlugin);
         app.add_plugin(lit::LitPlugin);

@@ -194,7 +194,10 @@ pub fn prepare_view_and_lights(
         .collect();
     sorted.sort_by_key(|(e, _, _)| *e);
     if sorted.len() > MAX_LIGHTS && reported.0.insert(Entity::PLACEHOLDER) {
-        log::warn!("{} lights in the scene; only the first {MAX_LIGHTS} are shaded", sorted.len());
+        log::warn!(
+            "{} lights in the scene; only the first {MAX_LIGHTS} are shaded",
+            sorted.len()
+        );
     }
     let mut gpu_lights = GpuLights::zeroed();
     prepared.shadow_layers.clear();
@@ -233,7 +236,8 @@ pub fn prepare_view_and_lights(
         _pad1: 0,
     };
     ctx.queue.write_buffer(&uniforms.view, 0, bytemuck::bytes_of(&view));
-    ctx.queue.write_buffer(&uniforms.lights, 0, bytemuck::bytes_of(&gpu_lights));
+    ctx.queue
+        .write_buffer(&uniforms.lights, 0, bytemuck::bytes_of(&gpu_lights));
     stats.bytes_uploaded += (std::mem::size_of::<GpuView>() + std::mem::size_of::<GpuLights>()) as u64;
 }
 
@@ -277,11 +281,20 @@ pub fn prepare_objects(
             lat: sphere.lat_bands,
             lon: sphere.lon_bands,
         };
-        match material.validate().and_then(|()| meshes.ensure(&ctx, key, || mesh::sphere_mesh(sphere))) {
+        match material
+            .validate()
+            .and_then(|()| meshes.ensure(&ctx, key, || mesh::sphere_mesh(sphere)))
+        {
             Ok(bytes) => {
                 stats.bytes_uploaded += bytes;
                 stats.resources_created += 2 * u32::from(bytes > 0);
-                found.push((entity, key, gpu_object(global.world_from_local, material), material.ripple && ripple_on, caster));
+                found.push((
+                    entity,
+                    key,
+                    gpu_object(global.world_from_local, material),
+                    material.ripple && ripple_on,
+                    caster,
+                ));
             }
             Err(e) => report(&mut reported, entity, &e),
         }
@@ -291,11 +304,20 @@ pub fn prepare_objects(
             x_bits: plane.half_extent.x.to_bits(),
             z_bits: plane.half_extent.y.to_bits(),
         };
-        match material.validate().and_then(|()| meshes.ensure(&ctx, key, || mesh::plane_mesh(plane))) {
+        match material
+            .validate()
+            .and_then(|()| meshes.ensure(&ctx, key, || mesh::plane_mesh(plane)))
+        {
             Ok(bytes) => {
                 stats.bytes_uploaded += bytes;
                 stats.resources_created += 2 * u32::from(bytes > 0);
-                found.push((entity, key, gpu_object(global.world_from_local, material), material.ripple && ripple_on, caster));
+                found.push((
+                    entity,
+                    key,
+                    gpu_object(global.world_from_local, material),
+                    material.ripple && ripple_on,
+                    caster,
+                ));
             }
             Err(e) => report(&mut reported, entity, &e),
         }
@@ -346,7 +368,11 @@ pub fn draw_item(
     let Some(mesh) = meshes.get(&item.mesh) else {
         return;
     };
-    pass.set_bind_group(bindings::group::OBJECT, &objects.bind_group, &[ObjectUniforms::offset(item.object_index)]);
+    pass.set_bind_group(
+        bindings::group::OBJECT,
+        &objects.bind_group,
+        &[ObjectUniforms::offset(item.object_index)],
+    );
     pass.set_vertex_buffer(0, mesh.vertices.slice(..));
     pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
     pass.draw_indexed(0..mesh.index_count, 0, 0..1);

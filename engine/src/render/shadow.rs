@@ -9,6 +9,7 @@
 
 use bevy_ecs::prelude::*;
 
+use super::RenderSet;
 use super::bindings;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats};
@@ -16,7 +17,6 @@ use super::gpu_types::{GpuShadowView, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
 use super::meshes::{MeshCache, vertex_layout};
 use super::prepare::{DrawList, ObjectUniforms, PreparedLights, draw_item, prepare_objects};
 use super::shaders;
-use super::RenderSet;
 use crate::app::{App, Plugin, Render};
 use crate::core::components::ShadowSettings;
 
@@ -32,7 +32,10 @@ impl Plugin for ShadowPlugin {
         let maps = ShadowMaps::new(&ctx);
         let pipeline = ShadowPipeline::new(&ctx, &app.world.resource::<ObjectUniforms>().layout, &maps.view_layout);
         app.insert_resource(maps).insert_resource(pipeline);
-        app.add_systems(Render, prepare_shadow_maps.in_set(RenderSet::Prepare).after(prepare_objects));
+        app.add_systems(
+            Render,
+            prepare_shadow_maps.in_set(RenderSet::Prepare).after(prepare_objects),
+        );
         app.add_systems(Render, shadow_pass.in_set(RenderSet::Shadow));
     }
 }
@@ -104,7 +107,8 @@ impl ShadowMaps {
             compare: Some(wgpu::CompareFunction::LessEqual),
             ..Default::default()
         });
-        let (texture, array_view, layer_views) = Self::create_texture(ctx, 1, 1);
+        let layers = if ctx.info.backend == wgpu::Backend::Gl { 2 } else { 1 };
+        let (texture, array_view, layer_views) = Self::create_texture(ctx, 1, layers);
         Self {
             texture,
             array_view,
@@ -119,7 +123,11 @@ impl ShadowMaps {
         }
     }
 
-    fn create_texture(ctx: &GpuContext, size: u32, layers: u32) -> (wgpu::Texture, wgpu::TextureView, Vec<wgpu::TextureView>) {
+    fn create_texture(
+        ctx: &GpuContext,
+        size: u32,
+        layers: u32,
+    ) -> (wgpu::Texture, wgpu::TextureView, Vec<wgpu::TextureView>) {
         let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
             label: Some("shadow maps"),
             size: wgpu::Extent3d {
@@ -185,7 +193,12 @@ impl ShadowPipeline {
         }
     }
 
-    fn create(ctx: &GpuContext, layout: &wgpu::PipelineLayout, module: &wgpu::ShaderModule, s: &ShadowSettings) -> wgpu::RenderPipeline {
+    fn create(
+        ctx: &GpuContext,
+        layout: &wgpu::PipelineLayout,
+        module: &wgpu::ShaderModule,
+        s: &ShadowSettings,
+    ) -> wgpu::RenderPipeline {
         ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("shadow pipeline"),
             layout: Some(layout),
@@ -232,9 +245,14 @@ pub fn prepare_shadow_maps(
     let size = if layers == 0 {
         1
     } else {
-        settings.map_size.clamp(16, ctx.device.limits().max_texture_dimension_2d)
+        settings
+            .map_size
+            .clamp(16, ctx.device.limits().max_texture_dimension_2d)
     };
-    let want_layers = layers.max(1);
+    // GL makes a one-layer texture a plain 2D texture, which a `D2Array`
+    // view then samples as empty; two layers keep it an array there.
+    let min_layers = if ctx.info.backend == wgpu::Backend::Gl { 2 } else { 1 };
+    let want_layers = layers.max(min_layers);
     if maps.size != size || maps.layer_views.len() as u32 != want_layers {
         let (texture, array_view, layer_views) = ShadowMaps::create_texture(&ctx, size, want_layers);
         maps.texture = texture;
@@ -247,7 +265,11 @@ pub fn prepare_shadow_maps(
     maps.active_layers = layers;
     for (layer, clip) in prepared.shadow_layers.iter().enumerate() {
         let view = GpuShadowView { clip_from_world: *clip };
-        ctx.queue.write_buffer(&maps.view_buffer, layer as u64 * UNIFORM_STRIDE, bytemuck::bytes_of(&view));
+        ctx.queue.write_buffer(
+            &maps.view_buffer,
+            layer as u64 * UNIFORM_STRIDE,
+            bytemuck::bytes_of(&view),
+        );
         stats.bytes_uploaded += std::mem::size_of::<GpuShadowView>() as u64;
     }
     let bias = (settings.constant_bias, settings.slope_bias.to_bits());
@@ -296,7 +318,11 @@ pub fn shadow_pass(
         });
         stats.passes += 1;
         pass.set_pipeline(&pipeline.pipeline);
-        pass.set_bind_group(bindings::group::VIEW, &maps.view_bind_group, &[(u64::from(layer) * UNIFORM_STRIDE) as u32]);
+        pass.set_bind_group(
+            bindings::group::VIEW,
+            &maps.view_bind_group,
+            &[(u64::from(layer) * UNIFORM_STRIDE) as u32],
+        );
         for item in draws.items.iter().filter(|i| i.casts_shadow) {
             draw_item(&mut pass, item, &meshes, &objects, &mut stats);
         }

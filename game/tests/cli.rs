@@ -1,0 +1,176 @@
+//! The `game` binary as a user runs it: `render` writes a PNG and the scene
+//! state, bad input exits 2 with a message naming the value, no display exits
+//! 2 pointing to `render`, and under Xvfb the window opens and presents.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+
+fn game() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_game"));
+    c.env("RUST_LOG", "warn");
+    c
+}
+
+fn out_dir(test: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(test);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn help_lists_the_window_flags_and_render() {
+    let o = game().arg("--help").output().unwrap();
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    for word in ["render", "--msaa", "--present-mode", "--width"] {
+        assert!(text.contains(word), "--help does not mention {word}:\n{text}");
+    }
+    let o = game().args(["render", "--help"]).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    for word in ["--time", "--frames", "--out", "--state", "--height"] {
+        assert!(text.contains(word), "render --help does not mention {word}:\n{text}");
+    }
+}
+
+#[test]
+fn render_writes_the_picture_and_the_scene_state() {
+    let dir = out_dir("render");
+    let (png, json) = (dir.join("f.png"), dir.join("s.json"));
+    let o = game()
+        .args(["render", "--width", "320", "--height", "200", "--time", "3"])
+        .arg("--out")
+        .arg(&png)
+        .arg("--state")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "render failed: {}", stderr(&o));
+    let img = image::open(&png).expect("a PNG").to_rgba8();
+    assert_eq!(img.dimensions(), (320, 200));
+    assert!(
+        img.pixels()
+            .filter(|p| p.0[0] as u32 + p.0[1] as u32 + p.0[2] as u32 > 60)
+            .count()
+            > 10_000,
+        "the picture is mostly black"
+    );
+    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(state["time"]["seconds"], 3.0);
+    assert_eq!(state["compute"]["all_equal_2i"], true);
+    assert_eq!(state["target"]["width"], 320);
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left behind: {leftovers:?}");
+}
+
+#[test]
+fn bad_input_exits_2_with_a_message_naming_the_value() {
+    let dir = out_dir("bad");
+    let png = dir.join("x.png");
+    let cases: &[(&[&str], &str)] = &[
+        (&["render", "--width", "0"], "0"),
+        (&["render", "--time", "nan"], "NaN"),
+        (&["render", "--time", "-1"], "-1"),
+        (&["render", "--msaa", "3"], "3"),
+        (&["render", "--frames", "0"], "0"),
+        (&["render", "--height", "abc"], "abc"),
+    ];
+    for (args, needle) in cases {
+        let o = game().args(*args).arg("--out").arg(&png).output().unwrap();
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{args:?} should exit 2; stderr: {}",
+            stderr(&o)
+        );
+        assert!(
+            stderr(&o).contains(needle),
+            "{args:?}: message should name {needle:?}: {}",
+            stderr(&o)
+        );
+    }
+    assert!(!png.exists(), "no file may be written for bad input");
+}
+
+#[test]
+fn an_unwritable_output_is_refused_before_rendering() {
+    let o = game()
+        .args(["render", "--out", "/nonexistent-folder/f.png"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot write /nonexistent-folder/f.png"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !stderr(&o).contains("adapter:"),
+        "it should fail before choosing an adapter"
+    );
+}
+
+#[test]
+fn without_a_display_the_window_exits_2_and_points_to_render() {
+    let o = game()
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .env_remove("WAYLAND_SOCKET")
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("game render"), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+}
+
+struct Xvfb(Child, String);
+
+impl Drop for Xvfb {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn start_xvfb() -> Xvfb {
+    // A display number of our own, so parallel test runs don't collide.
+    let n = 90 + std::process::id() % 800;
+    let display = format!(":{n}");
+    let child = Command::new("Xvfb")
+        .args([display.as_str(), "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("Xvfb is needed for the window test: apt-get install xvfb (.ci/run installs it)");
+    let socket = format!("/tmp/.X11-unix/X{n}");
+    for _ in 0..100 {
+        if std::path::Path::new(&socket).exists() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    Xvfb(child, display)
+}
+
+#[test]
+fn the_window_opens_and_presents_frames_under_xvfb() {
+    let xvfb = start_xvfb();
+    let o = game()
+        .env("DISPLAY", &xvfb.1)
+        .env_remove("WAYLAND_DISPLAY")
+        .args(["--exit-after-frames", "15", "--width", "320", "--height", "240"])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "the window failed: {err}");
+    assert!(err.contains("window closed after 15 presented frames"), "{err}");
+}

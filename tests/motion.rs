@@ -1,0 +1,218 @@
+//! Tier 1: the core on a bare `World` with no device. Motion is checked
+//! against the original program's formulas written out here from
+//! ORIGINAL.md, not against the engine's own evaluation.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
+use engine::core::CorePlugin;
+use engine::core::components::{GlobalTransform, PointLight, Transform};
+use engine::core::scene::spawn_default_scene;
+use engine::core::time::{Clock, Time};
+use engine::{App, Update};
+use glam::{Mat4, Quat, Vec3};
+
+fn app_with_default_scene() -> (App, engine::core::scene::DefaultScene) {
+    let mut app = App::new();
+    app.add_plugin(CorePlugin);
+    let scene = spawn_default_scene(&mut app.world);
+    (app, scene)
+}
+
+fn tick_at(app: &mut App, t: f64) {
+    app.world.resource_mut::<Time>().set_seconds(t);
+    app.update();
+}
+
+/// The original program's sphere centre before its rotation, from ORIGINAL.md.
+fn seed_translation(t: f64) -> [f64; 3] {
+    [
+        2.0 * t.sin() + 1.5 * (1.73 * t).sin() + (0.73 * t).sin(),
+        2.0 * (t + 1.0).sin() + 1.5 * (1.73 * t + 0.5).sin() + (0.73 * t + 1.2).sin(),
+        2.0 * (t + 2.0).sin() + 1.5 * (1.73 * t + 1.0).sin() + (0.73 * t + 0.3).sin(),
+    ]
+}
+
+#[test]
+fn sphere_wander_and_spin_match_the_original_formulas() {
+    let (mut app, scene) = app_with_default_scene();
+    for i in 0..500 {
+        let t = i as f64 * 0.173;
+        tick_at(&mut app, t);
+        let transform = *app.world.get::<Transform>(scene.sphere).unwrap();
+        let [x, y, z] = seed_translation(t);
+        let expected = Vec3::new(x as f32, y as f32, z as f32);
+        assert!(
+            (transform.translation - expected).length() < 1e-5,
+            "t = {t}: wander gave {} but the original's formula gives {expected}",
+            transform.translation
+        );
+        // model = R_y(t) · T: the world centre is the translation turned by t about +Y.
+        let global = app.world.get::<GlobalTransform>(scene.sphere).unwrap();
+        let turned = Quat::from_rotation_y(t as f32) * expected;
+        let expected_model = Mat4::from_rotation_y(t as f32) * Mat4::from_translation(expected);
+        assert!(
+            (global.translation() - turned).length() < 1e-4,
+            "t = {t}: centre {} should be R_y(t)·T = {turned}",
+            global.translation()
+        );
+        assert!(
+            global.world_from_local.abs_diff_eq(expected_model, 1e-4),
+            "t = {t}: world matrix differs from R_y(t)·T"
+        );
+    }
+}
+
+#[test]
+fn wander_stays_within_the_sum_of_amplitudes() {
+    let (mut app, scene) = app_with_default_scene();
+    // Σ|aᵢ| = 2 + 1.5 + 1 per axis for the seed's path.
+    let bound = 4.5f32 + 1e-5;
+    let mut reached = Vec3::ZERO;
+    for i in 0..20_000 {
+        tick_at(&mut app, i as f64 * 0.05);
+        let p = app.world.get::<Transform>(scene.sphere).unwrap().translation;
+        assert!(p.abs().max_element() <= bound, "translation {p} leaves the ±4.5 box");
+        reached = reached.max(p.abs());
+    }
+    assert!(
+        reached.min_element() > 3.5,
+        "the path should come near its bound on every axis, reached {reached}"
+    );
+}
+
+#[test]
+fn lights_orbit_at_radius_5_and_height_5_in_opposite_directions_with_period_2pi() {
+    let (mut app, scene) = app_with_default_scene();
+    let period = std::f64::consts::TAU;
+    for i in 0..200 {
+        let t = i as f64 * 0.31;
+        tick_at(&mut app, t);
+        let p1 = app.world.get::<GlobalTransform>(scene.lights[0]).unwrap().translation();
+        let p2 = app.world.get::<GlobalTransform>(scene.lights[1]).unwrap().translation();
+        let e1 = Vec3::new(5.0 * t.cos() as f32, 5.0, 5.0 * t.sin() as f32);
+        let e2 = Vec3::new(5.0 * (-t).cos() as f32, 5.0, 5.0 * (-t).sin() as f32);
+        assert!((p1 - e1).length() < 1e-5, "t = {t}: light 1 at {p1}, expected {e1}");
+        assert!((p2 - e2).length() < 1e-5, "t = {t}: light 2 at {p2}, expected {e2}");
+        assert!(((p1.x * p1.x + p1.z * p1.z).sqrt() - 5.0).abs() < 1e-5, "orbit radius");
+        tick_at(&mut app, t + period);
+        let q1 = app.world.get::<GlobalTransform>(scene.lights[0]).unwrap().translation();
+        assert!(
+            (q1 - p1).length() < 1e-4,
+            "t = {t}: light 1 does not return after one period"
+        );
+    }
+}
+
+#[test]
+fn light_colours_follow_the_original_cycles() {
+    let (mut app, scene) = app_with_default_scene();
+    for i in 0..100 {
+        let t = i as f64 * 0.77;
+        tick_at(&mut app, t);
+        let c1 = app.world.get::<PointLight>(scene.lights[0]).unwrap().color;
+        let c2 = app.world.get::<PointLight>(scene.lights[1]).unwrap().color;
+        let half = |x: f64| (0.5 * (x.sin() + 1.0)) as f32;
+        let e1 = Vec3::new(half(t), half(t + 2.094), half(t + 4.188));
+        let e2 = Vec3::new(half(t + 1.0), half(t + 3.0), half(t + 5.0));
+        assert!(
+            (c1 - e1).abs().max_element() < 1e-6,
+            "t = {t}: light 1 colour {c1}, expected {e1}"
+        );
+        assert!(
+            (c2 - e2).abs().max_element() < 1e-6,
+            "t = {t}: light 2 colour {c2}, expected {e2}"
+        );
+    }
+}
+
+#[test]
+fn fixed_clock_gives_the_same_state_as_setting_the_time_directly() {
+    let (mut stepped, scene) = app_with_default_scene();
+    stepped.insert_resource(Clock::Fixed { start: 0.0, step: 0.1 });
+    for _ in 0..31 {
+        stepped.update();
+    }
+    let t = stepped.world.resource::<Time>().seconds;
+    assert!(
+        (t - 3.0).abs() < 1e-12,
+        "31 updates of 0.1 s from 0 should reach 3 s, got {t}"
+    );
+    let (mut direct, _) = app_with_default_scene();
+    tick_at(&mut direct, t);
+    for e in [scene.sphere, scene.lights[0], scene.lights[1]] {
+        let a = stepped.world.get::<GlobalTransform>(e).unwrap().world_from_local;
+        let b = direct.world.get::<GlobalTransform>(e).unwrap().world_from_local;
+        assert_eq!(a, b, "entity {e}: stepping and setting the time disagree");
+    }
+}
+
+#[test]
+fn motion_is_exact_at_a_billion_seconds() {
+    let (mut app, scene) = app_with_default_scene();
+    let t = 1.0e9;
+    tick_at(&mut app, t);
+    let p = app.world.get::<Transform>(scene.sphere).unwrap().translation;
+    let [x, y, z] = seed_translation(t);
+    assert!(
+        (p - Vec3::new(x as f32, y as f32, z as f32)).length() < 1e-4,
+        "at t = 1e9 the wander is {p}, the f64 formula gives ({x}, {y}, {z})"
+    );
+}
+
+#[test]
+fn update_schedule_has_no_ambiguous_system_order() {
+    let (mut app, _) = app_with_default_scene();
+    let result = app.world.schedule_scope(Update, |world, schedule| {
+        schedule.set_build_settings(ScheduleBuildSettings {
+            ambiguity_detection: LogLevel::Error,
+            ..Default::default()
+        });
+        schedule.initialize(world)
+    });
+    if let Err(e) = result {
+        panic!("ambiguous systems in Update: {e}");
+    }
+}
+
+#[test]
+fn invalid_components_are_refused_with_the_field_named() {
+    use engine::core::components::{Camera, Sphere};
+    let err = Sphere::new(1.0, 2, 40).unwrap_err().to_string();
+    assert!(err.contains("sphere.lat_bands") && err.contains('2'), "{err}");
+    let mut cam = engine::core::scene::default_camera();
+    cam.near = 10.0;
+    cam.far = 1.0;
+    let err = cam.validate().unwrap_err().to_string();
+    assert!(err.contains("camera.near/far"), "{err}");
+    let cam = Camera {
+        fov_y: f32::NAN,
+        ..engine::core::scene::default_camera()
+    };
+    assert!(cam.validate().unwrap_err().to_string().contains("camera.fov_y"));
+}
+
+#[test]
+fn user_systems_run_in_the_update_schedule() {
+    #[derive(Component)]
+    struct Bob;
+    fn bob(time: Res<Time>, mut q: Query<&mut Transform, With<Bob>>) {
+        for mut t in &mut q {
+            t.translation.y = time.seconds.sin() as f32;
+        }
+    }
+    let mut app = App::new();
+    app.add_plugin(CorePlugin);
+    app.add_systems(Update, bob.in_set(engine::core::MotionSet::Motion));
+    let e = app
+        .world
+        .spawn((Bob, Transform::default(), GlobalTransform::default()))
+        .id();
+    tick_at(&mut app, 1.0);
+    let y = app.world.get::<GlobalTransform>(e).unwrap().translation().y;
+    assert!(
+        (y - 1f32.sin()).abs() < 1e-6,
+        "the user's system did not move the entity (y = {y})"
+    );
+}

@@ -1,0 +1,539 @@
+//! Tier 2: headless renders on whatever adapter is present (lavapipe or
+//! llvmpipe in CI) with pixel assertions. Expected pixels come from the
+//! scene's parameters through the independent pinhole camera and ray tests
+//! in `lib.rs`, never from the engine's own matrices. A failing test writes
+//! its images under `target/test-output/`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{LogLevel, ScheduleBuildSettings};
+use engine::Render;
+use engine::core::components::*;
+use engine::core::scene::{default_light, spawn_default_scene};
+use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::render::capture::{Capture, CapturePixels};
+use engine::render::context::GpuContext;
+use engine::render::gpu_types::MAX_LIGHTS;
+use engine_tests::*;
+use glam::{Vec2, Vec3};
+
+const W: u32 = 400;
+const H: u32 = 300;
+
+fn renderer(ctx: &GpuContext, format: wgpu::TextureFormat) -> HeadlessRenderer {
+    renderer_msaa(ctx, format, 4)
+}
+
+fn renderer_msaa(ctx: &GpuContext, format: wgpu::TextureFormat, msaa: u32) -> HeadlessRenderer {
+    HeadlessRenderer::with_context(
+        ctx.clone(),
+        HeadlessOptions {
+            width: W,
+            height: H,
+            format,
+            msaa,
+        },
+    )
+    .unwrap_or_else(|e| panic!("no headless renderer: {e}"))
+}
+
+fn linear(capture: &Capture) -> &[[f32; 4]] {
+    match &capture.pixels {
+        CapturePixels::LinearF32(p) => p,
+        CapturePixels::Rgba8(_) => panic!("expected a float capture"),
+    }
+}
+
+fn camera(eye: Vec3, target: Vec3) -> Camera {
+    Camera {
+        eye,
+        target,
+        up: Vec3::Y,
+        fov_y: 45f32.to_radians(),
+        near: 0.1,
+        far: 100.0,
+    }
+}
+
+fn pinhole(c: &Camera) -> Pinhole {
+    Pinhole::new(c.eye, c.target, c.up, c.fov_y, W, H)
+}
+
+fn spawn_sphere(world: &mut World, centre: Vec3, radius: f32, bands: u32, material: Material) -> Entity {
+    world
+        .spawn((
+            Sphere::new(radius, bands, bands).unwrap(),
+            material,
+            Transform::from_translation(centre),
+            GlobalTransform::default(),
+            ShadowCaster,
+        ))
+        .id()
+}
+
+fn spawn_light(world: &mut World, position: Vec3, light: PointLight) -> Entity {
+    world
+        .spawn((light, Transform::from_translation(position), GlobalTransform::default()))
+        .id()
+}
+
+fn matte(color: Vec3) -> Material {
+    Material {
+        base_color: color,
+        roughness: 0.9,
+        metallic: 0.0,
+        ripple: false,
+    }
+}
+
+#[test]
+fn sphere_covers_exactly_the_pixels_its_projection_predicts() {
+    for ctx in &adapters() {
+        // One sample per pixel, at its centre, like the prediction's rays.
+        let mut r = renderer_msaa(ctx, wgpu::TextureFormat::Rgba16Float, 1);
+        let cam = camera(Vec3::new(0.0, 1.0, -8.0), Vec3::ZERO);
+        let (centre, radius) = (Vec3::new(0.7, 0.3, 0.5), 1.3);
+        let world = r.world();
+        world.spawn(cam);
+        spawn_sphere(world, centre, radius, 64, matte(Vec3::splat(0.8)));
+        // Strong ambient: every visible point of the sphere is non-black.
+        spawn_light(
+            world,
+            Vec3::new(-4.0, 5.0, -6.0),
+            PointLight {
+                ambient: 0.5,
+                casts_shadow: false,
+                ..default_light()
+            },
+        );
+        let capture = r.render_at(0.0).unwrap();
+        let px = linear(&capture);
+        let ph = pinhole(&cam);
+        let (mut inter, mut union, mut wrong) = (0u32, 0u32, Vec::new());
+        let mut diff = image::RgbaImage::new(W, H);
+        for y in 0..H {
+            for x in 0..W {
+                let covered = px[(y * W + x) as usize][..3].iter().any(|c| *c > 0.01);
+                let margin = silhouette_margin_px(&ph, ph.ray(x, y), centre, radius);
+                let predicted = margin > 0.0;
+                inter += u32::from(covered && predicted);
+                union += u32::from(covered || predicted);
+                if (margin > 1.0 && !covered) || (margin < -1.0 && covered) {
+                    wrong.push((x, y, margin));
+                    diff.put_pixel(x, y, image::Rgba([255, 0, 0, 255]));
+                }
+            }
+        }
+        let iou = f64::from(inter) / f64::from(union);
+        if !wrong.is_empty() || iou < 0.99 {
+            let a = save_failure_image(
+                &format!("silhouette-{:?}", ctx.info.backend),
+                "actual.png",
+                &capture.to_rgba8(),
+            );
+            save_failure_image(&format!("silhouette-{:?}", ctx.info.backend), "difference.png", &diff);
+            panic!(
+                "{} pixels disagree with the projection by more than 1 px (first {:?}); IoU {iou:.4}; see {}",
+                wrong.len(),
+                wrong.first(),
+                a.display()
+            );
+        }
+        assert!(
+            union > 5000,
+            "the sphere should cover thousands of pixels, covers {union}"
+        );
+    }
+}
+
+#[test]
+fn each_light_colours_the_side_of_the_sphere_it_faces() {
+    for ctx in &adapters() {
+        let mut r = renderer(ctx, wgpu::TextureFormat::Rgba16Float);
+        let cam = camera(Vec3::new(0.0, 0.0, -8.0), Vec3::ZERO);
+        let (centre, radius) = (Vec3::ZERO, 1.5);
+        let red_at = Vec3::new(-6.0, 0.0, -2.0);
+        let blue_at = Vec3::new(6.0, 0.0, -2.0);
+        let world = r.world();
+        world.spawn(cam);
+        spawn_sphere(world, centre, radius, 64, matte(Vec3::ONE));
+        let unlit = PointLight {
+            ambient: 0.0,
+            casts_shadow: false,
+            ..default_light()
+        };
+        spawn_light(
+            world,
+            red_at,
+            PointLight {
+                color: Vec3::X,
+                ..unlit
+            },
+        );
+        spawn_light(
+            world,
+            blue_at,
+            PointLight {
+                color: Vec3::Z,
+                ..unlit
+            },
+        );
+        let capture = r.render_at(0.0).unwrap();
+        let px = linear(&capture);
+        let ph = pinhole(&cam);
+        for (name, light, own, other) in [("red", red_at, 0usize, 2usize), ("blue", blue_at, 2, 0)] {
+            // The point half-way between the light and the eye, seen from both.
+            let n = ((light - centre).normalize() + (cam.eye - centre).normalize()).normalize();
+            let (x, y) = ph.project(centre + n * radius).unwrap();
+            let p = px[(y as u32 * W + x as u32) as usize];
+            assert!(
+                p[own] > 0.1,
+                "the {name} light does not reach its side: pixel ({x:.0}, {y:.0}) = {p:?}"
+            );
+            assert!(p[other] < 1e-3, "the {name} side is lit by the other light: {p:?}");
+            assert!(p[1] < 1e-3, "no light is green, yet pixel ({x:.0}, {y:.0}) = {p:?}");
+        }
+    }
+}
+
+/// Shadow visibility of a plane point as the seed document defines it: in
+/// shadow (factor) if outside the light's orthographic box, or if the sphere
+/// lies on the line from the point back towards the light along the box axis.
+fn predicted_visibility(p: Vec3, light: Vec3, b: &ShadowBox, sphere: (Vec3, f32), factor: f32) -> f32 {
+    let d = (b.target - light).normalize();
+    let right = d.cross(Vec3::Y).normalize();
+    let up = right.cross(d);
+    let rel = p - light;
+    let (x, y, z) = (rel.dot(right), rel.dot(up), rel.dot(d));
+    if x.abs() > b.half_width || y.abs() > b.half_height || z < b.near || z > b.far {
+        return factor;
+    }
+    match ray_sphere(p, -d, sphere.0, sphere.1) {
+        Some(_) => factor,
+        None => 1.0,
+    }
+}
+
+#[test]
+fn plane_is_darker_exactly_where_the_sphere_blocks_the_light() {
+    for ctx in &adapters() {
+        let cam = camera(Vec3::new(0.0, 7.0, -10.0), Vec3::new(0.0, 0.0, 1.0));
+        let sphere = (Vec3::new(0.5, 2.0, 0.5), 1.0f32);
+        let light_at = Vec3::new(6.0, 9.0, -4.0);
+        let plane_half = 6.0;
+        let factor = ShadowSettings::default().factor;
+        // The box is shrunk so part of the visible plane lies outside it: the
+        // seed's rule says that part is in shadow too.
+        let shadow_box = ShadowBox {
+            half_width: 5.0,
+            ..ShadowBox::default()
+        };
+        let render = |casts: bool| {
+            let mut r = renderer(ctx, wgpu::TextureFormat::Rgba16Float);
+            let world = r.world();
+            world.spawn(cam);
+            spawn_sphere(world, sphere.0, sphere.1, 64, matte(Vec3::splat(0.8)));
+            world.spawn((
+                Plane {
+                    half_extent: Vec2::splat(plane_half),
+                },
+                matte(Vec3::splat(0.7)),
+                Transform::default(),
+                GlobalTransform::default(),
+            ));
+            spawn_light(
+                world,
+                light_at,
+                PointLight {
+                    ambient: 0.0,
+                    casts_shadow: casts,
+                    shadow_box,
+                    ..default_light()
+                },
+            );
+            r.render_at(0.0).unwrap()
+        };
+        let (with, without) = (render(true), render(false));
+        let (a, b) = (linear(&with), linear(&without));
+        let ph = pinhole(&cam);
+        // Prediction per pixel: None where the pixel does not see the plane.
+        let predict = |x: u32, y: u32| -> Option<f32> {
+            let d = ph.ray(x, y);
+            let t = ray_plane_y(cam.eye, d, 0.0)?;
+            let p = cam.eye + d * t;
+            if p.x.abs() > plane_half
+                || p.z.abs() > plane_half
+                || ray_sphere(cam.eye, d, sphere.0, sphere.1).is_some_and(|s| s < t)
+            {
+                return None;
+            }
+            Some(predicted_visibility(p, light_at, &shadow_box, sphere, factor))
+        };
+        let grid: Vec<Option<f32>> = (0..H)
+            .flat_map(|y| (0..W).map(move |x| (x, y)))
+            .map(|(x, y)| predict(x, y))
+            .collect();
+        let r = 3i32;
+        let (mut shadowed, mut lit, mut bad) = (0, 0, Vec::new());
+        let mut diff = image::RgbaImage::new(W, H);
+        for y in r..H as i32 - r {
+            for x in r..W as i32 - r {
+                let Some(v) = grid[(y as u32 * W + x as u32) as usize] else {
+                    continue;
+                };
+                // Only pixels whose whole neighbourhood agrees: edges are filtered and multisampled.
+                let robust = (-r..=r)
+                    .all(|dy| (-r..=r).all(|dx| grid[((y + dy) as u32 * W + (x + dx) as u32) as usize] == Some(v)));
+                if !robust {
+                    continue;
+                }
+                let i = (y as u32 * W + x as u32) as usize;
+                let (sa, sb) = (a[i][0] + a[i][1] + a[i][2], b[i][0] + b[i][1] + b[i][2]);
+                assert!(sb > 0.01, "pixel ({x}, {y}) of the plane is black without shadows");
+                let ratio = sa / sb;
+                if (ratio - v).abs() > 0.02 {
+                    bad.push((x, y, ratio, v));
+                    diff.put_pixel(x as u32, y as u32, image::Rgba([255, 0, 0, 255]));
+                }
+                if v < 1.0 {
+                    shadowed += 1;
+                } else {
+                    lit += 1;
+                }
+            }
+        }
+        if !bad.is_empty() {
+            save_failure_image(
+                &format!("shadow-{:?}", ctx.info.backend),
+                "actual.png",
+                &with.to_rgba8(),
+            );
+            save_failure_image(
+                &format!("shadow-{:?}", ctx.info.backend),
+                "without_shadows.png",
+                &without.to_rgba8(),
+            );
+            let p = save_failure_image(&format!("shadow-{:?}", ctx.info.backend), "difference.png", &diff);
+            panic!(
+                "{} plane pixels disagree with the predicted shadow (first (x, y, ratio, expected) = {:?}); see {}",
+                bad.len(),
+                bad[0],
+                p.display()
+            );
+        }
+        assert!(
+            shadowed > 500 && lit > 500,
+            "the test scene must show both shadow ({shadowed} px) and light ({lit} px)"
+        );
+    }
+}
+
+fn default_scene_renderer(ctx: &GpuContext, format: wgpu::TextureFormat) -> HeadlessRenderer {
+    let mut r = renderer(ctx, format);
+    spawn_default_scene(r.world());
+    r
+}
+
+#[test]
+fn default_scene_is_finite_and_fully_written_at_many_times() {
+    for ctx in &adapters() {
+        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba16Float);
+        for t in [0.0, 1.0, 3.0, 7.5, 100.0, 12345.678] {
+            let capture = r.render_at(t).unwrap();
+            let px = linear(&capture);
+            let bad = px.iter().position(|p| p.iter().any(|c| !c.is_finite()));
+            assert!(
+                bad.is_none(),
+                "t = {t}: pixel {bad:?} is not finite: {:?}",
+                bad.map(|i| px[i])
+            );
+            assert!(
+                px.iter().all(|p| p[3] == 1.0),
+                "t = {t}: some pixel was not written (alpha ≠ 1)"
+            );
+            let lit = px.iter().filter(|p| p[0] + p[1] + p[2] > 0.05).count();
+            assert!(lit > px.len() / 5, "t = {t}: only {lit} of {} pixels are lit", px.len());
+        }
+    }
+}
+
+#[test]
+fn default_scene_shows_both_lights_shadows_on_the_plane() {
+    for ctx in &adapters() {
+        let render = |casts: bool| {
+            let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba16Float);
+            let lights: Vec<Entity> = r
+                .world()
+                .query_filtered::<Entity, With<PointLight>>()
+                .iter(r.world())
+                .collect();
+            for e in lights {
+                r.world().get_mut::<PointLight>(e).unwrap().casts_shadow = casts;
+            }
+            r.render_at(3.0).unwrap()
+        };
+        let (with, without) = (render(true), render(false));
+        let (a, b) = (linear(&with), linear(&without));
+        // Pixels where exactly one light is blocked keep ≈ (1 + 0.7)/2 of the
+        // direct light; where both are, 0.7. Count the clearly darkened ones.
+        let darker = a.iter().zip(b).filter(|(p, q)| {
+            let (sp, sq) = (p[0] + p[1] + p[2], q[0] + q[1] + q[2]);
+            sq > 0.05 && sp < 0.9 * sq
+        });
+        let count = darker.count();
+        assert!(
+            count > 2000,
+            "the sphere's shadows should darken thousands of plane pixels, found {count}"
+        );
+        assert!(with.to_rgba8() != without.to_rgba8());
+    }
+}
+
+#[test]
+fn compute_result_is_two_i_and_is_not_recomputed_every_frame() {
+    for ctx in &adapters() {
+        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        r.set_time(0.0).unwrap();
+        r.render().unwrap();
+        assert_eq!(r.stats().dispatches, 1, "the first frame dispatches the job once");
+        let values = r.compute_result(true).expect("the result is read back");
+        assert_eq!(values.len(), 1024);
+        for (i, v) in values.iter().enumerate() {
+            assert_eq!(*v as usize, i * 2, "result[{i}] = {v}");
+        }
+        for k in 1..4 {
+            r.set_time(f64::from(k) * 0.1).unwrap();
+            r.render().unwrap();
+            assert_eq!(
+                r.stats().dispatches,
+                0,
+                "frame {k} dispatched again although nothing changed"
+            );
+            assert_eq!(
+                r.stats().gpu_waits,
+                0,
+                "frame {k} waited for the GPU although no result was asked for"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_frame_at_time_t_is_the_same_bit_for_bit_however_it_is_reached() {
+    for ctx in &adapters() {
+        let mut direct = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        let a = direct.render_at(3.0).unwrap().to_rgba8();
+        let mut wandering = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        for t in [0.0, 11.0, 1.7, 2.9999] {
+            wandering.render_at(t).unwrap();
+        }
+        let b = wandering.render_at(3.0).unwrap().to_rgba8();
+        assert!(a == b, "two renders of t = 3 differ");
+        let c = direct.render_at(3.0).unwrap().to_rgba8();
+        assert!(a == c, "rendering t = 3 again on the same renderer differs");
+    }
+}
+
+#[test]
+fn scene_state_json_describes_the_frame() {
+    for ctx in &adapters() {
+        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        r.render_at(3.0).unwrap();
+        r.compute_result(true);
+        let json: serde_json::Value = serde_json::from_str(&r.state().to_json()).unwrap();
+        assert_eq!(json["time"]["seconds"], 3.0);
+        assert_eq!(json["spheres"].as_array().unwrap().len(), 1);
+        assert_eq!(json["planes"].as_array().unwrap().len(), 1);
+        assert_eq!(json["lights"].as_array().unwrap().len(), 2);
+        assert_eq!(json["compute"]["all_equal_2i"], true);
+        assert_eq!(json["compute"]["len"], 1024);
+        // The light's position in the JSON is the orbit's at t = 3.
+        let p = &json["lights"][0]["position"];
+        assert!(
+            (p[0].as_f64().unwrap() - 5.0 * 3f64.cos()).abs() < 1e-5,
+            "light 1 x = {p}"
+        );
+        assert_eq!(json["target"]["width"], W);
+    }
+}
+
+#[test]
+fn render_schedule_has_no_ambiguous_system_order() {
+    for ctx in &adapters() {
+        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        let result = r.app.world.schedule_scope(Render, |world, schedule| {
+            schedule.set_build_settings(ScheduleBuildSettings {
+                ambiguity_detection: LogLevel::Error,
+                ..Default::default()
+            });
+            schedule.initialize(world)
+        });
+        if let Err(e) = result {
+            panic!("ambiguous systems in Render: {e}");
+        }
+    }
+}
+
+#[test]
+fn invalid_entities_are_skipped_without_a_panic_or_gpu_error() {
+    for ctx in &adapters() {
+        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        let world = r.world();
+        world.spawn((
+            Sphere {
+                radius: f32::NAN,
+                lat_bands: 1,
+                lon_bands: 0,
+            },
+            Material::default(),
+            Transform::default(),
+            GlobalTransform::default(),
+        ));
+        for _ in 0..MAX_LIGHTS + 3 {
+            spawn_light(world, Vec3::new(1.0, 8.0, 0.0), default_light());
+        }
+        let capture = r.render_at(1.0).expect("the valid part of the scene still renders");
+        assert!(capture.to_rgba8().pixels().any(|p| p.0[0] > 10));
+    }
+}
+
+#[test]
+fn a_target_of_zero_size_is_an_error_naming_the_field() {
+    let err = HeadlessRenderer::new(HeadlessOptions {
+        width: 0,
+        ..HeadlessOptions::default()
+    })
+    .err()
+    .expect("a 0-wide target must be refused")
+    .to_string();
+    assert!(err.contains("target.width"), "{err}");
+}
+
+#[test]
+fn a_sphere_spawned_by_the_user_is_drawn_in_every_pass() {
+    for ctx in &adapters() {
+        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        r.render_at(1.0).unwrap();
+        let before = r.stats();
+        // Two casting lights: the default scene draws its sphere into both maps and
+        // the sphere and plane in the lit pass.
+        assert_eq!(before.draws, 2 + 2, "default scene draws");
+        assert_eq!(
+            before.passes,
+            2 + 1 + 1,
+            "two shadow passes, the lit pass and the first compute dispatch"
+        );
+        let mine = spawn_sphere(r.world(), Vec3::new(2.0, -3.0, 0.0), 0.5, 16, matte(Vec3::X));
+        let without = r.render_at(1.0).unwrap().to_rgba8();
+        assert_eq!(
+            r.stats().draws,
+            before.draws + 3,
+            "one more draw in each shadow pass and in the lit pass"
+        );
+        r.world().despawn(mine);
+        let gone = r.render_at(1.0).unwrap().to_rgba8();
+        assert_eq!(r.stats().draws, before.draws, "removing it removes its draws");
+        assert!(without != gone, "the user's sphere is visible in the frame");
+    }
+}
