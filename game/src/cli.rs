@@ -22,6 +22,26 @@ pub struct Cli {
 pub enum Command {
     /// Render frames headless to a PNG (and the scene state to JSON).
     Render(RenderArgs),
+    /// Advance the scene to 10³, 10⁶ and 10⁹ s and report every moving
+    /// quantity's worst deviation from its f64 closed form (no GPU needed).
+    Stress(StressArgs),
+}
+
+/// Options of `game stress`.
+#[derive(Args, Debug, Clone)]
+pub struct StressArgs {
+    /// Times to test, seconds.
+    #[arg(long, value_delimiter = ',', default_values_t = [0.0, 1e3, 1e6, 1e9], value_parser = parse_time)]
+    pub times: Vec<f64>,
+    /// Samples per time and approach.
+    #[arg(long, default_value_t = 600, value_parser = clap::value_parser!(u32).range(2..=1_000_000))]
+    pub samples: u32,
+    /// Also write the Markdown table to this file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Exit 1 if any length deviates by more than 1e-5 world units or any angle by more than 1e-5 rad.
+    #[arg(long)]
+    pub check: bool,
 }
 
 /// Presentation modes.

@@ -1,10 +1,12 @@
 //! `game`: the seed scene in a window (the default), or rendered headless
-//! with `game render`. Exit codes: 0 success, 2 invalid input (bad flags or
-//! values, no display), 3 a failure at run time (no adapter, GPU error, I/O).
+//! with `game render`; `game stress` reports numerical stability. Exit codes:
+//! 0 success, 1 a `stress --check` over its limits, 2 invalid input (bad flags
+//! or values, no display), 3 a failure at run time (no adapter, GPU error, I/O).
 
 mod cli;
 mod output;
 mod render_cmd;
+mod stress_cmd;
 mod window;
 
 use std::process::ExitCode;
@@ -16,6 +18,7 @@ fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     let result = match cli.command {
         Some(cli::Command::Render(args)) => render_cmd::run(&args),
+        Some(cli::Command::Stress(args)) => stress_cmd::run(&args),
         None => window::run(&cli.window),
     };
     match result {

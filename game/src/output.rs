@@ -15,6 +15,8 @@ pub enum AppError {
     Usage(String),
     /// A failure while running (exit code 3).
     Runtime(String),
+    /// A check that did not pass (exit code 1).
+    CheckFailed(String),
 }
 
 impl AppError {
@@ -23,6 +25,7 @@ impl AppError {
         match self {
             AppError::Usage(_) => 2,
             AppError::Runtime(_) => 3,
+            AppError::CheckFailed(_) => 1,
         }
     }
 }
@@ -30,7 +33,7 @@ impl AppError {
 impl fmt::Display for AppError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            AppError::Usage(m) | AppError::Runtime(m) => f.write_str(m),
+            AppError::Usage(m) | AppError::Runtime(m) | AppError::CheckFailed(m) => f.write_str(m),
         }
     }
 }

@@ -11,22 +11,25 @@ use super::components::{Camera, ShadowBox};
 const PARALLEL_EPS: f32 = 1e-4;
 
 /// An up vector usable with `forward`: `up` itself unless it is (nearly)
-/// parallel to `forward`, else the world axis least aligned with `forward`.
-/// Fixes the original's NaN when a light or camera looks straight down.
+/// parallel to `forward`. Then the fallback is `−(f·û) w` with `w = X × û`
+/// (for up = +Y: +Z when looking down, −Z when looking up), which is the limit
+/// of the ordinary basis as the view approaches the pole from the −w side (the
+/// default camera's side), so a camera or light passing overhead from there
+/// does not roll. No choice is continuous from every side (the hairy-ball
+/// theorem); this one is finite and orthonormal from all of them. Fixes the
+/// original's NaN when a light or camera looks straight down.
 pub fn usable_up(forward: Vec3, up: Vec3) -> Vec3 {
     let f = forward.normalize_or_zero();
     let u = up.normalize_or(Vec3::Y);
     if f.cross(u).length() > PARALLEL_EPS {
         return u;
     }
-    let a = f.abs();
-    if a.x <= a.y && a.x <= a.z {
-        Vec3::X
-    } else if a.y <= a.z {
-        Vec3::Y
-    } else {
-        Vec3::Z
-    }
+    let w = Vec3::X
+        .cross(u)
+        .try_normalize()
+        .unwrap_or_else(|| u.cross(Vec3::Y).normalize_or(Vec3::Z));
+    let sign = if f.dot(u) > 0.0 { -1.0 } else { 1.0 };
+    w * sign
 }
 
 /// Right-handed view matrix from `eye` towards `target`; finite for every

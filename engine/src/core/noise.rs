@@ -59,6 +59,54 @@ mod tests {
         assert_eq!(pcg(12_345), 4_099_845_390);
     }
 
+    /// χ² of `values` (each in [0, 1)) over `buckets` equal bins.
+    fn chi_square(values: impl Iterator<Item = f64>, buckets: usize) -> (f64, usize) {
+        let mut counts = vec![0u64; buckets];
+        let mut n = 0;
+        for v in values {
+            counts[((v * buckets as f64) as usize).min(buckets - 1)] += 1;
+            n += 1;
+        }
+        let expected = n as f64 / buckets as f64;
+        (
+            counts.iter().map(|&c| (c as f64 - expected).powi(2) / expected).sum(),
+            n,
+        )
+    }
+
+    // 255 degrees of freedom: mean 255, sd 22.6; 350 is beyond p = 10⁻⁴.
+    const CHI2_LIMIT_255: f64 = 350.0;
+
+    #[test]
+    fn pcg_output_is_uniform_by_chi_square() {
+        let (chi2, n) = chi_square((0u32..1 << 18).map(|i| f64::from(pcg(i)) / 4_294_967_296.0), 256);
+        assert!(chi2 < CHI2_LIMIT_255, "χ² = {chi2:.1} over {n} sequential inputs");
+        // Low bits too: the hash must not leave them patterned.
+        let (chi2, _) = chi_square((0u32..1 << 18).map(|i| f64::from(pcg(i) & 0xff) / 256.0), 256);
+        assert!(chi2 < CHI2_LIMIT_255, "χ² of the low byte = {chi2:.1}");
+    }
+
+    #[test]
+    fn lattice_values_are_uniform_over_a_grid_including_far_away_cells() {
+        for origin in [0i32, -1_000_000, 123_456_789] {
+            let values = (0..512)
+                .flat_map(|y| (0..512).map(move |x| (x, y)))
+                .map(|(x, y)| f64::from(lattice(origin + x, origin + y)));
+            let (chi2, n) = chi_square(values, 256);
+            assert!(
+                chi2 < CHI2_LIMIT_255,
+                "χ² = {chi2:.1} over {n} lattice points from {origin}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_broken_hash_fails_the_uniformity_test() {
+        // The test must be able to fail: the identity "hash" of small inputs is far from uniform.
+        let (chi2, _) = chi_square((0u32..1 << 18).map(|i| f64::from(i) / 4_294_967_296.0), 256);
+        assert!(chi2 > CHI2_LIMIT_255 * 100.0, "χ² = {chi2}");
+    }
+
     #[test]
     fn value_noise_is_continuous_and_in_range() {
         let mut prev = value_noise([0.0, 0.3]);

@@ -73,3 +73,9 @@ pub fn advance_time(clock: Res<Clock>, mut time: ResMut<Time>) {
     time.seconds = next;
     time.ticks += 1;
 }
+
+/// The ripple's phase as the GPU receives it: `(speed · t) mod 2π`, reduced in
+/// f64 and only then narrowed to f32.
+pub fn ripple_phase(t: f64, speed: f32) -> f32 {
+    phase(t, f64::from(speed), 0.0) as f32
+}

@@ -16,7 +16,7 @@ use super::meshes::{MeshCache, MeshKey};
 use crate::core::components::*;
 use crate::core::math;
 use crate::core::mesh;
-use crate::core::time::{Time, phase};
+use crate::core::time::{Time, ripple_phase};
 
 /// One object to draw this frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -228,7 +228,7 @@ pub fn prepare_view_and_lights(
         eye: cam.eye.extend(1.0),
         ripple_amplitude: ripple.amplitude,
         ripple_frequency: ripple.frequency,
-        ripple_phase: phase(time.seconds, f64::from(ripple.speed), 0.0) as f32,
+        ripple_phase: ripple_phase(time.seconds, ripple.speed),
         noise_scale: ripple.noise_scale,
         light_count: prepared.count,
         shadow_factor: shadow.factor.clamp(0.0, 1.0),
