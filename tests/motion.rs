@@ -216,3 +216,70 @@ fn user_systems_run_in_the_update_schedule() {
         "the user's system did not move the entity (y = {y})"
     );
 }
+
+#[test]
+fn invalid_components_spawned_through_the_api_are_refused_where_they_enter() {
+    use engine::core::components::Sphere;
+    use engine::core::motion::{Orbit, Spin};
+    use engine::core::validate::RejectedInput;
+    let (mut app, scene) = app_with_default_scene();
+    let bad_sphere = app
+        .world
+        .spawn((
+            Sphere {
+                radius: -2.0,
+                lat_bands: 40,
+                lon_bands: 40,
+            },
+            Transform::default(),
+            GlobalTransform::default(),
+            Spin {
+                axis: Vec3::Y,
+                rate: f64::NAN,
+                phase: 0.0,
+            },
+        ))
+        .id();
+    app.world.get_mut::<Orbit>(scene.lights[0]).unwrap().angular_speed = f64::INFINITY;
+    tick_at(&mut app, 1.0);
+    let rejected = &app.world.resource::<RejectedInput>().0;
+    let messages: Vec<String> = rejected.iter().map(|(e, c, err)| format!("{e} {c}: {err}")).collect();
+    assert_eq!(rejected.len(), 3, "three components refused: {messages:?}");
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.contains("Sphere") && m.contains("sphere.radius = -2")),
+        "{messages:?}"
+    );
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.contains("Spin") && m.contains("spin.rate = NaN")),
+        "{messages:?}"
+    );
+    assert!(
+        messages
+            .iter()
+            .any(|m| m.contains("Orbit") && m.contains("orbit.angular_speed = inf")),
+        "{messages:?}"
+    );
+    assert!(
+        app.world.get::<Sphere>(bad_sphere).is_none(),
+        "the invalid sphere is removed"
+    );
+    assert!(
+        app.world.get::<Orbit>(scene.lights[0]).is_none(),
+        "the invalid orbit is removed"
+    );
+    tick_at(&mut app, 2.0);
+    let mut q = app.world.query::<&GlobalTransform>();
+    assert!(
+        q.iter(&app.world).all(|g| g.world_from_local.is_finite()),
+        "no NaN reaches a transform"
+    );
+    assert_eq!(
+        app.world.resource::<RejectedInput>().0.len(),
+        3,
+        "each refusal is recorded once"
+    );
+}

@@ -174,3 +174,17 @@ fn the_window_opens_and_presents_frames_under_xvfb() {
     assert!(o.status.success(), "the window failed: {err}");
     assert!(err.contains("window closed after 15 presented frames"), "{err}");
 }
+
+#[test]
+fn stress_reports_deviations_within_1e_5_at_a_billion_seconds() {
+    let o = game()
+        .args(["stress", "--times", "0,1e9", "--samples", "50", "--check"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("| 1e9 | jumps | sphere wander offset |"), "{out}");
+    assert!(out.contains("worst engine deviation"), "{out}");
+    let o = game().args(["stress", "--times", "nan"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}

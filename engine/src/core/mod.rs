@@ -10,6 +10,7 @@ pub mod noise;
 pub mod scene;
 pub mod stress;
 pub mod time;
+pub mod validate;
 
 use bevy_ecs::prelude::*;
 
@@ -19,7 +20,8 @@ use crate::app::{App, Plugin, Update};
 /// time first, then motion, then world matrices from the moved transforms.
 #[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
 pub enum MotionSet {
-    /// [`time::advance_time`]: sets [`time::Time`] from the [`time::Clock`].
+    /// [`time::advance_time`]: sets [`time::Time`] from the [`time::Clock`];
+    /// then new or changed components are validated ([`validate`]).
     Time,
     /// Wander, spin, orbit and colour cycles, each its own system.
     Motion,
@@ -41,7 +43,25 @@ impl Plugin for CorePlugin {
         app.edit_schedule(Update, |s| {
             s.configure_sets((MotionSet::Time, MotionSet::Motion, MotionSet::Propagate).chain());
         });
-        app.add_systems(Update, time::advance_time.in_set(MotionSet::Time));
+        app.world.init_resource::<validate::RejectedInput>();
+        use validate::reject_invalid as reject;
+        app.add_systems(
+            Update,
+            (
+                time::advance_time,
+                reject::<components::Sphere>,
+                reject::<components::Plane>,
+                reject::<components::Material>,
+                reject::<components::PointLight>,
+                reject::<components::Camera>,
+                reject::<motion::Wander>,
+                reject::<motion::Spin>,
+                reject::<motion::Orbit>,
+                reject::<motion::ColorCycle>,
+            )
+                .chain()
+                .in_set(MotionSet::Time),
+        );
         // Wander and spin both write `Transform` (translation and rotation), orbit
         // writes the lights' translation: their order is fixed here rather than
         // left to the executor, so the schedule has no ambiguity.

@@ -96,6 +96,13 @@ pub struct Spin {
 }
 
 impl Spin {
+    /// Checks the axis and rates are finite (a zero axis falls back to +Y).
+    pub fn validate(&self) -> Result<(), SceneError> {
+        SceneError::finite_vec3("spin.axis", self.axis)?;
+        SceneError::finite("spin.rate", self.rate)?;
+        SceneError::finite("spin.phase", self.phase)
+    }
+
     /// Orientation at `t`. The angle is reduced mod 2π in f64 first.
     pub fn rotation_at(&self, t: f64) -> Quat {
         let axis = self.axis.try_normalize().unwrap_or(Vec3::Y);
@@ -119,6 +126,22 @@ pub struct Orbit {
 }
 
 impl Orbit {
+    /// Checks every parameter is finite and the radius is not negative.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        SceneError::finite_vec3("orbit.centre", self.centre)?;
+        SceneError::finite("orbit.radius", self.radius)?;
+        SceneError::finite("orbit.height", self.height)?;
+        SceneError::finite("orbit.angular_speed", self.angular_speed)?;
+        SceneError::finite("orbit.phase", self.phase)?;
+        if self.radius < 0.0 {
+            return Err(SceneError::Inconsistent {
+                field: "orbit.radius",
+                detail: format!("{} must not be negative", self.radius),
+            });
+        }
+        Ok(())
+    }
+
     /// Position at `t`, f64.
     pub fn position_at(&self, t: f64) -> DVec3 {
         let a = phase(t, self.angular_speed, self.phase);
@@ -148,6 +171,17 @@ impl ColorCycle {
             mean: 0.5,
             amplitude: 0.5,
         }
+    }
+
+    /// Checks every parameter is finite.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        SceneError::finite("color_cycle.rate", self.rate)?;
+        SceneError::finite("color_cycle.mean", self.mean)?;
+        SceneError::finite("color_cycle.amplitude", self.amplitude)?;
+        for p in self.phases {
+            SceneError::finite("color_cycle.phases", p)?;
+        }
+        Ok(())
     }
 
     /// Colour at `t`.
