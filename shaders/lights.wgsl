@@ -18,13 +18,16 @@ struct View {
 }
 
 struct Light {
-    // Orthographic clip_from_world of its shadow map (unused when shadow_layer < 0).
+    // Orthographic clip_from_world of its shadow box (unused when shadow_layer == -1).
     clip_from_world: mat4x4<f32>,
     position: vec4<f32>,
     // colour × intensity.
     radiance: vec4<f32>,
     // colour × ambient fraction.
     ambient: vec4<f32>,
+    // >= 0: layer in shadow_maps; -1: casts no shadow; -2: casts, but no
+    // caster or receiver is inside its box, so no map was rendered and only
+    // the outside-the-box rule applies.
     shadow_layer: i32,
     _pad0: u32,
     _pad1: u32,
@@ -45,7 +48,7 @@ struct Lights {
 // light's box (x, y outside [0, 1] or depth outside [0, 1]) counts as in
 // shadow. The comparison sampler filters 2 × 2 texels (hardware PCF).
 fn shadow_visibility(light: Light, world: vec3<f32>) -> f32 {
-    if light.shadow_layer < 0 {
+    if light.shadow_layer == -1 {
         return 1.0;
     }
     let clip = light.clip_from_world * vec4<f32>(world, 1.0);
@@ -54,6 +57,9 @@ fn shadow_visibility(light: Light, world: vec3<f32>) -> f32 {
     let inside = all(uv >= vec2<f32>(0.0)) && all(uv <= vec2<f32>(1.0)) && ndc.z >= 0.0 && ndc.z <= 1.0;
     if !inside {
         return view.shadow_factor;
+    }
+    if light.shadow_layer < 0 {
+        return 1.0;
     }
     let lit = textureSampleCompareLevel(shadow_maps, shadow_sampler, uv, light.shadow_layer, ndc.z);
     return mix(view.shadow_factor, 1.0, lit);

@@ -80,9 +80,13 @@ pub struct WindowArgs {
     /// How frames are presented.
     #[arg(long, value_enum, default_value_t = PresentMode::Fifo)]
     pub present_mode: PresentMode,
-    /// Close the window by itself after this many frames (for tests and demos).
+    /// Close the window by itself after this many redraws, presented or
+    /// skipped as unchanged (for tests and demos).
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..))]
     pub exit_after_frames: Option<u64>,
+    /// Start with time paused (Space resumes).
+    #[arg(long)]
+    pub start_paused: bool,
 }
 
 /// Options of `game render`.

@@ -4,11 +4,14 @@
 //! minimised; a lost device ends the loop with a clear message.
 
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
+use bevy_ecs::change_detection::DetectChangesMut;
 use engine::core::CorePlugin;
 use engine::core::scene::spawn_default_scene;
 use engine::core::time::Clock;
+use engine::core::time::Time;
+use engine::render::changes::FrameNeed;
 use engine::render::context::{GpuContext, backend_names, backend_order, create_instance};
 use engine::render::frame::FrameTarget;
 use engine::render::surface::{Acquired, SurfaceState};
@@ -17,7 +20,7 @@ use engine::{App, EngineError};
 use winit::application::ApplicationHandler;
 use winit::dpi::LogicalSize;
 use winit::event::{ElementState, WindowEvent};
-use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
@@ -43,8 +46,9 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
         .map_err(|e| AppError::Runtime(format!("event loop: {e}")))?;
     if let Some(running) = &handler.running {
         eprintln!(
-            "window closed after {} presented frames on {}",
+            "window closed after {} presented frames ({} skipped as unchanged) on {}",
             running.frames,
+            running.skipped,
             running.ctx.describe()
         );
     }
@@ -67,6 +71,7 @@ struct Running {
     ctx: GpuContext,
     app: App,
     frames: u64,
+    skipped: u64,
     fps_since: Instant,
     fps_frames: u32,
 }
@@ -98,9 +103,10 @@ impl Running {
                 height: surface.config.height,
                 format: surface.config.format,
             })
-            .insert_resource(Clock::Real {
-                start: Instant::now(),
-                scale: 1.0,
+            .insert_resource(if args.start_paused {
+                Clock::Manual
+            } else {
+                Clock::real_from(0.0)
             })
             .insert_resource(RenderSettings {
                 msaa: args.msaa,
@@ -114,6 +120,7 @@ impl Running {
             ctx,
             app,
             frames: 0,
+            skipped: 0,
             fps_since: Instant::now(),
             fps_frames: 0,
         })
@@ -158,9 +165,24 @@ impl Running {
         }
     }
 
+    /// Space: pause (time stands still) or resume from where it stood.
+    fn toggle_pause(&mut self) {
+        let paused = self.app.world.resource::<Clock>().is_paused();
+        let now = self.app.world.resource::<Time>().seconds;
+        let clock = if paused { Clock::real_from(now) } else { Clock::Manual };
+        log::info!("{} at t = {now:.3} s", if paused { "resumed" } else { "paused" });
+        self.app.insert_resource(clock);
+    }
+
     /// One frame. Returns an error only for what ends the program (device lost).
+    /// When nothing visible changed (paused, say), nothing is acquired or
+    /// rendered: the last presented frame stays on screen.
     fn frame(&mut self) -> Result<(), EngineError> {
         self.app.update();
+        if !self.app.world.resource::<FrameNeed>().needed {
+            self.skipped += 1;
+            return Ok(());
+        }
         let frame = match self.surface.acquire(&self.ctx) {
             Acquired::Frame(frame) => frame,
             Acquired::Skip(reason) => {
@@ -170,15 +192,22 @@ impl Running {
         };
         let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
         {
+            // A new surface texture each frame is not a change of the scene:
+            // only a new size counts as one.
             let mut target = self.app.world.resource_mut::<FrameTarget>();
+            let (w, h) = (frame.texture.width(), frame.texture.height());
+            if (target.width, target.height) != (w, h) {
+                target.width = w;
+                target.height = h;
+            }
+            let target = target.bypass_change_detection();
             target.texture = Some(frame.texture.clone());
             target.view = Some(view);
-            target.width = frame.texture.width();
-            target.height = frame.texture.height();
         }
         self.app.render();
         {
             let mut target = self.app.world.resource_mut::<FrameTarget>();
+            let target = target.bypass_change_detection();
             target.texture = None;
             target.view = None;
         }
@@ -231,18 +260,23 @@ impl ApplicationHandler for WindowApp {
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => running.resize(size.width, size.height),
-            WindowEvent::KeyboardInput { event, .. }
-                if event.state == ElementState::Pressed && event.logical_key == Key::Named(NamedKey::Escape) =>
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => match event.logical_key
             {
-                event_loop.exit();
-            }
+                Key::Named(NamedKey::Escape) => event_loop.exit(),
+                Key::Named(NamedKey::Space) => running.toggle_pause(),
+                _ => {}
+            },
             WindowEvent::RedrawRequested => {
                 if let Err(e) = running.frame() {
                     self.error = Some(AppError::Runtime(format!("{e}; the window closes")));
                     event_loop.exit();
                     return;
                 }
-                if self.args.exit_after_frames.is_some_and(|n| running.frames >= n) {
+                if self
+                    .args
+                    .exit_after_frames
+                    .is_some_and(|n| running.frames + running.skipped >= n)
+                {
                     event_loop.exit();
                 }
             }
@@ -250,8 +284,14 @@ impl ApplicationHandler for WindowApp {
         }
     }
 
-    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         if let Some(running) = &self.running {
+            // While nothing changes, look again at 60 Hz instead of spinning.
+            if running.app.world.resource::<FrameNeed>().needed {
+                event_loop.set_control_flow(ControlFlow::Poll);
+            } else {
+                event_loop.set_control_flow(ControlFlow::WaitUntil(Instant::now() + Duration::from_millis(16)));
+            }
             running.window.request_redraw();
         }
     }

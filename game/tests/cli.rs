@@ -143,7 +143,8 @@ impl Drop for Xvfb {
 
 fn start_xvfb() -> Xvfb {
     // A display number of our own, so parallel test runs don't collide.
-    let n = 90 + std::process::id() % 800;
+    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = 90 + (std::process::id() % 400) * 2 + NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let display = format!(":{n}");
     let child = Command::new("Xvfb")
         .args([display.as_str(), "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
@@ -172,7 +173,10 @@ fn the_window_opens_and_presents_frames_under_xvfb() {
         .unwrap();
     let err = stderr(&o);
     assert!(o.status.success(), "the window failed: {err}");
-    assert!(err.contains("window closed after 15 presented frames"), "{err}");
+    assert!(
+        err.contains("window closed after 15 presented frames (0 skipped"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -187,4 +191,29 @@ fn stress_reports_deviations_within_1e_5_at_a_billion_seconds() {
     assert!(out.contains("worst engine deviation"), "{out}");
     let o = game().args(["stress", "--times", "nan"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
+#[test]
+fn a_paused_window_presents_once_and_then_skips_unchanged_frames() {
+    let xvfb = start_xvfb();
+    let o = game()
+        .env("DISPLAY", &xvfb.1)
+        .env_remove("WAYLAND_DISPLAY")
+        .args([
+            "--start-paused",
+            "--exit-after-frames",
+            "12",
+            "--width",
+            "320",
+            "--height",
+            "240",
+        ])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "the window failed: {err}");
+    assert!(
+        err.contains("after 1 presented frames (11 skipped as unchanged)"),
+        "{err}"
+    );
 }

@@ -387,9 +387,13 @@ impl ShadowSettings {
     }
 }
 
-/// Computes [`GlobalTransform`] from [`Transform`] after motion has run.
-pub fn propagate_transforms(mut query: Query<(&Transform, &mut GlobalTransform)>) {
+/// Computes [`GlobalTransform`] from [`Transform`] after motion has run, for
+/// transforms that changed (or were added) only.
+pub fn propagate_transforms(mut query: Query<(&Transform, &mut GlobalTransform), Changed<Transform>>) {
     for (transform, mut global) in &mut query {
-        global.world_from_local = transform.world_from_local();
+        let m = transform.world_from_local();
+        if global.world_from_local != m {
+            global.world_from_local = m;
+        }
     }
 }

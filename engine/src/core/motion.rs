@@ -2,6 +2,8 @@
 //! its own system. Every system evaluates its closed form at
 //! [`Time::seconds`] in f64, reducing angles with [`phase`] before narrowing
 //! to f32, so motion is exact and the same at any time however it is reached.
+//! A system writes a component only when its value changes, so change
+//! detection downstream (uploads, skipped frames) sees real changes only.
 
 use bevy_ecs::prelude::*;
 use glam::{DVec3, Quat, Vec3};
@@ -195,7 +197,11 @@ impl ColorCycle {
 pub fn wander_system(time: Res<Time>, mut query: Query<(&Wander, &mut Transform)>) {
     let t = time.seconds;
     for (wander, mut transform) in &mut query {
-        transform.translation = wander.position_at(t).as_vec3();
+        let p = wander.position_at(t).as_vec3();
+        // Assign only on change, so `Changed<Transform>` means something.
+        if transform.translation != p {
+            transform.translation = p;
+        }
     }
 }
 
@@ -203,7 +209,10 @@ pub fn wander_system(time: Res<Time>, mut query: Query<(&Wander, &mut Transform)
 pub fn spin_system(time: Res<Time>, mut query: Query<(&Spin, &mut Transform)>) {
     let t = time.seconds;
     for (spin, mut transform) in &mut query {
-        transform.rotation = spin.rotation_at(t);
+        let r = spin.rotation_at(t);
+        if transform.rotation != r {
+            transform.rotation = r;
+        }
     }
 }
 
@@ -211,7 +220,10 @@ pub fn spin_system(time: Res<Time>, mut query: Query<(&Spin, &mut Transform)>) {
 pub fn orbit_system(time: Res<Time>, mut query: Query<(&Orbit, &mut Transform)>) {
     let t = time.seconds;
     for (orbit, mut transform) in &mut query {
-        transform.translation = orbit.position_at(t).as_vec3();
+        let p = orbit.position_at(t).as_vec3();
+        if transform.translation != p {
+            transform.translation = p;
+        }
     }
 }
 
@@ -219,6 +231,9 @@ pub fn orbit_system(time: Res<Time>, mut query: Query<(&Orbit, &mut Transform)>)
 pub fn color_cycle_system(time: Res<Time>, mut query: Query<(&ColorCycle, &mut PointLight)>) {
     let t = time.seconds;
     for (cycle, mut light) in &mut query {
-        light.color = cycle.color_at(t);
+        let c = cycle.color_at(t);
+        if light.color != c {
+            light.color = c;
+        }
     }
 }

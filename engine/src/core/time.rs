@@ -25,12 +25,14 @@ pub struct Time {
 /// Where [`Time`] comes from.
 #[derive(Resource, Debug, Clone, Copy, PartialEq)]
 pub enum Clock {
-    /// The wall clock since `start`, times `scale` (the interactive window).
+    /// `offset` plus the wall clock since `start`, times `scale` (the interactive window).
     Real {
-        /// When the scene started.
+        /// When the clock (re)started.
         start: Instant,
         /// Speed factor.
         scale: f64,
+        /// Scene time at `start`.
+        offset: f64,
     },
     /// Update n is at `start + n * step` (headless animation): a product, not a
     /// running sum, so frame n's time has no accumulated rounding.
@@ -42,6 +44,22 @@ pub enum Clock {
     },
     /// Time changes only when set with [`Time::set_seconds`] (tests, `render --time`).
     Manual,
+}
+
+impl Clock {
+    /// A real-time clock that continues from scene time `from`.
+    pub fn real_from(from: f64) -> Self {
+        Clock::Real {
+            start: Instant::now(),
+            scale: 1.0,
+            offset: from,
+        }
+    }
+
+    /// Whether time stands still.
+    pub fn is_paused(&self) -> bool {
+        matches!(self, Clock::Manual)
+    }
 }
 
 impl Time {
@@ -61,7 +79,7 @@ pub fn phase(t: f64, rate: f64, offset: f64) -> f64 {
 /// Sets [`Time`] from the [`Clock`]. Runs first in the update schedule.
 pub fn advance_time(clock: Res<Clock>, mut time: ResMut<Time>) {
     let next = match *clock {
-        Clock::Real { start, scale } => start.elapsed().as_secs_f64() * scale,
+        Clock::Real { start, scale, offset } => offset + start.elapsed().as_secs_f64() * scale,
         Clock::Fixed { start, step } => start + time.ticks as f64 * step,
         Clock::Manual => {
             // Set from outside; `set_seconds` already recorded the delta.

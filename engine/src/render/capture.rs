@@ -7,6 +7,7 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use bevy_ecs::prelude::*;
 
+use super::changes::FrameNeed;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats, FrameTarget};
 
@@ -70,6 +71,11 @@ pub fn linear_to_srgb(c: f32) -> f32 {
 #[derive(Resource, Debug, Default)]
 pub struct CapturedFrame(pub Option<Capture>);
 
+/// The pixels of the last drawn frame, if it was captured: returned again,
+/// without rendering, for a capture of an unchanged frame.
+#[derive(Resource, Debug, Default)]
+pub struct LastCapture(pub Option<Capture>);
+
 /// The readback buffer of a capture in flight.
 #[derive(Resource, Default)]
 pub struct CaptureInFlight {
@@ -86,15 +92,29 @@ fn bytes_per_pixel(format: wgpu::TextureFormat) -> Option<u32> {
     }
 }
 
-/// Records a copy of the output texture into a readback buffer, if asked.
+/// Records a copy of the output texture into a readback buffer, if asked;
+/// for an unchanged frame, hands back the last capture instead.
+#[allow(clippy::too_many_arguments)]
 pub fn encode_capture(
     ctx: Res<GpuContext>,
+    need: Res<FrameNeed>,
     mut request: ResMut<CaptureRequest>,
     target: Res<FrameTarget>,
     mut encoder: ResMut<FrameEncoder>,
     mut in_flight: ResMut<CaptureInFlight>,
+    mut last: ResMut<LastCapture>,
+    mut captured: ResMut<CapturedFrame>,
     mut stats: ResMut<FrameStats>,
 ) {
+    if !need.needed {
+        if request.0 && last.0.is_some() {
+            request.0 = false;
+            captured.0 = last.0.clone();
+        }
+        return;
+    }
+    // A new frame is drawn: an older capture no longer shows the target.
+    last.0 = None;
     if !request.0 {
         return;
     }
@@ -132,6 +152,7 @@ pub fn encode_capture(
             depth_or_array_layers: 1,
         },
     );
+    stats.readbacks_recorded += 1;
     in_flight.buffer = Some((buffer, w, h, padded, target.format));
 }
 
@@ -152,6 +173,7 @@ pub fn finish_capture(
     ctx: Res<GpuContext>,
     mut in_flight: ResMut<CaptureInFlight>,
     mut captured: ResMut<CapturedFrame>,
+    mut last: ResMut<LastCapture>,
     mut stats: ResMut<FrameStats>,
 ) {
     let Some((buffer, w, h, padded, format)) = in_flight.buffer.take() else {
@@ -217,9 +239,11 @@ pub fn finish_capture(
     drop(view);
     buffer.unmap();
     stats.readbacks += 1;
-    captured.0 = Some(Capture {
+    let capture = Capture {
         width: w,
         height: h,
         pixels,
-    });
+    };
+    last.0 = Some(capture.clone());
+    captured.0 = Some(capture);
 }

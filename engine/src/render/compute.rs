@@ -12,11 +12,11 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use bevy_ecs::prelude::*;
 
-use super::RenderSet;
 use super::bindings;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats};
 use super::shaders;
+use super::{RenderSet, RenderSettings, SkipMode};
 use crate::app::{App, Plugin, Render};
 
 /// Threads per workgroup (`@workgroup_size` in `compute.wgsl`).
@@ -234,8 +234,17 @@ impl ComputeJob {
     }
 }
 
-/// Dispatches the job if requested and nothing is in flight, and records the copy to the readback buffer.
-pub fn dispatch_compute(mut job: ResMut<ComputeJob>, mut encoder: ResMut<FrameEncoder>, mut stats: ResMut<FrameStats>) {
+/// Dispatches the job if requested (every frame in [`SkipMode::Never`]) and
+/// nothing is in flight, and records the copy to the readback buffer.
+pub fn dispatch_compute(
+    settings: Res<RenderSettings>,
+    mut job: ResMut<ComputeJob>,
+    mut encoder: ResMut<FrameEncoder>,
+    mut stats: ResMut<FrameStats>,
+) {
+    if settings.skip == SkipMode::Never {
+        job.dirty = true;
+    }
     if !job.dirty || job.state != JobState::Idle {
         return;
     }
@@ -254,18 +263,22 @@ pub fn dispatch_compute(mut job: ResMut<ComputeJob>, mut encoder: ResMut<FrameEn
     encoder.copy_buffer_to_buffer(&job.storage, 0, &job.readback, 0, u64::from(job.len) * 4);
     stats.passes += 1;
     stats.dispatches += 1;
+    stats.readbacks_recorded += 1;
     job.dirty = false;
     job.state = JobState::Recorded;
 }
 
-/// After submit: starts mapping a fresh result and collects it when done, without blocking.
+/// After submit: starts mapping a fresh result and collects it when done,
+/// without blocking (in [`SkipMode::Never`] it waits, as the original did).
 pub fn collect_compute(
     ctx: Res<GpuContext>,
+    settings: Res<RenderSettings>,
     mut job: ResMut<ComputeJob>,
     mut result: ResMut<ComputeResult>,
     mut stats: ResMut<FrameStats>,
 ) {
-    if let Some(values) = job.take(&ctx, false, &mut stats) {
+    let wait = settings.skip == SkipMode::Never;
+    if let Some(values) = job.take(&ctx, wait, &mut stats) {
         result.values = Some(values);
         result.generation += 1;
     }

@@ -85,10 +85,20 @@ pub struct FrameStats {
     pub frame: u64,
     /// Render and compute passes recorded.
     pub passes: u32,
+    /// Shadow passes among them.
+    pub shadow_passes: u32,
+    /// Lit passes among them.
+    pub lit_passes: u32,
     /// Draw calls.
     pub draws: u32,
     /// Triangles submitted in draws (all passes).
     pub triangles: u64,
+    /// Lit-pass draws with the ripple variant.
+    pub ripple_draws: u32,
+    /// Lit-pass draws with the ripple-free variant.
+    pub plain_draws: u32,
+    /// Objects outside the camera frustum, not drawn in the lit pass.
+    pub culled: u32,
     /// Compute dispatches.
     pub dispatches: u32,
     /// Bytes written with `queue.write_buffer` or at buffer creation.
@@ -101,6 +111,10 @@ pub struct FrameStats {
     pub readbacks: u32,
     /// Times the CPU waited for the GPU.
     pub gpu_waits: u32,
+    /// Command buffers submitted.
+    pub submits: u32,
+    /// Readback copies recorded (pixels, compute results).
+    pub readbacks_recorded: u32,
 }
 
 /// Starts a frame: a fresh encoder and zeroed counters.
@@ -115,9 +129,12 @@ pub fn begin_frame(ctx: Res<GpuContext>, mut encoder: ResMut<FrameEncoder>, mut 
     );
 }
 
-/// Submits the frame's commands. The CPU does not wait here.
-pub fn submit_frame(ctx: Res<GpuContext>, mut encoder: ResMut<FrameEncoder>) {
-    if let Some(encoder) = encoder.0.take() {
+/// Submits the frame's commands, if it recorded any. The CPU does not wait here.
+pub fn submit_frame(ctx: Res<GpuContext>, mut encoder: ResMut<FrameEncoder>, mut stats: ResMut<FrameStats>) {
+    if let Some(encoder) = encoder.0.take()
+        && (stats.passes > 0 || stats.readbacks_recorded > 0)
+    {
         ctx.queue.submit([encoder.finish()]);
+        stats.submits += 1;
     }
 }

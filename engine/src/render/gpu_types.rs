@@ -79,7 +79,8 @@ pub struct GpuLight {
     pub radiance: Vec4,
     /// colour × ambient.
     pub ambient: Vec4,
-    /// Layer in the shadow map array, −1 for none.
+    /// Layer in the shadow map array; −1: casts no shadow; −2: casts, but no map
+    /// was needed (only the outside-the-box rule applies).
     pub shadow_layer: i32,
     /// Padding.
     pub _pad0: u32,

@@ -9,6 +9,7 @@ use std::collections::HashMap;
 use bevy_ecs::prelude::*;
 
 use super::bindings;
+use super::changes::frame_needed;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats, FrameTarget};
 use super::meshes::{MeshCache, vertex_layout};
@@ -34,9 +35,12 @@ impl Plugin for LitPlugin {
             .insert_resource(LitBindGroup::default());
         app.add_systems(
             Render,
-            prepare_lit.in_set(RenderSet::Prepare).after(prepare_shadow_maps),
+            prepare_lit
+                .in_set(RenderSet::Prepare)
+                .after(prepare_shadow_maps)
+                .run_if(frame_needed),
         );
-        app.add_systems(Render, lit_pass.in_set(RenderSet::Lit));
+        app.add_systems(Render, lit_pass.in_set(RenderSet::Lit).run_if(frame_needed));
     }
 }
 
@@ -277,7 +281,7 @@ pub fn prepare_lit(
         stats.resources_created += 1 + u32::from(samples > 1);
     }
     for ripple_variant in [false, true] {
-        if draws.items.iter().any(|d| d.ripple == ripple_variant) {
+        if draws.items.iter().any(|d| d.in_view && d.ripple == ripple_variant) {
             let key = LitKey {
                 format: target.format,
                 samples,
@@ -374,6 +378,7 @@ pub fn lit_pass(
         multiview_mask: None,
     });
     stats.passes += 1;
+    stats.lit_passes += 1;
     if !prepared.has_camera {
         return;
     }
@@ -389,8 +394,13 @@ pub fn lit_pass(
             continue;
         };
         pass.set_pipeline(pipeline);
-        for item in draws.items.iter().filter(|i| i.ripple == ripple_variant) {
+        for item in draws.items.iter().filter(|i| i.in_view && i.ripple == ripple_variant) {
             draw_item(&mut pass, item, &meshes, &objects, &mut stats);
+            if ripple_variant {
+                stats.ripple_draws += 1;
+            } else {
+                stats.plain_draws += 1;
+            }
         }
     }
 }

@@ -6,6 +6,7 @@
 
 pub mod bindings;
 pub mod capture;
+pub mod changes;
 pub mod compute;
 pub mod context;
 pub mod frame;
@@ -20,7 +21,8 @@ pub mod surface;
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::app::{App, Plugin, Render};
+use crate::app::{App, Plugin, Render, Update};
+use crate::core::MotionSet;
 
 /// The order of a frame. Configured once, chained; systems join with `.in_set`.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -39,6 +41,18 @@ pub enum RenderSet {
     Readback,
 }
 
+/// Whether the engine skips work the frame doesn't need.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum SkipMode {
+    /// Skip unchanged frames, unchanged uploads, culled draws, unneeded shadow
+    /// maps and repeated dispatches; never wait for the GPU unless asked.
+    #[default]
+    WhenUnneeded,
+    /// Everything every frame, as the original did: every pass, every upload,
+    /// no culling, the dispatch and a CPU wait for its result. For comparison.
+    Never,
+}
+
 /// Frame-wide render settings.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RenderSettings {
@@ -46,6 +60,8 @@ pub struct RenderSettings {
     pub msaa: u32,
     /// Clear colour, linear RGBA (the original's black).
     pub clear_color: [f64; 4],
+    /// Whether unneeded work is skipped.
+    pub skip: SkipMode,
 }
 
 impl Default for RenderSettings {
@@ -53,6 +69,7 @@ impl Default for RenderSettings {
         Self {
             msaa: 4,
             clear_color: [0.0, 0.0, 0.0, 1.0],
+            skip: SkipMode::WhenUnneeded,
         }
     }
 }
@@ -86,14 +103,20 @@ impl Plugin for RenderPlugin {
         app.world.init_resource::<capture::CaptureRequest>();
         app.world.init_resource::<capture::CapturedFrame>();
         app.world.init_resource::<capture::CaptureInFlight>();
+        app.world.init_resource::<capture::LastCapture>();
+        app.world.init_resource::<changes::FrameNeed>();
         app.insert_resource(prepare::ViewUniforms::new(&ctx));
         app.insert_resource(prepare::ObjectUniforms::new(&ctx));
+        // After motion (so the window can skip acquiring when nothing changed)
+        // and again before rendering (for changes made in between).
+        app.add_systems(Update, changes::detect_changes.after(MotionSet::Propagate));
         app.add_systems(
             Render,
             (
+                changes::detect_changes,
                 frame::begin_frame,
-                prepare::prepare_view_and_lights,
-                prepare::prepare_objects,
+                prepare::prepare_objects.run_if(changes::frame_needed),
+                prepare::prepare_view_and_lights.run_if(changes::frame_needed),
             )
                 .chain()
                 .in_set(RenderSet::Prepare),
@@ -107,6 +130,11 @@ impl Plugin for RenderPlugin {
         app.add_plugin(shadow::ShadowPlugin);
         app.add_plugin(lit::LitPlugin);
         app.add_plugin(compute::ComputePlugin);
-        app.add_systems(Render, capture::finish_capture.in_set(RenderSet::Readback));
+        app.add_systems(
+            Render,
+            (capture::finish_capture, changes::frame_done)
+                .chain()
+                .in_set(RenderSet::Readback),
+        );
     }
 }

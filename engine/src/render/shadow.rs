@@ -9,14 +9,15 @@
 
 use bevy_ecs::prelude::*;
 
-use super::RenderSet;
 use super::bindings;
+use super::changes::frame_needed;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats};
 use super::gpu_types::{GpuShadowView, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
 use super::meshes::{MeshCache, vertex_layout};
-use super::prepare::{DrawList, ObjectUniforms, PreparedLights, draw_item, prepare_objects};
+use super::prepare::{DrawList, ObjectUniforms, PreparedLights, draw_item, prepare_view_and_lights};
 use super::shaders;
+use super::{RenderSet, RenderSettings, SkipMode};
 use crate::app::{App, Plugin, Render};
 use crate::core::components::ShadowSettings;
 
@@ -34,9 +35,12 @@ impl Plugin for ShadowPlugin {
         app.insert_resource(maps).insert_resource(pipeline);
         app.add_systems(
             Render,
-            prepare_shadow_maps.in_set(RenderSet::Prepare).after(prepare_objects),
+            prepare_shadow_maps
+                .in_set(RenderSet::Prepare)
+                .after(prepare_view_and_lights)
+                .run_if(frame_needed),
         );
-        app.add_systems(Render, shadow_pass.in_set(RenderSet::Shadow));
+        app.add_systems(Render, shadow_pass.in_set(RenderSet::Shadow).run_if(frame_needed));
     }
 }
 
@@ -63,6 +67,8 @@ pub struct ShadowMaps {
     pub view_buffer: wgpu::Buffer,
     /// Bind group over `view_buffer`.
     pub view_bind_group: wgpu::BindGroup,
+    /// The matrices in `view_buffer`, so unchanged ones are not uploaded again.
+    uploaded: Vec<glam::Mat4>,
 }
 
 impl ShadowMaps {
@@ -120,6 +126,7 @@ impl ShadowMaps {
             view_layout,
             view_buffer,
             view_bind_group,
+            uploaded: Vec::new(),
         }
     }
 
@@ -236,6 +243,7 @@ impl ShadowPipeline {
 pub fn prepare_shadow_maps(
     ctx: Res<GpuContext>,
     settings: Res<ShadowSettings>,
+    render: Res<RenderSettings>,
     prepared: Res<PreparedLights>,
     mut maps: ResMut<ShadowMaps>,
     mut pipeline: ResMut<ShadowPipeline>,
@@ -263,7 +271,11 @@ pub fn prepare_shadow_maps(
         stats.resources_created += 1;
     }
     maps.active_layers = layers;
+    let force = render.skip == SkipMode::Never;
     for (layer, clip) in prepared.shadow_layers.iter().enumerate() {
+        if !force && maps.uploaded.get(layer) == Some(clip) {
+            continue;
+        }
         let view = GpuShadowView { clip_from_world: *clip };
         ctx.queue.write_buffer(
             &maps.view_buffer,
@@ -272,6 +284,7 @@ pub fn prepare_shadow_maps(
         );
         stats.bytes_uploaded += std::mem::size_of::<GpuShadowView>() as u64;
     }
+    maps.uploaded.clone_from(&prepared.shadow_layers);
     let bias = (settings.constant_bias, settings.slope_bias.to_bits());
     if pipeline.bias != bias {
         let rebuilt = ShadowPipeline::create(&ctx, &pipeline.layout, &pipeline.module, &settings);
@@ -281,8 +294,9 @@ pub fn prepare_shadow_maps(
     }
 }
 
-/// Records one depth pass per casting light, drawing every shadow caster.
-/// No casting light: no pass.
+/// Records one depth pass per shadow layer, drawing the casters inside that
+/// light's box. No layer (no casting light, or none with a caster and a
+/// receiver in its box): no pass.
 #[allow(clippy::too_many_arguments)]
 pub fn shadow_pass(
     maps: Res<ShadowMaps>,
@@ -317,13 +331,14 @@ pub fn shadow_pass(
             multiview_mask: None,
         });
         stats.passes += 1;
+        stats.shadow_passes += 1;
         pass.set_pipeline(&pipeline.pipeline);
         pass.set_bind_group(
             bindings::group::VIEW,
             &maps.view_bind_group,
             &[(u64::from(layer) * UNIFORM_STRIDE) as u32],
         );
-        for item in draws.items.iter().filter(|i| i.casts_shadow) {
+        for item in draws.items.iter().filter(|i| i.shadow_layers & (1 << layer) != 0) {
             draw_item(&mut pass, item, &meshes, &objects, &mut stats);
         }
     }
