@@ -22,6 +22,9 @@ pub struct Cli {
 pub enum Command {
     /// Render frames headless to a PNG (and the scene state to JSON).
     Render(RenderArgs),
+    /// Benchmarks: `bench skip` compares skipping unneeded work with doing
+    /// everything every frame, per scene variant.
+    Bench(BenchArgs),
     /// Advance the scene to 10³, 10⁶ and 10⁹ s and report every moving
     /// quantity's worst deviation from its f64 closed form (no GPU needed).
     Stress(StressArgs),
@@ -116,6 +119,9 @@ pub struct RenderArgs {
     /// Where to write the exact scene state of the last frame, as JSON.
     #[arg(long)]
     pub state: Option<PathBuf>,
+    /// Print the frame counters (passes, draws, dispatches, uploads, waits, …) of each frame.
+    #[arg(long)]
+    pub stats: bool,
 }
 
 fn parse_msaa(s: &str) -> Result<u32, String> {
@@ -131,4 +137,31 @@ fn parse_time(s: &str) -> Result<f64, String> {
         Ok(t) => Err(format!("{t} is not a time: use a finite number of seconds ≥ 0")),
         Err(e) => Err(format!("{s:?} is not a number: {e}")),
     }
+}
+
+/// Which benchmark.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BenchKind {
+    /// Frame time with skipping on and with everything every frame, per scene variant.
+    Skip,
+}
+
+/// Options of `game bench`.
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// The benchmark to run.
+    #[arg(value_enum)]
+    pub kind: BenchKind,
+    /// Timed frames per variant and mode (after 10 warm-up frames).
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub frames: u32,
+    /// Target width.
+    #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub width: u32,
+    /// Target height.
+    #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub height: u32,
+    /// Also write the Markdown table to this file.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
 }

@@ -3,6 +3,7 @@
 //! 0 success, 1 a `stress --check` over its limits, 2 invalid input (bad flags
 //! or values, no display), 3 a failure at run time (no adapter, GPU error, I/O).
 
+mod bench_cmd;
 mod cli;
 mod output;
 mod render_cmd;
@@ -19,6 +20,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Some(cli::Command::Render(args)) => render_cmd::run(&args),
         Some(cli::Command::Stress(args)) => stress_cmd::run(&args),
+        Some(cli::Command::Bench(args)) => bench_cmd::run(&args),
         None => window::run(&cli.window),
     };
     match result {

@@ -7,6 +7,8 @@ use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::cli::RenderArgs;
 use crate::output::{AppError, check_writable, write_atomic, write_png};
 
+const STATS_HEADER: &str = " frame shadow    lit disp  draws culled   uploaded pipelines resources readbacks gpu_waits submits";
+
 /// Renders `args.frames` frames and writes the last.
 pub fn run(args: &RenderArgs) -> Result<(), AppError> {
     check_writable(&args.out)?;
@@ -35,6 +37,27 @@ pub fn run(args: &RenderArgs) -> Result<(), AppError> {
             renderer.render()?;
         }
         times.push(start.elapsed().as_secs_f64());
+        if args.stats && (args.frames <= 20 || k < 5 || k + 5 >= args.frames) {
+            let s = renderer.stats();
+            if k == 0 {
+                println!("{}", STATS_HEADER);
+            }
+            println!(
+                "{:>6} {:>6} {:>6} {:>4} {:>6} {:>6} {:>10} {:>9} {:>9} {:>9} {:>9} {:>5}",
+                k + 1,
+                s.shadow_passes,
+                s.lit_passes,
+                s.dispatches,
+                s.draws,
+                s.culled,
+                s.bytes_uploaded,
+                s.pipelines_created,
+                s.resources_created,
+                s.readbacks,
+                s.gpu_waits,
+                s.submits
+            );
+        }
         if args.frames >= 10 && (k + 1) % (args.frames / 10).max(1) == 0 {
             eprintln!("frame {}/{}", k + 1, args.frames);
         }
