@@ -28,8 +28,16 @@ struct Variant {
 }
 
 const VARIANTS: &[Variant] = &[
-    Variant { name: "default scene, animated", animated: true, setup: |_, _| {} },
-    Variant { name: "default scene, paused", animated: false, setup: |_, _| {} },
+    Variant {
+        name: "default scene, animated",
+        animated: true,
+        setup: |_, _| {},
+    },
+    Variant {
+        name: "default scene, paused",
+        animated: false,
+        setup: |_, _| {},
+    },
     Variant {
         name: "no light casts a shadow",
         animated: true,
@@ -68,9 +76,17 @@ const VARIANTS: &[Variant] = &[
         setup: |r, _| {
             for i in 0..64 {
                 let x = (i % 8) as f32 * 1.5 - 5.0;
-                let z = if i < 32 { (i / 8) as f32 * 1.5 - 2.0 } else { -200.0 - i as f32 };
+                let z = if i < 32 {
+                    (i / 8) as f32 * 1.5 - 2.0
+                } else {
+                    -200.0 - i as f32
+                };
                 r.world().spawn((
-                    Sphere { radius: 0.4, lat_bands: 24, lon_bands: 24 },
+                    Sphere {
+                        radius: 0.4,
+                        lat_bands: 24,
+                        lon_bands: 24,
+                    },
                     Material::default(),
                     Transform::from_translation(Vec3::new(x, -5.0, z)),
                     GlobalTransform::default(),
@@ -83,7 +99,11 @@ const VARIANTS: &[Variant] = &[
 
 /// Milliseconds per frame for `variant` in `mode`.
 fn measure(ctx: &GpuContext, args: &BenchArgs, variant: &Variant, mode: SkipMode) -> Result<f64, AppError> {
-    let options = HeadlessOptions { width: args.width, height: args.height, ..HeadlessOptions::default() };
+    let options = HeadlessOptions {
+        width: args.width,
+        height: args.height,
+        ..HeadlessOptions::default()
+    };
     let (mut r, scene) = {
         let mut r = HeadlessRenderer::with_context(ctx.clone(), options)?;
         let scene = spawn_default_scene(r.world());
@@ -92,7 +112,13 @@ fn measure(ctx: &GpuContext, args: &BenchArgs, variant: &Variant, mode: SkipMode
     (variant.setup)(&mut r, &scene);
     r.world().resource_mut::<RenderSettings>().skip = mode;
     let step = 1.0 / 60.0;
-    let time_of = |k: u32| if variant.animated { 1.0 + f64::from(k) * step } else { 1.0 };
+    let time_of = |k: u32| {
+        if variant.animated {
+            1.0 + f64::from(k) * step
+        } else {
+            1.0
+        }
+    };
     let wait = |r: &HeadlessRenderer| {
         let _ = r.context().device.poll(wgpu::PollType::wait_indefinitely());
     };
@@ -127,7 +153,11 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         eprintln!("[{}/{}] {}", i + 1, VARIANTS.len(), variant.name);
         let skip = measure(&ctx, args, variant, SkipMode::WhenUnneeded)?;
         let forced = measure(&ctx, args, variant, SkipMode::Never)?;
-        table.push_str(&format!("| {} | {skip:.3} | {forced:.3} | {:.1}× |\n", variant.name, forced / skip));
+        table.push_str(&format!(
+            "| {} | {skip:.3} | {forced:.3} | {:.1}× |\n",
+            variant.name,
+            forced / skip
+        ));
     }
     print!("{table}");
     if let Some(out) = &args.out {

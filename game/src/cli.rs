@@ -22,6 +22,8 @@ pub struct Cli {
 pub enum Command {
     /// Render frames headless to a PNG (and the scene state to JSON).
     Render(RenderArgs),
+    /// Scene files: print the default scene as RON, or check files.
+    Scene(SceneArgs),
     /// Benchmarks: `bench skip` compares skipping unneeded work with doing
     /// everything every frame, per scene variant.
     Bench(BenchArgs),
@@ -90,6 +92,9 @@ pub struct WindowArgs {
     /// Start with time paused (Space resumes).
     #[arg(long)]
     pub start_paused: bool,
+    /// A RON scene file instead of the default scene (see assets/scenes/).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 /// Options of `game render`.
@@ -122,6 +127,9 @@ pub struct RenderArgs {
     /// Print the frame counters (passes, draws, dispatches, uploads, waits, …) of each frame.
     #[arg(long)]
     pub stats: bool,
+    /// A RON scene file instead of the default scene (see assets/scenes/).
+    #[arg(long)]
+    pub scene: Option<PathBuf>,
 }
 
 fn parse_msaa(s: &str) -> Result<u32, String> {
@@ -164,4 +172,15 @@ pub struct BenchArgs {
     /// Also write the Markdown table to this file.
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// Options of `game scene`.
+#[derive(Args, Debug, Clone)]
+pub struct SceneArgs {
+    /// Print the default scene as RON (a starting point for your own).
+    #[arg(long, conflicts_with = "check")]
+    pub print_default: bool,
+    /// Parse and validate these files; report every error with file, line and column.
+    #[arg(long, num_args = 1..)]
+    pub check: Vec<PathBuf>,
 }

@@ -7,6 +7,7 @@ mod bench_cmd;
 mod cli;
 mod output;
 mod render_cmd;
+mod scene_cmd;
 mod stress_cmd;
 mod window;
 
@@ -21,6 +22,7 @@ fn main() -> ExitCode {
         Some(cli::Command::Render(args)) => render_cmd::run(&args),
         Some(cli::Command::Stress(args)) => stress_cmd::run(&args),
         Some(cli::Command::Bench(args)) => bench_cmd::run(&args),
+        Some(cli::Command::Scene(args)) => scene_cmd::run(&args),
         None => window::run(&cli.window),
     };
     match result {

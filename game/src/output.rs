@@ -55,6 +55,14 @@ fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
+/// Loads a scene file, or the default scene when `path` is `None`; errors are usage errors (exit 2).
+pub fn load_scene(path: Option<&Path>) -> Result<engine::core::scene_file::SceneFile, AppError> {
+    match path {
+        None => Ok(engine::core::scene::default_scene_file()),
+        Some(p) => engine::core::scene_file::SceneFile::load(p).map_err(|e| AppError::Usage(e.to_string())),
+    }
+}
+
 /// Checks before any rendering that `path`'s folder exists and is writable.
 pub fn check_writable(path: &Path) -> Result<(), AppError> {
     let tmp = temp_path(path);

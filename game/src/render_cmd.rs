@@ -1,16 +1,18 @@
-//! `game render`: the default scene headless, at a given time, to PNG and JSON.
+//! `game render`: the default scene (or `--scene FILE`) headless, at a given time, to PNG and JSON.
 
 use std::time::Instant;
 
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 
 use crate::cli::RenderArgs;
-use crate::output::{AppError, check_writable, write_atomic, write_png};
+use crate::output::{AppError, check_writable, load_scene, write_atomic, write_png};
 
-const STATS_HEADER: &str = " frame shadow    lit disp  draws culled   uploaded pipelines resources readbacks gpu_waits submits";
+const STATS_HEADER: &str =
+    " frame shadow    lit disp  draws culled   uploaded pipelines resources readbacks gpu_waits submits";
 
 /// Renders `args.frames` frames and writes the last.
 pub fn run(args: &RenderArgs) -> Result<(), AppError> {
+    let scene = load_scene(args.scene.as_deref())?;
     check_writable(&args.out)?;
     if let Some(state) = &args.state {
         check_writable(state)?;
@@ -21,7 +23,8 @@ pub fn run(args: &RenderArgs) -> Result<(), AppError> {
         msaa: args.msaa,
         ..HeadlessOptions::default()
     };
-    let (mut renderer, _scene) = HeadlessRenderer::with_default_scene(options)?;
+    let mut renderer = HeadlessRenderer::new(options)?;
+    scene.spawn(renderer.world());
     eprintln!("adapter: {}", renderer.context().describe());
 
     let mut last = None;

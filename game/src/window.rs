@@ -8,7 +8,6 @@ use std::time::{Duration, Instant};
 
 use bevy_ecs::change_detection::DetectChangesMut;
 use engine::core::CorePlugin;
-use engine::core::scene::spawn_default_scene;
 use engine::core::time::Clock;
 use engine::core::time::Time;
 use engine::render::changes::FrameNeed;
@@ -25,10 +24,12 @@ use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
 use crate::cli::WindowArgs;
-use crate::output::AppError;
+use crate::output::{AppError, load_scene};
+use engine::core::scene_file::SceneFile;
 
 /// Opens the window and runs until it is closed.
 pub fn run(args: &WindowArgs) -> Result<(), AppError> {
+    let scene = load_scene(args.scene.as_deref())?;
     let event_loop = EventLoop::new().map_err(|e| {
         AppError::Usage(format!(
             "cannot open a window ({e}). Without a display, render headless instead: \
@@ -38,6 +39,7 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
     let mut handler = WindowApp {
         args: args.clone(),
         display: Some(event_loop.owned_display_handle()),
+        scene,
         running: None,
         error: None,
     };
@@ -61,6 +63,7 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
 struct WindowApp {
     args: WindowArgs,
     display: Option<winit::event_loop::OwnedDisplayHandle>,
+    scene: SceneFile,
     running: Option<Running>,
     error: Option<AppError>,
 }
@@ -80,6 +83,7 @@ impl Running {
     fn new(
         event_loop: &ActiveEventLoop,
         args: &WindowArgs,
+        scene: &SceneFile,
         display: winit::event_loop::OwnedDisplayHandle,
     ) -> Result<Self, AppError> {
         let attributes = Window::default_attributes()
@@ -113,7 +117,7 @@ impl Running {
                 ..RenderSettings::default()
             });
         app.add_plugin(CorePlugin).add_plugin(RenderPlugin);
-        spawn_default_scene(&mut app.world);
+        scene.spawn(&mut app.world);
         Ok(Self {
             window,
             surface,
@@ -241,7 +245,7 @@ impl ApplicationHandler for WindowApp {
         let Some(display) = self.display.take() else {
             return;
         };
-        match Running::new(event_loop, &self.args, display) {
+        match Running::new(event_loop, &self.args, &self.scene, display) {
             Ok(running) => {
                 running.window.request_redraw();
                 self.running = Some(running);

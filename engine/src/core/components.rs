@@ -66,6 +66,7 @@ impl Plane {
 
 /// Metallic-roughness PBR material.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Material {
     /// Linear base colour (albedo for dielectrics, F0 for metals).
     pub base_color: Vec3,
@@ -177,6 +178,7 @@ pub struct ShadowCaster;
 
 /// The box a shadow-casting light renders its orthographic depth map over.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ShadowBox {
     /// Half the box's width (light-space x), world units.
     pub half_width: f32,
@@ -260,6 +262,7 @@ impl PointLight {
 
 /// A perspective camera looking from `eye` at `target`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Camera {
     /// Position.
     pub eye: Vec3,
@@ -319,6 +322,7 @@ pub enum NoiseKind {
 
 /// The water-like ripple on the normals of materials with `ripple: true`.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Ripple {
     /// Strength of the normal perturbation (0 disables it).
     pub amplitude: f32,
@@ -349,6 +353,7 @@ impl Default for Ripple {
 
 /// How shadow maps are made and applied.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ShadowSettings {
     /// Side of each square depth map, texels.
     pub map_size: u32,

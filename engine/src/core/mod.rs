@@ -8,6 +8,7 @@ pub mod mesh;
 pub mod motion;
 pub mod noise;
 pub mod scene;
+pub mod scene_file;
 pub mod stress;
 pub mod time;
 pub mod validate;

@@ -15,6 +15,7 @@ use crate::error::SceneError;
 
 /// One term `amplitude · sin(rate · t + phase)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SineTerm {
     /// Amplitude, world units.
     pub amplitude: f64,
@@ -38,8 +39,10 @@ impl SineTerm {
 
 /// Sums of sines per axis added to `origin`: the sphere's unpredictable path.
 #[derive(Component, Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Wander {
-    /// Centre of the motion.
+    /// Centre of the motion (default the origin; a scene file adds the entity's position).
+    #[serde(default)]
     pub origin: Vec3,
     /// Terms for x, y and z.
     pub axes: [Vec<SineTerm>; 3],
@@ -88,6 +91,7 @@ impl Wander {
 
 /// Rotation about `axis` by `rate · t + phase`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Spin {
     /// Rotation axis (normalised when used).
     pub axis: Vec3,
@@ -114,6 +118,7 @@ impl Spin {
 
 /// Circular motion in a horizontal plane: `centre + (r cos(ωt+φ), h, r sin(ωt+φ))`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Orbit {
     /// Centre of the circle (its height is added to `height`).
     pub centre: Vec3,
@@ -153,6 +158,7 @@ impl Orbit {
 
 /// A light colour cycling per channel: `mean + amplitude · sin(rate · t + phaseₖ)`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ColorCycle {
     /// Radians per second.
     pub rate: f64,

@@ -14,6 +14,7 @@ use glam::{Vec2, Vec3};
 
 use super::components::*;
 use super::motion::{ColorCycle, Orbit, Spin, Wander};
+use super::scene_file::{Bounded, LightEntry, PlaneEntry, SceneFile, SphereEntry, Validated};
 
 /// Handles of the entities [`spawn_default_scene`] made.
 #[derive(Resource, Debug, Clone, Copy)]
@@ -61,81 +62,76 @@ pub fn default_light() -> PointLight {
     }
 }
 
-/// Spawns the default scene into `world` and records its handles as a
-/// [`DefaultScene`] resource.
-pub fn spawn_default_scene(world: &mut World) -> DefaultScene {
-    let camera = world.spawn((Name::new("camera"), default_camera())).id();
-    let sphere = world
-        .spawn((
-            Name::new("sphere"),
-            Sphere {
-                radius: 1.0,
-                lat_bands: 40,
-                lon_bands: 40,
-            },
-            seed_sphere_material(),
-            Transform {
-                pivot: Pivot::WorldOrigin,
-                ..Transform::default()
-            },
-            GlobalTransform::default(),
-            Wander::seed(),
-            Spin {
+/// The default scene as data: what `assets/scenes/default.ron` holds.
+pub fn default_scene_file() -> SceneFile {
+    let light = |name: &str, angular_speed, phases| {
+        let l = default_light();
+        LightEntry {
+            name: Some(name.into()),
+            position: Vec3::ZERO,
+            color: l.color,
+            intensity: l.intensity,
+            ambient: l.ambient,
+            casts_shadow: l.casts_shadow,
+            shadow_box: l.shadow_box,
+            orbit: Some(Validated(Orbit {
+                centre: Vec3::ZERO,
+                radius: 5.0,
+                height: 5.0,
+                angular_speed,
+                phase: 0.0,
+            })),
+            color_cycle: Some(Validated(ColorCycle::half_sine(phases))),
+        }
+    };
+    SceneFile {
+        camera: Validated(default_camera()),
+        spheres: Bounded(vec![SphereEntry {
+            name: Some("sphere".into()),
+            radius: 1.0,
+            lat_bands: 40,
+            lon_bands: 40,
+            material: Validated(seed_sphere_material()),
+            position: Vec3::ZERO,
+            pivot: Pivot::WorldOrigin,
+            wander: Some(Validated(Wander::seed())),
+            spin: Some(Validated(Spin {
                 axis: Vec3::Y,
                 rate: 1.0,
                 phase: 0.0,
-            },
-            ShadowCaster,
-        ))
-        .id();
-    let plane = world
-        .spawn((
-            Name::new("ground"),
-            Plane {
-                half_extent: Vec2::splat(10.0),
-            },
-            Material {
+            })),
+            casts_shadow: true,
+        }]),
+        planes: Bounded(vec![PlaneEntry {
+            name: Some("ground".into()),
+            half_extent: Vec2::splat(10.0),
+            position: Vec3::new(0.0, -6.0, 0.0),
+            material: Validated(Material {
                 base_color: Vec3::splat(0.7),
                 roughness: 0.8,
                 metallic: 0.0,
                 ripple: false,
-            },
-            Transform::from_translation(Vec3::new(0.0, -6.0, 0.0)),
-            GlobalTransform::default(),
-        ))
-        .id();
-    let orbit = |angular_speed| Orbit {
-        centre: Vec3::ZERO,
-        radius: 5.0,
-        height: 5.0,
-        angular_speed,
-        phase: 0.0,
-    };
-    let light_a = world
-        .spawn((
-            Name::new("light 1"),
-            default_light(),
-            orbit(1.0),
-            ColorCycle::half_sine([0.0, 2.094, 4.188]),
-            Transform::default(),
-            GlobalTransform::default(),
-        ))
-        .id();
-    let light_b = world
-        .spawn((
-            Name::new("light 2"),
-            default_light(),
-            orbit(-1.0),
-            ColorCycle::half_sine([1.0, 3.0, 5.0]),
-            Transform::default(),
-            GlobalTransform::default(),
-        ))
-        .id();
+            }),
+            casts_shadow: false,
+        }]),
+        lights: Bounded(vec![
+            light("light 1", 1.0, [0.0, 2.094, 4.188]),
+            light("light 2", -1.0, [1.0, 3.0, 5.0]),
+        ]),
+        ripple: Validated(Ripple::default()),
+        shadow: Validated(ShadowSettings::default()),
+    }
+}
+
+/// Spawns the default scene into `world` and records its handles as a
+/// [`DefaultScene`] resource.
+pub fn spawn_default_scene(world: &mut World) -> DefaultScene {
+    let spawned = default_scene_file().spawn(world);
     let handles = DefaultScene {
-        camera,
-        sphere,
-        plane,
-        lights: [light_a, light_b],
+        camera: spawned.camera,
+        sphere: spawned.spheres[0],
+        plane: spawned.planes[0],
+        lights: [spawned.lights[0], spawned.lights[1]],
     };
     world.insert_resource(handles);
     handles
