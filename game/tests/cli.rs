@@ -217,3 +217,43 @@ fn a_paused_window_presents_once_and_then_skips_unchanged_frames() {
         "{err}"
     );
 }
+
+#[test]
+fn render_takes_a_scene_file_and_reports_a_bad_one_with_its_position() {
+    let dir = out_dir("scene");
+    let assets = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../assets/scenes");
+    let png = dir.join("still.png");
+    let o = game()
+        .args(["render", "--width", "96", "--height", "72", "--scene"])
+        .arg(assets.join("still.ron"))
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(png.exists());
+    let bad = dir.join("bad.ron");
+    std::fs::write(&bad, "(\n  spheres: [\n    (radius: 0.0),\n  ],\n)\n").unwrap();
+    let o = game()
+        .args(["render", "--scene"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(dir.join("x.png"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains(&format!("{}:3:", bad.display())) && err.contains("sphere.radius = 0"),
+        "{err}"
+    );
+    assert!(!dir.join("x.png").exists(), "nothing is written for a bad scene");
+    let o = game()
+        .args(["scene", "--check"])
+        .arg(assets.join("default.ron"))
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("default.ron: ok"));
+}

@@ -13,9 +13,9 @@ use super::components::{PointLight, Transform};
 use super::time::{Time, phase};
 use crate::error::SceneError;
 
-/// One term `amplitude · sin(rate · t + phase)`.
+/// One term `amplitude · sin(rate · t + phase)`; checked finite as it is read.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "RawSineTerm")]
 pub struct SineTerm {
     /// Amplitude, world units.
     pub amplitude: f64,
@@ -25,7 +25,35 @@ pub struct SineTerm {
     pub phase: f64,
 }
 
+/// [`SineTerm`] as written in a file, before its check.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSineTerm {
+    amplitude: f64,
+    rate: f64,
+    phase: f64,
+}
+
+impl TryFrom<RawSineTerm> for SineTerm {
+    type Error = SceneError;
+    fn try_from(r: RawSineTerm) -> Result<Self, SceneError> {
+        let t = SineTerm::new(r.amplitude, r.rate, r.phase);
+        t.validate()?;
+        Ok(t)
+    }
+}
+
+/// Most sine terms per axis of a [`Wander`].
+pub const MAX_WANDER_TERMS: usize = 64;
+
 impl SineTerm {
+    /// Checks every parameter is finite.
+    pub fn validate(&self) -> Result<(), SceneError> {
+        SceneError::finite("wander.amplitude", self.amplitude)?;
+        SceneError::finite("wander.rate", self.rate)?;
+        SceneError::finite("wander.phase", self.phase)
+    }
+
     /// A term.
     pub const fn new(amplitude: f64, rate: f64, phase: f64) -> Self {
         Self { amplitude, rate, phase }
@@ -80,10 +108,11 @@ impl Wander {
     /// Checks that every term is finite.
     pub fn validate(&self) -> Result<(), SceneError> {
         SceneError::finite_vec3("wander.origin", self.origin)?;
-        for term in self.axes.iter().flatten() {
-            SceneError::finite("wander.amplitude", term.amplitude)?;
-            SceneError::finite("wander.rate", term.rate)?;
-            SceneError::finite("wander.phase", term.phase)?;
+        for axis in &self.axes {
+            SceneError::count("wander.axes terms", axis.len() as u64, 0, MAX_WANDER_TERMS as u64)?;
+            for term in axis {
+                term.validate()?;
+            }
         }
         Ok(())
     }

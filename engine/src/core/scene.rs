@@ -66,7 +66,7 @@ pub fn default_light() -> PointLight {
 pub fn default_scene_file() -> SceneFile {
     let light = |name: &str, angular_speed, phases| {
         let l = default_light();
-        LightEntry {
+        Validated(LightEntry {
             name: Some(name.into()),
             position: Vec3::ZERO,
             color: l.color,
@@ -82,11 +82,11 @@ pub fn default_scene_file() -> SceneFile {
                 phase: 0.0,
             })),
             color_cycle: Some(Validated(ColorCycle::half_sine(phases))),
-        }
+        })
     };
     SceneFile {
         camera: Validated(default_camera()),
-        spheres: Bounded(vec![SphereEntry {
+        spheres: Bounded(vec![Validated(SphereEntry {
             name: Some("sphere".into()),
             radius: 1.0,
             lat_bands: 40,
@@ -101,8 +101,8 @@ pub fn default_scene_file() -> SceneFile {
                 phase: 0.0,
             })),
             casts_shadow: true,
-        }]),
-        planes: Bounded(vec![PlaneEntry {
+        })]),
+        planes: Bounded(vec![Validated(PlaneEntry {
             name: Some("ground".into()),
             half_extent: Vec2::splat(10.0),
             position: Vec3::new(0.0, -6.0, 0.0),
@@ -113,7 +113,7 @@ pub fn default_scene_file() -> SceneFile {
                 ripple: false,
             }),
             casts_shadow: false,
-        }]),
+        })]),
         lights: Bounded(vec![
             light("light 1", 1.0, [0.0, 2.094, 4.188]),
             light("light 2", -1.0, [1.0, 3.0, 5.0]),

@@ -82,6 +82,54 @@ impl<'de, T: Deserialize<'de>, const MAX: usize> Deserialize<'de> for Bounded<T,
     }
 }
 
+/// Field-level checks, so an error points at the value itself.
+mod field {
+    use super::*;
+
+    fn check<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+        d: D,
+        ok: impl FnOnce(&T) -> Result<(), SceneError>,
+    ) -> Result<T, D::Error> {
+        let v = T::deserialize(d)?;
+        ok(&v).map_err(de::Error::custom)?;
+        Ok(v)
+    }
+
+    pub fn radius<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+        check(d, |v: &f32| SceneError::positive("sphere.radius", f64::from(*v)))
+    }
+
+    pub fn lat_bands<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+        check(d, |v: &u32| {
+            SceneError::count(
+                "sphere.lat_bands",
+                u64::from(*v),
+                u64::from(MIN_BANDS),
+                u64::from(MAX_BANDS),
+            )
+        })
+    }
+
+    pub fn lon_bands<'de, D: Deserializer<'de>>(d: D) -> Result<u32, D::Error> {
+        check(d, |v: &u32| {
+            SceneError::count(
+                "sphere.lon_bands",
+                u64::from(*v),
+                u64::from(MIN_BANDS),
+                u64::from(MAX_BANDS),
+            )
+        })
+    }
+
+    pub fn position<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+        check(d, |v: &Vec3| SceneError::finite_vec3("position", *v))
+    }
+
+    pub fn half_extent<'de, D: Deserializer<'de>>(d: D) -> Result<Vec2, D::Error> {
+        check(d, |v: &Vec2| Plane { half_extent: *v }.validate())
+    }
+}
+
 fn one() -> bool {
     true
 }
@@ -103,18 +151,19 @@ pub struct SphereEntry {
     #[serde(default)]
     pub name: Option<String>,
     /// Radius (> 0).
+    #[serde(deserialize_with = "field::radius")]
     pub radius: f32,
     /// Latitude bands (3 ..= 4096), default 40.
-    #[serde(default = "forty")]
+    #[serde(default = "forty", deserialize_with = "field::lat_bands")]
     pub lat_bands: u32,
     /// Longitude bands (3 ..= 4096), default 40.
-    #[serde(default = "forty")]
+    #[serde(default = "forty", deserialize_with = "field::lon_bands")]
     pub lon_bands: u32,
     /// Material, default grey dielectric.
     #[serde(default)]
     pub material: Validated<Material>,
     /// Position (or wander origin), default the origin.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "field::position")]
     pub position: Vec3,
     /// How spin combines with the position, default `Local`.
     #[serde(default)]
@@ -138,9 +187,10 @@ pub struct PlaneEntry {
     #[serde(default)]
     pub name: Option<String>,
     /// Half size along X and Z (> 0).
+    #[serde(deserialize_with = "field::half_extent")]
     pub half_extent: Vec2,
     /// Position.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "field::position")]
     pub position: Vec3,
     /// Material.
     #[serde(default)]
@@ -158,7 +208,7 @@ pub struct LightEntry {
     #[serde(default)]
     pub name: Option<String>,
     /// Position (ignored while an orbit moves it).
-    #[serde(default)]
+    #[serde(default, deserialize_with = "field::position")]
     pub position: Vec3,
     /// Linear colour, default white (a colour cycle overrides it).
     #[serde(default = "white")]
@@ -202,13 +252,13 @@ pub struct SceneFile {
     pub camera: Validated<Camera>,
     /// Spheres (at most [`MAX_SPHERES`]).
     #[serde(default)]
-    pub spheres: Bounded<SphereEntry, MAX_SPHERES>,
+    pub spheres: Bounded<Validated<SphereEntry>, MAX_SPHERES>,
     /// Planes (at most [`MAX_PLANES`]).
     #[serde(default)]
-    pub planes: Bounded<PlaneEntry, MAX_PLANES>,
+    pub planes: Bounded<Validated<PlaneEntry>, MAX_PLANES>,
     /// Lights (at most [`MAX_LIGHTS`]).
     #[serde(default)]
-    pub lights: Bounded<LightEntry, MAX_LIGHTS>,
+    pub lights: Bounded<Validated<LightEntry>, MAX_LIGHTS>,
     /// Ripple parameters, default the original's.
     #[serde(default)]
     pub ripple: Validated<Ripple>,
@@ -230,6 +280,48 @@ impl Default for Validated<Ripple> {
 impl Default for Validated<ShadowSettings> {
     fn default() -> Self {
         Validated(ShadowSettings::default())
+    }
+}
+
+impl Validate for SphereEntry {
+    fn validate(&self) -> Result<(), SceneError> {
+        Sphere {
+            radius: self.radius,
+            lat_bands: self.lat_bands,
+            lon_bands: self.lon_bands,
+        }
+        .validate()?;
+        SceneError::finite_vec3("sphere.position", self.position)
+    }
+}
+
+impl Validate for PlaneEntry {
+    fn validate(&self) -> Result<(), SceneError> {
+        Plane {
+            half_extent: self.half_extent,
+        }
+        .validate()?;
+        SceneError::finite_vec3("plane.position", self.position)
+    }
+}
+
+impl LightEntry {
+    /// The light component this entry describes.
+    pub fn light(&self) -> PointLight {
+        PointLight {
+            color: self.color,
+            intensity: self.intensity,
+            ambient: self.ambient,
+            casts_shadow: self.casts_shadow,
+            shadow_box: self.shadow_box,
+        }
+    }
+}
+
+impl Validate for LightEntry {
+    fn validate(&self) -> Result<(), SceneError> {
+        self.light().validate()?;
+        SceneError::finite_vec3("light.position", self.position)
     }
 }
 
@@ -332,7 +424,7 @@ impl SceneFile {
             planes: Vec::new(),
             lights: Vec::new(),
         };
-        for (i, s) in self.spheres.0.iter().enumerate() {
+        for (i, Validated(s)) in self.spheres.0.iter().enumerate() {
             let mut e = world.spawn((
                 Name::new(s.name.clone().unwrap_or_else(|| format!("sphere {}", i + 1))),
                 Sphere {
@@ -361,7 +453,7 @@ impl SceneFile {
             }
             spawned.spheres.push(e.id());
         }
-        for (i, p) in self.planes.0.iter().enumerate() {
+        for (i, Validated(p)) in self.planes.0.iter().enumerate() {
             let mut e = world.spawn((
                 Name::new(p.name.clone().unwrap_or_else(|| format!("plane {}", i + 1))),
                 Plane {
@@ -376,16 +468,10 @@ impl SceneFile {
             }
             spawned.planes.push(e.id());
         }
-        for (i, l) in self.lights.0.iter().enumerate() {
+        for (i, Validated(l)) in self.lights.0.iter().enumerate() {
             let mut e = world.spawn((
                 Name::new(l.name.clone().unwrap_or_else(|| format!("light {}", i + 1))),
-                PointLight {
-                    color: l.color,
-                    intensity: l.intensity,
-                    ambient: l.ambient,
-                    casts_shadow: l.casts_shadow,
-                    shadow_box: l.shadow_box,
-                },
+                l.light(),
                 Transform::from_translation(l.position),
                 GlobalTransform::default(),
             ));
