@@ -228,3 +228,14 @@ fn everything_every_frame_mode_does_all_the_work_and_waits() {
         assert!(s.bytes_uploaded > 0);
     }
 }
+
+#[test]
+fn capturing_an_unchanged_frame_that_was_not_captured_draws_it() {
+    for ctx in &adapters() {
+        let (mut r, _) = default_scene(ctx);
+        frame(&mut r, 2.0);
+        let image = r.capture().expect("the pixels of the current frame");
+        assert!(r.stats().passes > 0, "it had to be drawn again to be read");
+        assert!(image == r.render_at(2.0).unwrap(), "and it is the same frame");
+    }
+}

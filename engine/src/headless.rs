@@ -98,8 +98,10 @@ impl HeadlessRenderer {
         Ok(())
     }
 
-    /// Renders one frame (no readback of pixels).
+    /// Renders one frame (no readback of pixels). A lost device is reported
+    /// before any GPU work is attempted.
     pub fn render(&mut self) -> Result<(), EngineError> {
+        self.ctx.check_device()?;
         self.app.render();
         self.frames += 1;
         self.ctx.take_errors(&format!("rendering frame {}", self.frames))
@@ -115,6 +117,14 @@ impl HeadlessRenderer {
             .0
             .take()
             .ok_or_else(|| EngineError::Readback("the frame could not be read back (see the log)".into()))
+    }
+
+    /// Replaces the target with one of `width × height` (same format).
+    pub fn resize(&mut self, width: u32, height: u32) -> Result<(), EngineError> {
+        let format = self.app.world.resource::<FrameTarget>().format;
+        let target = FrameTarget::offscreen(&self.ctx, width, height, format)?;
+        self.app.insert_resource(target);
+        Ok(())
     }
 
     /// Sets the time, updates and captures: the frame at `seconds`.

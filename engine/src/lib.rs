@@ -19,6 +19,7 @@ pub mod core;
 pub mod error;
 pub mod headless;
 pub mod render;
+pub mod soak;
 pub mod state;
 
 pub use app::{App, Plugin, Render, Update};

@@ -17,7 +17,7 @@ use engine::render::context::GpuContext;
 use engine::render::{RenderSettings, SkipMode};
 use glam::Vec3;
 
-use crate::cli::BenchArgs;
+use crate::cli::{BenchArgs, BenchKind};
 use crate::output::{AppError, check_writable, write_atomic};
 
 /// A scene variant: a name, whether time advances, and how it differs from the default.
@@ -136,8 +136,73 @@ fn measure(ctx: &GpuContext, args: &BenchArgs, variant: &Variant, mode: SkipMode
     Ok(start.elapsed().as_secs_f64() * 1e3 / f64::from(args.frames))
 }
 
-/// Runs every variant in both modes and prints the table.
+/// Runs the chosen benchmark.
 pub fn run(args: &BenchArgs) -> Result<(), AppError> {
+    match args.kind {
+        BenchKind::Skip => run_skip(args),
+        BenchKind::Soak => run_soak(args),
+    }
+}
+
+/// The soak: memory and live GPU objects per 400-frame cycle.
+fn run_soak(args: &BenchArgs) -> Result<(), AppError> {
+    if let Some(out) = &args.out {
+        check_writable(out)?;
+    }
+    let ctx = GpuContext::new_headless()?;
+    let cycles = u64::from(args.frames).div_ceil(engine::soak::CYCLE).max(2);
+    let warmup = (cycles / 10).max(1) as usize;
+    eprintln!(
+        "adapter: {}; {cycles} cycles of {} frames, {warmup} of warm-up",
+        ctx.describe(),
+        engine::soak::CYCLE
+    );
+    let start = Instant::now();
+    let report = engine::soak::run(&ctx, cycles, warmup, |s| {
+        if s.frame % (engine::soak::CYCLE * (cycles / 20).max(1)) == 0 {
+            eprintln!(
+                "frame {:>8}: rss {:>7.1} MiB, {} buffers, {} KiB of textures",
+                s.frame,
+                s.rss_bytes as f64 / 1048576.0,
+                s.buffers,
+                s.texture_bytes / 1024
+            );
+        }
+    })?;
+    let mut table = format!(
+        "Adapter: {}; {} frames in {:.0} s; warm-up {} cycles.\n\n| frame | resident memory (MiB) | live buffers | buffer memory (KiB) | texture memory (KiB) |\n| ---: | ---: | ---: | ---: | ---: |\n",
+        ctx.describe(),
+        report.samples.last().map_or(0, |s| s.frame),
+        start.elapsed().as_secs_f64(),
+        report.warmup_cycles
+    );
+    let step = (report.samples.len() / 10).max(1);
+    for (i, s) in report.samples.iter().enumerate() {
+        if i % step == 0 || i + 1 == report.samples.len() || i == report.warmup_cycles {
+            table.push_str(&format!(
+                "| {} | {:.1} | {} | {:.0} | {:.0} |\n",
+                s.frame,
+                s.rss_bytes as f64 / 1048576.0,
+                s.buffers,
+                s.buffer_bytes as f64 / 1024.0,
+                s.texture_bytes as f64 / 1024.0
+            ));
+        }
+    }
+    table.push_str(&format!(
+        "\nGrowth after warm-up: {:.2} % of resident memory; live GPU objects constant: {}.\n",
+        report.rss_growth_percent(),
+        report.gpu_objects_constant(ctx.info.backend != wgpu::Backend::Vulkan)
+    ));
+    print!("{table}");
+    if let Some(out) = &args.out {
+        write_atomic(out, table.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// Runs every variant in both modes and prints the table.
+fn run_skip(args: &BenchArgs) -> Result<(), AppError> {
     if let Some(out) = &args.out {
         check_writable(out)?;
     }

@@ -95,6 +95,9 @@ pub struct WindowArgs {
     /// A RON scene file instead of the default scene (see assets/scenes/).
     #[arg(long)]
     pub scene: Option<PathBuf>,
+    /// Testing: destroy the GPU device after this many frames, to exercise device-loss handling.
+    #[arg(long, hide = true)]
+    pub lose_device_after: Option<u64>,
 }
 
 /// Options of `game render`.
@@ -130,6 +133,9 @@ pub struct RenderArgs {
     /// A RON scene file instead of the default scene (see assets/scenes/).
     #[arg(long)]
     pub scene: Option<PathBuf>,
+    /// Testing: destroy the GPU device after this many frames, to exercise device-loss handling.
+    #[arg(long, hide = true)]
+    pub lose_device_after: Option<u64>,
 }
 
 fn parse_msaa(s: &str) -> Result<u32, String> {
@@ -152,6 +158,8 @@ fn parse_time(s: &str) -> Result<f64, String> {
 pub enum BenchKind {
     /// Frame time with skipping on and with everything every frame, per scene variant.
     Skip,
+    /// Many frames while the scene changes; host memory and live GPU objects per cycle.
+    Soak,
 }
 
 /// Options of `game bench`.
@@ -160,8 +168,9 @@ pub struct BenchArgs {
     /// The benchmark to run.
     #[arg(value_enum)]
     pub kind: BenchKind,
-    /// Timed frames per variant and mode (after 10 warm-up frames).
-    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    /// `skip`: timed frames per variant and mode (after 10 warm-up frames);
+    /// `soak`: frames in all (rounded up to whole 400-frame cycles).
+    #[arg(long, default_value_t = 60, value_parser = clap::value_parser!(u32).range(1..=10_000_000))]
     pub frames: u32,
     /// Target width.
     #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=16384))]

@@ -32,6 +32,9 @@ pub fn run(args: &RenderArgs) -> Result<(), AppError> {
     for k in 0..args.frames {
         // A product, not a running sum: frame k's time has no accumulated rounding.
         let t = args.time + k as f64 * args.step;
+        if args.lose_device_after == Some(k) {
+            renderer.context().lose_device();
+        }
         let start = Instant::now();
         if k + 1 == args.frames {
             last = Some(renderer.render_at(t)?);

@@ -75,6 +75,7 @@ struct Running {
     app: App,
     frames: u64,
     skipped: u64,
+    lose_device_after: Option<u64>,
     fps_since: Instant,
     fps_frames: u32,
 }
@@ -125,6 +126,7 @@ impl Running {
             app,
             frames: 0,
             skipped: 0,
+            lose_device_after: args.lose_device_after,
             fps_since: Instant::now(),
             fps_frames: 0,
         })
@@ -182,6 +184,10 @@ impl Running {
     /// When nothing visible changed (paused, say), nothing is acquired or
     /// rendered: the last presented frame stays on screen.
     fn frame(&mut self) -> Result<(), EngineError> {
+        if self.lose_device_after == Some(self.frames) {
+            self.ctx.lose_device();
+        }
+        self.ctx.check_device()?;
         self.app.update();
         if !self.app.world.resource::<FrameNeed>().needed {
             self.skipped += 1;

@@ -257,3 +257,40 @@ fn render_takes_a_scene_file_and_reports_a_bad_one_with_its_position() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stdout).contains("default.ron: ok"));
 }
+
+#[test]
+fn a_lost_device_ends_render_and_the_window_with_a_clear_message() {
+    let dir = out_dir("lost");
+    let o = game()
+        .args(["render", "--frames", "5", "--lose-device-after", "2"])
+        .arg("--out")
+        .arg(dir.join("x.png"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    assert!(stderr(&o).contains("the GPU device was lost"), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    let xvfb = start_xvfb();
+    let o = game()
+        .env("DISPLAY", &xvfb.1)
+        .env_remove("WAYLAND_DISPLAY")
+        .args([
+            "--lose-device-after",
+            "3",
+            "--exit-after-frames",
+            "50",
+            "--width",
+            "160",
+            "--height",
+            "120",
+        ])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("the GPU device was lost") && err.contains("the window closes"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}

@@ -8,6 +8,7 @@
 
 use bevy_ecs::prelude::*;
 
+use super::capture::{CaptureRequest, LastCapture};
 use super::frame::FrameTarget;
 use super::{RenderSettings, SkipMode};
 use crate::core::components::*;
@@ -48,6 +49,7 @@ pub fn detect_changes(
     mut removed_casters: RemovedComponents<ShadowCaster>,
     (time, ripple, shadow): (Res<Time>, Res<Ripple>, Res<ShadowSettings>),
     (settings, target): (Res<RenderSettings>, Res<FrameTarget>),
+    (capture, last_capture): (Res<CaptureRequest>, Res<LastCapture>),
     mut need: ResMut<FrameNeed>,
     mut last_time: Local<Option<f64>>,
 ) {
@@ -67,6 +69,8 @@ pub fn detect_changes(
         || shadow.is_changed()
         || settings.is_changed()
         || target.is_changed()
+        // Pixels asked for and none kept from the last drawn frame: draw it again.
+        || (capture.0 && last_capture.0.is_none())
     {
         need.needed = true;
     }

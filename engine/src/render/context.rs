@@ -248,6 +248,36 @@ impl GpuContext {
                 .sample_count_supported(samples)
     }
 
+    /// Live GPU buffers and textures, from wgpu's internal counters.
+    /// wgpu-hal 30's Vulkan backend decrements the texture count on destroy
+    /// but never increments it on create, so there only the memory figure
+    /// ([`GpuContext::live_memory`]) is reliable for textures.
+    pub fn live_resources(&self) -> (isize, isize) {
+        let c = self.device.get_internal_counters();
+        (c.hal.buffers.read(), c.hal.textures.read())
+    }
+
+    /// Bytes of live GPU buffer and texture memory (as far as the backend tracks them).
+    pub fn live_memory(&self) -> (isize, isize) {
+        let c = self.device.get_internal_counters();
+        (c.hal.buffer_memory.read(), c.hal.texture_memory.read())
+    }
+
+    /// Destroys the device, as a driver reset would: for testing that loss is
+    /// detected and reported.
+    pub fn lose_device(&self) {
+        self.device.destroy();
+    }
+
+    /// `Err(DeviceLost)` once the device is gone, checked before any GPU work.
+    pub fn check_device(&self) -> Result<(), EngineError> {
+        let _ = self.device.poll(wgpu::PollType::Poll);
+        match self.lost.lock().ok().and_then(|l| l.clone()) {
+            Some(reason) => Err(EngineError::DeviceLost(reason)),
+            None => Ok(()),
+        }
+    }
+
     /// Whether compute shaders are available (always, except on old GL).
     pub fn supports_compute(&self) -> bool {
         self.adapter

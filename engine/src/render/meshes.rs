@@ -1,5 +1,6 @@
 //! GPU meshes, built once per distinct shape and shared: equal spheres (same
-//! radius and bands) use one vertex and index buffer.
+//! radius and bands) use one vertex and index buffer. A mesh no frame has
+//! drawn for a while is freed.
 
 use std::collections::HashMap;
 
@@ -39,7 +40,12 @@ pub struct GpuMesh {
     pub indices: wgpu::Buffer,
     /// Index count.
     pub index_count: u32,
+    /// The last frame that drew it.
+    last_used: u64,
 }
+
+/// Frames a mesh may go unused before it is freed.
+pub const MESH_GRACE_FRAMES: u64 = 120;
 
 /// Bytes per vertex: position and normal, three f32 each.
 pub const VERTEX_STRIDE: u64 = 24;
@@ -78,14 +84,17 @@ impl MeshCache {
         self.meshes.is_empty()
     }
 
-    /// Builds and uploads the mesh for `key` unless present; returns the bytes uploaded.
+    /// Builds and uploads the mesh for `key` unless present, and marks it used
+    /// in `frame`; returns the bytes uploaded.
     pub fn ensure(
         &mut self,
         ctx: &GpuContext,
         key: MeshKey,
+        frame: u64,
         build: impl FnOnce() -> Result<MeshData, SceneError>,
     ) -> Result<u64, SceneError> {
-        if self.meshes.contains_key(&key) {
+        if let Some(mesh) = self.meshes.get_mut(&key) {
+            mesh.last_used = frame;
             return Ok(0);
         }
         let data = build()?;
@@ -112,8 +121,18 @@ impl MeshCache {
                 vertices,
                 indices,
                 index_count: data.indices.len() as u32,
+                last_used: frame,
             },
         );
         Ok(bytes)
+    }
+
+    /// Frees meshes no frame has drawn for [`MESH_GRACE_FRAMES`], so shapes
+    /// that come and go (user spheres of ever-new sizes) don't accumulate.
+    pub fn evict_unused(&mut self, frame: u64) -> usize {
+        let before = self.meshes.len();
+        self.meshes
+            .retain(|_, m| frame.saturating_sub(m.last_used) <= MESH_GRACE_FRAMES);
+        before - self.meshes.len()
     }
 }

@@ -265,7 +265,7 @@ pub fn prepare_objects(
         };
         match material
             .validate()
-            .and_then(|()| meshes.ensure(&ctx, key, || mesh::sphere_mesh(sphere)))
+            .and_then(|()| meshes.ensure(&ctx, key, stats.frame, || mesh::sphere_mesh(sphere)))
         {
             Ok(bytes) => {
                 stats.bytes_uploaded += bytes;
@@ -282,7 +282,7 @@ pub fn prepare_objects(
         };
         match material
             .validate()
-            .and_then(|()| meshes.ensure(&ctx, key, || mesh::plane_mesh(plane)))
+            .and_then(|()| meshes.ensure(&ctx, key, stats.frame, || mesh::plane_mesh(plane)))
         {
             Ok(bytes) => {
                 stats.bytes_uploaded += bytes;
@@ -293,6 +293,7 @@ pub fn prepare_objects(
         }
     }
     found.sort_by_key(|f| f.entity);
+    meshes.evict_unused(stats.frame);
 
     let needed = found.len() as u32;
     let mut upload_all = !cull;

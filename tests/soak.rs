@@ -1,0 +1,91 @@
+//! Long-run robustness, the short version for CI (`game bench soak` runs the
+//! long one): frames while spheres come and go, the target is resized and
+//! frames are captured; after warm-up host memory grows by at most 1 % and
+//! the live GPU buffers and textures are the same at every sample. And a lost
+//! device is reported as such, cleanly.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use engine::EngineError;
+use engine::core::scene::spawn_default_scene;
+use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::render::context::GpuContext;
+use engine_tests::adapters;
+
+#[test]
+fn memory_and_gpu_objects_stay_flat_over_changing_frames() {
+    for ctx in &adapters() {
+        let report = engine::soak::run(ctx, 6, 2, |_| {}).unwrap();
+        let growth = report.rss_growth_percent();
+        let table: Vec<String> = report.samples.iter().map(|s| format!("{s:?}")).collect();
+        assert!(
+            growth <= 1.0,
+            "{}: host memory grew {growth:.2} % after warm-up:\n{}",
+            ctx.describe(),
+            table.join("\n")
+        );
+        let texture_count_reliable = ctx.info.backend != wgpu::Backend::Vulkan;
+        assert!(
+            report.gpu_objects_constant(texture_count_reliable),
+            "{}: live GPU objects changed:\n{}",
+            ctx.describe(),
+            table.join("\n")
+        );
+        assert!(
+            report.samples.iter().all(|s| s.buffers > 0),
+            "the counters must count something"
+        );
+    }
+}
+
+#[test]
+fn a_leak_would_be_seen_by_the_counters() {
+    // The check must be able to fail: buffers created and kept show up.
+    let ctx = &adapters()[0];
+    let (before, _) = ctx.live_resources();
+    let kept: Vec<wgpu::Buffer> = (0..5)
+        .map(|_| {
+            ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: None,
+                size: 256,
+                usage: wgpu::BufferUsages::UNIFORM,
+                mapped_at_creation: false,
+            })
+        })
+        .collect();
+    let (after, _) = ctx.live_resources();
+    assert_eq!(after - before, 5, "five live buffers more");
+    drop(kept);
+}
+
+fn renderer(ctx: &GpuContext) -> HeadlessRenderer {
+    let mut r = HeadlessRenderer::with_context(
+        ctx.clone(),
+        HeadlessOptions {
+            width: 64,
+            height: 48,
+            ..HeadlessOptions::default()
+        },
+    )
+    .unwrap();
+    spawn_default_scene(r.world());
+    r
+}
+
+#[test]
+fn a_lost_device_is_reported_cleanly() {
+    // Each adapter gets a device of its own: this one is destroyed.
+    for backend in engine::render::context::backend_order() {
+        let Ok(ctx) = GpuContext::new_headless_on(&[backend]) else {
+            continue;
+        };
+        let mut r = renderer(&ctx);
+        r.render_at(1.0).unwrap();
+        ctx.lose_device();
+        let err = r.render_at(2.0).expect_err("rendering on a destroyed device must fail");
+        assert!(matches!(err, EngineError::DeviceLost(_)), "{}: {err}", ctx.describe());
+        assert!(err.to_string().contains("device was lost"), "{err}");
+        // And it stays an error, never a panic.
+        assert!(r.render().is_err());
+    }
+}
