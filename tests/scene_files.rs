@@ -159,9 +159,16 @@ fn mutate(base: &[u8], edits: &[(usize, u8, u8)]) -> Vec<u8> {
     bytes
 }
 
+/// 1500 cases in CI; `FUZZ_CASES=200000` for a long run.
+fn fuzz_cases() -> u32 {
+    std::env::var("FUZZ_CASES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1500)
+}
+
 proptest! {
-    // `PROPTEST_CASES` makes the run longer; CI runs the default.
-    #![proptest_config(ProptestConfig { cases: 1500, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: fuzz_cases(), ..ProptestConfig::default() })]
 
     #[test]
     fn fuzzed_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..400)) {

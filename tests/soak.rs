@@ -89,3 +89,26 @@ fn a_lost_device_is_reported_cleanly() {
         assert!(r.render().is_err());
     }
 }
+
+#[test]
+fn a_gpu_validation_error_is_reported_with_what_the_engine_was_doing() {
+    for ctx in &adapters() {
+        let mut r = renderer(ctx);
+        r.render_at(1.0).unwrap();
+        // Misuse the device behind the engine's back: MAP_READ with STORAGE is invalid.
+        let _bad = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("invalid on purpose"),
+            size: 64,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let err = r.render_at(2.0).expect_err("the validation error must surface");
+        let text = err.to_string();
+        assert!(
+            matches!(err, EngineError::Gpu { .. }) && text.contains("rendering frame"),
+            "{}: {text}",
+            ctx.describe()
+        );
+        r.render_at(3.0).expect("reported once, then rendering goes on");
+    }
+}

@@ -97,6 +97,9 @@ pub enum EngineError {
         /// The backends that were asked, in order.
         tried: String,
     },
+    /// `WGPU_BACKEND` names no backend this build supports.
+    #[error("WGPU_BACKEND={0:?} names no backend this build supports (use vulkan, gl, dx12 or metal)")]
+    UnknownBackend(String),
     /// The adapter refused to create a device.
     #[error("the adapter {adapter} could not create a device: {source}")]
     RequestDevice {

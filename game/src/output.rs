@@ -41,7 +41,7 @@ impl fmt::Display for AppError {
 impl From<EngineError> for AppError {
     fn from(e: EngineError) -> Self {
         match e {
-            EngineError::Scene(_) => AppError::Usage(e.to_string()),
+            EngineError::Scene(_) | EngineError::UnknownBackend(_) => AppError::Usage(e.to_string()),
             _ => AppError::Runtime(e.to_string()),
         }
     }

@@ -139,6 +139,9 @@ impl Running {
         display: winit::event_loop::OwnedDisplayHandle,
     ) -> Result<(wgpu::Surface<'static>, GpuContext), AppError> {
         let order = backend_order();
+        if order.is_empty() {
+            return Err(EngineError::UnknownBackend(std::env::var("WGPU_BACKEND").unwrap_or_default()).into());
+        }
         let mut last_error = None;
         for backend in &order {
             let instance = create_instance(*backend, Some(Box::new(display.clone())));

@@ -294,3 +294,17 @@ fn a_lost_device_ends_render_and_the_window_with_a_clear_message() {
     );
     assert!(!err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn an_unknown_backend_is_an_error_naming_it() {
+    let dir = out_dir("backend");
+    let o = game()
+        .env("WGPU_BACKEND", "quantum")
+        .args(["render"])
+        .arg("--out")
+        .arg(dir.join("x.png"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("WGPU_BACKEND=\"quantum\""), "{}", stderr(&o));
+}

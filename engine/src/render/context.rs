@@ -62,7 +62,9 @@ pub fn platform_backend_order() -> Vec<Backends> {
 /// The backend order to use: `WGPU_BACKEND` (e.g. `vulkan`, `gl`, `dx12,vulkan`) or the platform's.
 pub fn backend_order() -> Vec<Backends> {
     match Backends::from_env() {
-        Some(chosen) if !chosen.is_empty() => platform_backend_order()
+        // Set, but naming nothing this build knows: no backend, so the error says so.
+        Some(chosen) if chosen.is_empty() => Vec::new(),
+        Some(chosen) => platform_backend_order()
             .into_iter()
             .chain([Backends::METAL, Backends::DX12, Backends::BROWSER_WEBGPU])
             .filter(|b| chosen.contains(*b))
@@ -94,7 +96,10 @@ pub fn backend_names(order: &[Backends]) -> String {
     };
     let names: Vec<String> = order.iter().map(name).collect();
     if names.is_empty() {
-        "none (WGPU_BACKEND names no backend this build supports)".into()
+        format!(
+            "none: WGPU_BACKEND={:?} names no backend this build supports (use vulkan, gl, dx12 or metal)",
+            std::env::var("WGPU_BACKEND").unwrap_or_default()
+        )
     } else {
         names.join(", ")
     }
@@ -133,6 +138,11 @@ impl GpuContext {
 
     /// A headless context on the first of `order` that has an adapter.
     pub fn new_headless_on(order: &[Backends]) -> Result<Self, EngineError> {
+        if order.is_empty() {
+            return Err(EngineError::UnknownBackend(
+                std::env::var("WGPU_BACKEND").unwrap_or_default(),
+            ));
+        }
         for backend in order {
             let instance = create_instance(*backend, None);
             match pollster::block_on(Self::from_instance(instance, &[*backend], None)) {
@@ -236,6 +246,25 @@ impl GpuContext {
                 message: errors.join("; "),
             })
         }
+    }
+
+    /// Runs `create` inside an out-of-memory error scope; an allocation the GPU
+    /// could not make becomes an error naming `doing`.
+    pub fn allocating<T>(&self, doing: &str, create: impl FnOnce() -> T) -> Result<T, EngineError> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::OutOfMemory);
+        let value = create();
+        match pollster::block_on(scope.pop()) {
+            None => Ok(value),
+            Some(e) => Err(EngineError::Gpu {
+                doing: doing.to_string(),
+                message: e.to_string(),
+            }),
+        }
+    }
+
+    /// Records an error for the next [`GpuContext::take_errors`] (from systems, which can't return one).
+    pub fn report(&self, doing: &str, error: &EngineError) {
+        self.errors.push(format!("{doing}: {error}"));
     }
 
     /// Whether the adapter can render `format` with `samples` per pixel.

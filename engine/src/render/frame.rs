@@ -33,20 +33,22 @@ impl FrameTarget {
         let max = u64::from(ctx.device.limits().max_texture_dimension_2d);
         SceneError::count("target.width", u64::from(width), 1, max)?;
         SceneError::count("target.height", u64::from(height), 1, max)?;
-        let texture = ctx.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("offscreen target"),
-            size: wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
+        let texture = ctx.allocating(&format!("creating the {width}×{height} {format:?} target"), || {
+            ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("offscreen target"),
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            })
+        })?;
         let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
         Ok(Self {
             texture: Some(texture),

@@ -262,7 +262,16 @@ pub fn prepare_shadow_maps(
     let min_layers = if ctx.info.backend == wgpu::Backend::Gl { 2 } else { 1 };
     let want_layers = layers.max(min_layers);
     if maps.size != size || maps.layer_views.len() as u32 != want_layers {
-        let (texture, array_view, layer_views) = ShadowMaps::create_texture(&ctx, size, want_layers);
+        let doing = format!("creating {want_layers} shadow maps of {size}²");
+        let (texture, array_view, layer_views) =
+            match ctx.allocating(&doing, || ShadowMaps::create_texture(&ctx, size, want_layers)) {
+                Ok(created) => created,
+                Err(e) => {
+                    // Keep the maps we have; the error reaches the caller at the end of the frame.
+                    ctx.report(&doing, &e);
+                    return;
+                }
+            };
         maps.texture = texture;
         maps.array_view = array_view;
         maps.layer_views = layer_views;
