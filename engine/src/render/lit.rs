@@ -12,7 +12,7 @@ use super::bindings;
 use super::changes::frame_needed;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats, FrameTarget};
-use super::meshes::{MeshCache, vertex_layout};
+use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
 use super::prepare::{DrawList, ObjectUniforms, PreparedLights, ViewUniforms, draw_item};
 use super::shaders;
 use super::shadow::{ShadowMaps, prepare_shadow_maps};
@@ -144,16 +144,8 @@ impl LitPipelines {
                 "lit pipeline"
             }),
             layout: Some(&self.layout),
-            vertex: wgpu::VertexState {
-                module: &self.module,
-                entry_point: Some("vs_lit"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout())],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: Some(wgpu::Face::Back),
-                ..Default::default()
-            },
+            vertex: mesh_vertex_state(&self.module, "vs_lit"),
+            primitive: MESH_PRIMITIVE,
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(true),

@@ -53,14 +53,33 @@ pub const VERTEX_STRIDE: u64 = 24;
 /// Vertex attributes: `@location(0) position`, `@location(1) normal`.
 pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
 
-/// The vertex buffer layout every pipeline uses.
-pub fn vertex_layout() -> wgpu::VertexBufferLayout<'static> {
-    wgpu::VertexBufferLayout {
-        array_stride: VERTEX_STRIDE,
-        step_mode: wgpu::VertexStepMode::Vertex,
-        attributes: &VERTEX_ATTRIBUTES,
+/// The vertex buffers every mesh pipeline reads: one interleaved buffer.
+pub const VERTEX_BUFFERS: &[Option<wgpu::VertexBufferLayout<'static>>] = &[Some(wgpu::VertexBufferLayout {
+    array_stride: VERTEX_STRIDE,
+    step_mode: wgpu::VertexStepMode::Vertex,
+    attributes: &VERTEX_ATTRIBUTES,
+})];
+
+/// The vertex stage of a pipeline drawing these meshes with `entry_point` of `module`.
+pub fn mesh_vertex_state<'a>(module: &'a wgpu::ShaderModule, entry_point: &'a str) -> wgpu::VertexState<'a> {
+    wgpu::VertexState {
+        module,
+        entry_point: Some(entry_point),
+        compilation_options: Default::default(),
+        buffers: VERTEX_BUFFERS,
     }
 }
+
+/// Triangle lists, counter-clockwise front faces, back faces culled (meshes are closed or one-sided).
+pub const MESH_PRIMITIVE: wgpu::PrimitiveState = wgpu::PrimitiveState {
+    topology: wgpu::PrimitiveTopology::TriangleList,
+    strip_index_format: None,
+    front_face: wgpu::FrontFace::Ccw,
+    cull_mode: Some(wgpu::Face::Back),
+    unclipped_depth: false,
+    polygon_mode: wgpu::PolygonMode::Fill,
+    conservative: false,
+};
 
 /// All meshes built so far.
 #[derive(Resource, Default)]

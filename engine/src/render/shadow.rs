@@ -14,7 +14,7 @@ use super::changes::frame_needed;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats};
 use super::gpu_types::{GpuShadowView, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
-use super::meshes::{MeshCache, vertex_layout};
+use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
 use super::prepare::{DrawList, ObjectUniforms, PreparedLights, draw_item, prepare_view_and_lights};
 use super::shaders;
 use super::{RenderSet, RenderSettings, SkipMode};
@@ -209,16 +209,8 @@ impl ShadowPipeline {
         ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
             label: Some("shadow pipeline"),
             layout: Some(layout),
-            vertex: wgpu::VertexState {
-                module,
-                entry_point: Some("vs_shadow"),
-                compilation_options: Default::default(),
-                buffers: &[Some(vertex_layout())],
-            },
-            primitive: wgpu::PrimitiveState {
-                cull_mode: Some(wgpu::Face::Back),
-                ..Default::default()
-            },
+            vertex: mesh_vertex_state(module, "vs_shadow"),
+            primitive: MESH_PRIMITIVE,
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: SHADOW_FORMAT,
                 depth_write_enabled: Some(true),
