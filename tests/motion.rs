@@ -283,3 +283,22 @@ fn invalid_components_spawned_through_the_api_are_refused_where_they_enter() {
         "each refusal is recorded once"
     );
 }
+
+#[test]
+fn removal_events_do_not_accumulate_across_frames() {
+    use engine::core::components::Sphere;
+    let (mut app, scene) = app_with_default_scene();
+    app.world.despawn(scene.sphere);
+    assert_eq!(
+        app.world.removed::<Sphere>().count(),
+        1,
+        "the removal is visible at first"
+    );
+    tick_at(&mut app, 1.0);
+    tick_at(&mut app, 2.0);
+    assert_eq!(
+        app.world.removed::<Sphere>().count(),
+        0,
+        "removal events must be dropped after two frames, or long runs leak them"
+    );
+}

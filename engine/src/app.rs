@@ -76,11 +76,16 @@ impl App {
     /// Runs the [`Update`] schedule once: advances time and moves everything.
     pub fn update(&mut self) {
         self.world.run_schedule(Update);
+        // Standalone bevy_ecs must do what bevy_app does after each update:
+        // without it, removed-component events pile up for ever. They are
+        // double-buffered, so the render schedule still sees this update's.
+        self.world.clear_trackers();
     }
 
     /// Runs the [`Render`] schedule once: records, submits and (if asked) reads back a frame.
     pub fn render(&mut self) {
         self.world.run_schedule(Render);
+        self.world.clear_trackers();
     }
 
     /// One whole frame: [`App::update`] then [`App::render`].
