@@ -38,8 +38,14 @@ impl App {
     /// An empty app with empty [`Update`] and [`Render`] schedules.
     pub fn new() -> Self {
         let mut world = World::new();
-        world.add_schedule(Schedule::new(Update));
-        world.add_schedule(Schedule::new(Render));
+        // The systems are small and mostly ordered: spawning a task per system
+        // costs more than it saves (measured: a paused frame took 0.17 ms with
+        // the multi-threaded executor). Work inside a system can still be parallel.
+        for label in [Schedule::new(Update), Schedule::new(Render)] {
+            let mut schedule = label;
+            schedule.set_executor(bevy_ecs::schedule::SingleThreadedExecutor::new());
+            world.add_schedule(schedule);
+        }
         Self { world }
     }
 

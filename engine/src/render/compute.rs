@@ -165,6 +165,11 @@ impl ComputeJob {
         self.dirty = true;
     }
 
+    /// Whether the next frame should dispatch (requested, nothing in flight).
+    pub fn wants_dispatch(&self) -> bool {
+        self.dirty && self.state == JobState::Idle
+    }
+
     /// Whether a run is requested or in flight.
     pub fn is_pending(&self) -> bool {
         self.dirty || self.state != JobState::Idle

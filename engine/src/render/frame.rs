@@ -3,6 +3,8 @@
 
 use bevy_ecs::prelude::*;
 
+use super::changes::FrameNeed;
+use super::compute::ComputeJob;
 use super::context::GpuContext;
 use crate::error::{EngineError, SceneError};
 
@@ -119,16 +121,24 @@ pub struct FrameStats {
     pub readbacks_recorded: u32,
 }
 
-/// Starts a frame: a fresh encoder and zeroed counters.
-pub fn begin_frame(ctx: Res<GpuContext>, mut encoder: ResMut<FrameEncoder>, mut stats: ResMut<FrameStats>) {
+/// Starts a frame: zeroed counters, and a fresh encoder when the frame will
+/// record anything (it is drawn, or the compute job must run).
+pub fn begin_frame(
+    ctx: Res<GpuContext>,
+    need: Res<FrameNeed>,
+    job: Option<Res<ComputeJob>>,
+    mut encoder: ResMut<FrameEncoder>,
+    mut stats: ResMut<FrameStats>,
+) {
     *stats = FrameStats {
         frame: stats.frame + 1,
         ..FrameStats::default()
     };
-    encoder.0 = Some(
+    let records = need.needed || job.is_some_and(|j| j.wants_dispatch());
+    encoder.0 = records.then(|| {
         ctx.device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") }),
-    );
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") })
+    });
 }
 
 /// Submits the frame's commands, if it recorded any. The CPU does not wait here.
