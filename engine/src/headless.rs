@@ -158,3 +158,14 @@ impl HeadlessRenderer {
         SceneState::capture(&mut self.app.world)
     }
 }
+
+impl Drop for HeadlessRenderer {
+    /// Lets submitted work and pending readback mappings finish before the
+    /// device goes away, so teardown never races in-flight GPU work (a
+    /// compute result may still be mapping when a renderer is dropped).
+    fn drop(&mut self) {
+        if self.ctx.check_device().is_ok() {
+            let _ = self.ctx.device.poll(wgpu::PollType::wait_indefinitely());
+        }
+    }
+}
