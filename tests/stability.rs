@@ -162,13 +162,14 @@ fn spawn(world: &mut World, s: &RandomScene) -> (Entity, Entity, Entity) {
     (camera, sphere, light)
 }
 
-fn max_abs(m: Mat3) -> f32 {
-    m.to_cols_array().iter().fold(0.0, |a, b| a.max(b.abs()))
-}
-
-fn orthonormal_error(m: Mat4) -> f32 {
-    let r = Mat3::from_mat4(m);
-    max_abs(r * r.transpose() - Mat3::IDENTITY)
+/// max |R·Rᵀ − I| of the linear part, evaluated in f64 so that the check
+/// measures the stored f32 matrix and not the rounding of the check itself.
+fn orthonormal_error(m: Mat4) -> f64 {
+    let r = Mat3::from_mat4(m).as_dmat3();
+    (r * r.transpose() - glam::DMat3::IDENTITY)
+        .to_cols_array()
+        .iter()
+        .fold(0.0, |a, b| a.max(b.abs()))
 }
 
 /// ‖M‖·‖M⁻¹‖ (Frobenius) of the linear part: 3 for a rotation, large when ill-conditioned.
@@ -179,7 +180,7 @@ fn condition(m: Mat4) -> f32 {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: std::env::var("MATRIX_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(256), ..ProptestConfig::default() })]
 
     #[test]
     fn every_matrix_is_finite_and_well_conditioned(s in scene()) {

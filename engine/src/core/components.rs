@@ -148,13 +148,20 @@ impl Transform {
     }
 
     /// The matrix from local to world space.
+    ///
+    /// Built in f64 from the quaternion renormalised in f64 and rounded to f32
+    /// once, so its rotation part is orthonormal to within f32 rounding of each
+    /// element (about 1e-7) instead of accumulating the f32 products' errors.
     pub fn world_from_local(&self) -> Mat4 {
-        let t = Mat4::from_translation(self.translation);
-        let r = Mat4::from_quat(self.rotation);
+        let q = glam::DVec4::from(self.rotation.as_dquat()).normalize_or(glam::DVec4::W);
+        let q = glam::DQuat::from_vec4(q);
+        let t = glam::DMat4::from_translation(self.translation.as_dvec3());
+        let r = glam::DMat4::from_quat(q);
         match self.pivot {
             Pivot::Local => t * r,
             Pivot::WorldOrigin => r * t,
         }
+        .as_mat4()
     }
 }
 

@@ -2,7 +2,6 @@
 //! clip-space depth in [0, 1]) and a look-at that never degenerates.
 
 use glam::camera::rh::proj::directx;
-use glam::camera::rh::view::look_at_mat4;
 use glam::{Mat4, Vec3};
 
 use super::components::{Camera, ShadowBox};
@@ -33,10 +32,13 @@ pub fn usable_up(forward: Vec3, up: Vec3) -> Vec3 {
 }
 
 /// Right-handed view matrix from `eye` towards `target`; finite for every
-/// `eye ≠ target`, whatever `up` is.
+/// `eye ≠ target`, whatever `up` is. The basis is built in f64 and rounded
+/// once: near the parallel threshold `forward × up` is short, and in f32 its
+/// cancellation would tilt the side axis by ~1e-3 out of orthogonality.
 pub fn look_at(eye: Vec3, target: Vec3, up: Vec3) -> Mat4 {
     let forward = target - eye;
-    look_at_mat4(eye, target, usable_up(forward, up))
+    let up = usable_up(forward, up);
+    glam::dcamera::rh::view::look_at_mat4(eye.as_dvec3(), target.as_dvec3(), up.as_dvec3()).as_mat4()
 }
 
 /// The camera's view matrix.

@@ -140,8 +140,8 @@ impl Spin {
 
     /// Orientation at `t`. The angle is reduced mod 2π in f64 first.
     pub fn rotation_at(&self, t: f64) -> Quat {
-        let axis = self.axis.try_normalize().unwrap_or(Vec3::Y);
-        Quat::from_axis_angle(axis, phase(t, self.rate, self.phase) as f32)
+        let axis = self.axis.as_dvec3().try_normalize().unwrap_or(glam::DVec3::Y);
+        glam::DQuat::from_axis_angle(axis, phase(t, self.rate, self.phase)).as_quat()
     }
 }
 
