@@ -43,10 +43,37 @@ struct Lights {
 @group(0) @binding(2) var shadow_maps: texture_depth_2d_array;
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 
+// ShadowFilter: 0 one texel (a comparison sample at the texel's centre, where
+// the bilinear weights are 1, 0, 0, 0), 1 one hardware 2 × 2 comparison,
+// 3 or 5: an n × n grid of hardware comparisons one texel apart.
+override SHADOW_FILTER: u32 = 1u;
+
+// Fraction of the filter's taps around `uv` that are lit.
+fn shadow_lit_fraction(layer: i32, uv: vec2<f32>, depth: f32) -> f32 {
+    let size = vec2<f32>(textureDimensions(shadow_maps));
+    if SHADOW_FILTER == 0u {
+        let centre = (clamp(floor(uv * size), vec2<f32>(0.0), size - 1.0) + 0.5) / size;
+        return textureSampleCompareLevel(shadow_maps, shadow_sampler, centre, layer, depth);
+    }
+    if SHADOW_FILTER == 1u {
+        return textureSampleCompareLevel(shadow_maps, shadow_sampler, uv, layer, depth);
+    }
+    let radius = i32(SHADOW_FILTER / 2u);
+    var sum = 0.0;
+    for (var y = -radius; y <= radius; y++) {
+        for (var x = -radius; x <= radius; x++) {
+            let offset = vec2<f32>(f32(x), f32(y)) / size;
+            sum += textureSampleCompareLevel(shadow_maps, shadow_sampler, uv + offset, layer, depth);
+        }
+    }
+    let taps = f32((2 * radius + 1) * (2 * radius + 1));
+    return sum / taps;
+}
+
 // How much of `light`'s direct contribution reaches `world`: 1 when lit,
 // view.shadow_factor in shadow. As the seed document says, a point outside the
 // light's box (x, y outside [0, 1] or depth outside [0, 1]) counts as in
-// shadow. The comparison sampler filters 2 × 2 texels (hardware PCF).
+// shadow. Inside, the map is filtered by SHADOW_FILTER.
 fn shadow_visibility(light: Light, world: vec3<f32>) -> f32 {
     if light.shadow_layer == -1 {
         return 1.0;
@@ -61,6 +88,6 @@ fn shadow_visibility(light: Light, world: vec3<f32>) -> f32 {
     if light.shadow_layer < 0 {
         return 1.0;
     }
-    let lit = textureSampleCompareLevel(shadow_maps, shadow_sampler, uv, light.shadow_layer, ndc.z);
+    let lit = shadow_lit_fraction(light.shadow_layer, uv, ndc.z);
     return mix(view.shadow_factor, 1.0, lit);
 }

@@ -370,6 +370,8 @@ pub struct ShadowSettings {
     pub constant_bias: i32,
     /// Slope-scaled depth bias.
     pub slope_bias: f32,
+    /// How the map is sampled.
+    pub filter: ShadowFilter,
 }
 
 impl Default for ShadowSettings {
@@ -379,6 +381,47 @@ impl Default for ShadowSettings {
             factor: 0.7,
             constant_bias: 2,
             slope_bias: 2.0,
+            filter: ShadowFilter::Hardware2x2,
+        }
+    }
+}
+
+/// How a shadow map is sampled: more taps, softer and less aliased edges, more
+/// texture reads per pixel. Selected by the lit pipeline's `SHADOW_FILTER` override.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub enum ShadowFilter {
+    /// One texel, compared exactly (`textureLoad`): hard, aliased edges.
+    SingleTap,
+    /// One comparison sample: the hardware blends the 2 × 2 nearest comparisons.
+    #[default]
+    Hardware2x2,
+    /// 3 × 3 comparison samples one texel apart (each a hardware 2 × 2): 9 reads.
+    Pcf3x3,
+    /// 5 × 5 comparison samples one texel apart: 25 reads.
+    Pcf5x5,
+}
+
+impl ShadowFilter {
+    /// Every filter, cheapest first.
+    pub const ALL: [ShadowFilter; 4] = [Self::SingleTap, Self::Hardware2x2, Self::Pcf3x3, Self::Pcf5x5];
+
+    /// The value of the shader's `SHADOW_FILTER` override.
+    pub fn shader_value(self) -> f64 {
+        match self {
+            Self::SingleTap => 0.0,
+            Self::Hardware2x2 => 1.0,
+            Self::Pcf3x3 => 3.0,
+            Self::Pcf5x5 => 5.0,
+        }
+    }
+
+    /// A short name for logs and panels.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::SingleTap => "single tap",
+            Self::Hardware2x2 => "hardware 2×2",
+            Self::Pcf3x3 => "PCF 3×3",
+            Self::Pcf5x5 => "PCF 5×5",
         }
     }
 }

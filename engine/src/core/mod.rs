@@ -2,6 +2,7 @@
 //! scene. Nothing here touches a device, so a test can tick a bare `World`
 //! with [`CorePlugin`] and assert on the motion.
 
+pub mod camera_control;
 pub mod components;
 pub mod math;
 pub mod mesh;
@@ -9,6 +10,7 @@ pub mod motion;
 pub mod noise;
 pub mod scene;
 pub mod scene_file;
+pub mod spawner;
 pub mod stress;
 pub mod time;
 pub mod validate;
@@ -22,7 +24,9 @@ use crate::app::{App, Plugin, Update};
 #[derive(SystemSet, Debug, Clone, PartialEq, Eq, Hash)]
 pub enum MotionSet {
     /// [`time::advance_time`]: sets [`time::Time`] from the [`time::Clock`];
-    /// then new or changed components are validated ([`validate`]).
+    /// requested spheres are spawned or removed ([`spawner`]), the camera
+    /// controller applies its input ([`camera_control`]); then new or changed
+    /// components are validated ([`validate`]).
     Time,
     /// Wander, spin, orbit and colour cycles, each its own system.
     Motion,
@@ -45,11 +49,15 @@ impl Plugin for CorePlugin {
             s.configure_sets((MotionSet::Time, MotionSet::Motion, MotionSet::Propagate).chain());
         });
         app.world.init_resource::<validate::RejectedInput>();
+        app.world.init_resource::<camera_control::CameraInput>();
+        app.world.init_resource::<spawner::SphereSpawner>();
         use validate::reject_invalid as reject;
         app.add_systems(
             Update,
             (
                 time::advance_time,
+                spawner::spawn_requested_spheres,
+                camera_control::control_camera,
                 reject::<components::Sphere>,
                 reject::<components::Plane>,
                 reject::<components::Material>,

@@ -10,6 +10,7 @@ use bevy_ecs::prelude::*;
 
 use super::capture::{CaptureRequest, LastCapture};
 use super::frame::FrameTarget;
+use super::overlay::OverlayFrame;
 use super::{RenderSettings, SkipMode};
 use crate::core::components::*;
 use crate::core::time::Time;
@@ -50,6 +51,7 @@ pub fn detect_changes(
     (time, ripple, shadow): (Res<Time>, Res<Ripple>, Res<ShadowSettings>),
     (settings, target): (Res<RenderSettings>, Res<FrameTarget>),
     (capture, last_capture): (Res<CaptureRequest>, Res<LastCapture>),
+    overlay: Option<Res<OverlayFrame>>,
     mut need: ResMut<FrameNeed>,
     mut last_time: Local<Option<f64>>,
 ) {
@@ -69,6 +71,7 @@ pub fn detect_changes(
         || shadow.is_changed()
         || settings.is_changed()
         || target.is_changed()
+        || overlay.is_some_and(|o| o.is_changed())
         // Pixels asked for and none kept from the last drawn frame: draw it again.
         || (capture.0 && last_capture.0.is_none())
     {

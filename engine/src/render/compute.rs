@@ -16,6 +16,7 @@ use super::bindings;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats};
 use super::shaders;
+use super::timing::GpuTimer;
 use super::{RenderSet, RenderSettings, SkipMode};
 use crate::app::{App, Plugin, Render};
 
@@ -244,6 +245,7 @@ impl ComputeJob {
 pub fn dispatch_compute(
     settings: Res<RenderSettings>,
     mut job: ResMut<ComputeJob>,
+    mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
     mut stats: ResMut<FrameStats>,
 ) {
@@ -259,7 +261,7 @@ pub fn dispatch_compute(
     {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("compute job"),
-            timestamp_writes: None,
+            timestamp_writes: timer.compute_pass("compute"),
         });
         pass.set_pipeline(&job.pipeline);
         pass.set_bind_group(bindings::group::COMPUTE, &job.bind_group, &[]);

@@ -16,9 +16,10 @@ use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
 use super::prepare::{DrawList, ObjectUniforms, PreparedLights, ViewUniforms, draw_item};
 use super::shaders;
 use super::shadow::{ShadowMaps, prepare_shadow_maps};
+use super::timing::GpuTimer;
 use super::{RenderSet, RenderSettings};
 use crate::app::{App, Plugin, Render};
-use crate::core::components::{NoiseKind, Ripple};
+use crate::core::components::{NoiseKind, Ripple, ShadowFilter, ShadowSettings};
 
 /// Depth format of the lit pass.
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
@@ -55,6 +56,8 @@ pub struct LitKey {
     pub ripple: bool,
     /// Noise (`NOISE_KIND` override).
     pub noise: NoiseKind,
+    /// Shadow-map filter (`SHADOW_FILTER` override).
+    pub shadow_filter: ShadowFilter,
 }
 
 /// Layouts, the module, and the pipeline cache.
@@ -132,6 +135,7 @@ impl LitPipelines {
                     NoiseKind::SeedHash => 1.0,
                 },
             ),
+            ("SHADOW_FILTER", key.shadow_filter.shader_value()),
         ];
         let options = wgpu::PipelineCompilationOptions {
             constants: &constants,
@@ -220,6 +224,7 @@ pub fn prepare_lit(
     target: Res<FrameTarget>,
     settings: Res<RenderSettings>,
     ripple: Res<Ripple>,
+    shadow_settings: Res<ShadowSettings>,
     draws: Res<DrawList>,
     uniforms: Res<ViewUniforms>,
     maps: Res<ShadowMaps>,
@@ -279,6 +284,7 @@ pub fn prepare_lit(
                 samples,
                 ripple: ripple_variant,
                 noise: ripple.noise,
+                shadow_filter: shadow_settings.filter,
             };
             if pipelines.ensure(&ctx, key) {
                 stats.pipelines_created += 1;
@@ -318,6 +324,7 @@ pub fn lit_pass(
     target: Res<FrameTarget>,
     settings: Res<RenderSettings>,
     ripple: Res<Ripple>,
+    shadow_settings: Res<ShadowSettings>,
     prepared: Res<PreparedLights>,
     pipelines: Res<LitPipelines>,
     targets: Res<LitTargets>,
@@ -325,6 +332,7 @@ pub fn lit_pass(
     draws: Res<DrawList>,
     meshes: Res<MeshCache>,
     objects: Res<ObjectUniforms>,
+    mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
     mut stats: ResMut<FrameStats>,
 ) {
@@ -365,7 +373,7 @@ pub fn lit_pass(
             }),
             stencil_ops: None,
         }),
-        timestamp_writes: None,
+        timestamp_writes: timer.render_pass("lit"),
         occlusion_query_set: None,
         multiview_mask: None,
     });
@@ -381,6 +389,7 @@ pub fn lit_pass(
             samples: targets.samples,
             ripple: ripple_variant,
             noise: ripple.noise,
+            shadow_filter: shadow_settings.filter,
         };
         let Some(pipeline) = pipelines.get(&key) else {
             continue;

@@ -13,10 +13,12 @@ pub mod frame;
 pub mod gpu_types;
 pub mod lit;
 pub mod meshes;
+pub mod overlay;
 pub mod prepare;
 pub mod shaders;
 pub mod shadow;
 pub mod surface;
+pub mod timing;
 
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -33,6 +35,8 @@ pub enum RenderSet {
     Shadow,
     /// The lit ripple pass into the frame's output.
     Lit,
+    /// UI drawn over the output (the window's egui panel), when added.
+    Overlay,
     /// The compute job, when its inputs are new.
     Compute,
     /// Readback copies, then `queue.submit`.
@@ -86,6 +90,7 @@ impl Plugin for RenderPlugin {
                     RenderSet::Prepare,
                     RenderSet::Shadow,
                     RenderSet::Lit,
+                    RenderSet::Overlay,
                     RenderSet::Compute,
                     RenderSet::Submit,
                     RenderSet::Readback,
@@ -105,6 +110,8 @@ impl Plugin for RenderPlugin {
         app.world.init_resource::<capture::CaptureInFlight>();
         app.world.init_resource::<capture::LastCapture>();
         app.world.init_resource::<changes::FrameNeed>();
+        app.world.init_resource::<timing::GpuTimings>();
+        app.insert_resource(timing::GpuTimer::new(&ctx));
         app.insert_resource(prepare::ViewUniforms::new(&ctx));
         app.insert_resource(prepare::ObjectUniforms::new(&ctx));
         // After motion (so the window can skip acquiring when nothing changed)
@@ -115,6 +122,7 @@ impl Plugin for RenderPlugin {
             (
                 changes::detect_changes,
                 frame::begin_frame,
+                timing::begin_timing,
                 prepare::prepare_objects.run_if(changes::frame_needed),
                 prepare::prepare_view_and_lights.run_if(changes::frame_needed),
             )
@@ -123,7 +131,7 @@ impl Plugin for RenderPlugin {
         );
         app.add_systems(
             Render,
-            (capture::encode_capture, frame::submit_frame)
+            (capture::encode_capture, timing::resolve_timing, frame::submit_frame)
                 .chain()
                 .in_set(RenderSet::Submit),
         );
@@ -132,7 +140,7 @@ impl Plugin for RenderPlugin {
         app.add_plugin(compute::ComputePlugin);
         app.add_systems(
             Render,
-            (capture::finish_capture, changes::frame_done)
+            (capture::finish_capture, timing::collect_timing, changes::frame_done)
                 .chain()
                 .in_set(RenderSet::Readback),
         );

@@ -17,6 +17,7 @@ use super::gpu_types::{GpuShadowView, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
 use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
 use super::prepare::{DrawList, ObjectUniforms, PreparedLights, draw_item, prepare_view_and_lights};
 use super::shaders;
+use super::timing::GpuTimer;
 use super::{RenderSet, RenderSettings, SkipMode};
 use crate::app::{App, Plugin, Render};
 use crate::core::components::ShadowSettings;
@@ -305,6 +306,7 @@ pub fn shadow_pass(
     draws: Res<DrawList>,
     meshes: Res<MeshCache>,
     objects: Res<ObjectUniforms>,
+    mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
     mut stats: ResMut<FrameStats>,
 ) {
@@ -327,7 +329,7 @@ pub fn shadow_pass(
                 }),
                 stencil_ops: None,
             }),
-            timestamp_writes: None,
+            timestamp_writes: timer.render_pass("shadow"),
             occlusion_query_set: None,
             multiview_mask: None,
         });
