@@ -92,12 +92,30 @@ pub struct WindowArgs {
     /// Start with time paused (Space resumes).
     #[arg(long)]
     pub start_paused: bool,
+    /// Scene time to start from, seconds.
+    #[arg(long, default_value_t = 0.0, value_parser = parse_time)]
+    pub time: f64,
     /// A RON scene file instead of the default scene (see assets/scenes/).
     #[arg(long)]
     pub scene: Option<PathBuf>,
     /// Testing: destroy the GPU device after this many frames, to exercise device-loss handling.
     #[arg(long, hide = true)]
     pub lose_device_after: Option<u64>,
+    /// Where F12 writes screenshots.
+    #[arg(long, default_value = "screenshots")]
+    pub screenshot_dir: PathBuf,
+    /// Start with the panel hidden (H shows it).
+    #[arg(long)]
+    pub hide_panel: bool,
+    /// Steps to run as if typed, `;`-separated: `wait N` (event-loop
+    /// iterations), `resize WxH`, `minimize`, `restore`, `pause`, `step`,
+    /// `screenshot`, `spawn`, `remove`, `panel`, `reset-camera`, `fullscreen`, `quit`.
+    #[arg(long, value_parser = parse_script)]
+    pub script: Option<crate::script::Script>,
+}
+
+fn parse_script(s: &str) -> Result<crate::script::Script, String> {
+    crate::script::parse(s).map(crate::script::Script)
 }
 
 /// Options of `game render`.

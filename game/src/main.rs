@@ -5,9 +5,13 @@
 
 mod bench_cmd;
 mod cli;
+mod controls;
+mod fonts;
 mod output;
+mod panel;
 mod render_cmd;
 mod scene_cmd;
+mod script;
 mod stress_cmd;
 mod window;
 
@@ -16,7 +20,10 @@ use std::process::ExitCode;
 use clap::Parser;
 
 fn main() -> ExitCode {
-    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn,engine=info,game=info")).init();
+    env_logger::Builder::from_env(
+        env_logger::Env::default().default_filter_or("warn,engine=info,game=info,egui_wgpu=error"),
+    )
+    .init();
     let cli = cli::Cli::parse();
     let result = match cli.command {
         Some(cli::Command::Render(args)) => render_cmd::run(&args),

@@ -1,30 +1,40 @@
 //! The interactive window: winit's event loop driving the engine's app with
-//! the real clock, presenting through the engine's surface state machine.
-//! Resizes (0 × 0 and minimise included) never panic; nothing renders while
-//! minimised; a lost device ends the loop with a clear message.
+//! the real clock, an egui panel drawn in the same frame ([`crate::panel`]),
+//! an orbit camera, keys and scripted steps turned into [`Command`]s, and
+//! presentation through the engine's surface state machine. Resizes (0 × 0
+//! and minimise included) never panic; nothing renders while minimised; a
+//! lost device ends the loop with a clear message.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use bevy_ecs::change_detection::DetectChangesMut;
+use bevy_ecs::prelude::*;
 use engine::core::CorePlugin;
-use engine::core::time::Clock;
-use engine::core::time::Time;
+use engine::core::camera_control::{CameraInput, OrbitController};
+use engine::core::components::Camera;
+use engine::core::time::{Clock, Time};
+use engine::render::capture::{CaptureRequest, CapturedFrame};
 use engine::render::changes::FrameNeed;
 use engine::render::context::{GpuContext, backend_names, backend_order, create_instance};
-use engine::render::frame::FrameTarget;
+use engine::render::frame::{FrameStats, FrameTarget};
+use engine::render::overlay::{OverlayFrame, OverlayPlugin};
 use engine::render::surface::{Acquired, SurfaceState};
+use engine::render::timing::GpuTimings;
 use engine::render::{RenderPlugin, RenderSettings};
 use engine::{App, EngineError};
 use winit::application::ApplicationHandler;
-use winit::dpi::LogicalSize;
-use winit::event::{ElementState, WindowEvent};
+use winit::dpi::{LogicalSize, PhysicalPosition, PhysicalSize};
+use winit::event::{ElementState, MouseButton, MouseScrollDelta, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
-use winit::keyboard::{Key, NamedKey};
-use winit::window::{Window, WindowId};
+use winit::window::{Fullscreen, Window, WindowId};
 
 use crate::cli::WindowArgs;
-use crate::output::{AppError, load_scene};
+use crate::controls::{self, Command, SceneControls, TimeScale};
+use crate::output::{AppError, load_scene, write_png};
+use crate::panel::{self, PanelStats};
+use crate::script::{ScriptRunner, Step};
 use engine::core::scene_file::SceneFile;
 
 /// Opens the window and runs until it is closed.
@@ -40,6 +50,7 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
         args: args.clone(),
         display: Some(event_loop.owned_display_handle()),
         scene,
+        script: ScriptRunner::new(args.script.clone().map(|s| s.0).unwrap_or_default()),
         running: None,
         error: None,
     };
@@ -48,9 +59,10 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
         .map_err(|e| AppError::Runtime(format!("event loop: {e}")))?;
     if let Some(running) = &handler.running {
         eprintln!(
-            "window closed after {} presented frames ({} skipped as unchanged) on {}",
+            "window closed after {} presented frames ({} skipped as unchanged, {} rendered while minimised) on {}",
             running.frames,
             running.skipped,
+            running.frames_while_minimized,
             running.ctx.describe()
         );
     }
@@ -64,8 +76,27 @@ struct WindowApp {
     args: WindowArgs,
     display: Option<winit::event_loop::OwnedDisplayHandle>,
     scene: SceneFile,
+    script: ScriptRunner,
     running: Option<Running>,
     error: Option<AppError>,
+}
+
+/// egui's context, its winit adapter, and the panel's state.
+struct Gui {
+    ctx: egui::Context,
+    state: egui_winit::State,
+    visible: bool,
+    /// Input arrived or egui asked to be run again.
+    dirty: bool,
+    stats: PanelStats,
+}
+
+/// Mouse buttons held for camera drags (not over the panel) and the last cursor position.
+#[derive(Default)]
+struct Mouse {
+    orbit: bool,
+    pan: bool,
+    last: Option<PhysicalPosition<f64>>,
 }
 
 struct Running {
@@ -73,11 +104,19 @@ struct Running {
     surface: SurfaceState,
     ctx: GpuContext,
     app: App,
+    gui: Gui,
+    mouse: Mouse,
     frames: u64,
     skipped: u64,
+    frames_while_minimized: u64,
+    minimized: bool,
     lose_device_after: Option<u64>,
     fps_since: Instant,
     fps_frames: u32,
+    last_present: Option<Instant>,
+    screenshot_pending: bool,
+    screenshot_dir: PathBuf,
+    screenshots: u32,
 }
 
 impl Running {
@@ -111,24 +150,69 @@ impl Running {
             .insert_resource(if args.start_paused {
                 Clock::Manual
             } else {
-                Clock::real_from(0.0)
+                Clock::real_from(args.time)
             })
+            .insert_resource(TimeScale::default())
             .insert_resource(RenderSettings {
                 msaa: args.msaa,
                 ..RenderSettings::default()
             });
-        app.add_plugin(CorePlugin).add_plugin(RenderPlugin);
+        app.add_plugin(CorePlugin)
+            .add_plugin(RenderPlugin)
+            .add_plugin(OverlayPlugin);
+        app.world.resource_mut::<Time>().set_seconds(args.time);
         scene.spawn(&mut app.world);
+        // Every camera of the scene gets the orbit controller.
+        let cameras: Vec<(Entity, Camera)> = app
+            .world
+            .query::<(Entity, &Camera)>()
+            .iter(&app.world)
+            .map(|(e, c)| (e, *c))
+            .collect();
+        for (entity, camera) in cameras {
+            app.world
+                .entity_mut(entity)
+                .insert(OrbitController::for_camera(&camera));
+        }
+        let egui_ctx = egui::Context::default();
+        crate::fonts::install(&egui_ctx);
+        let max_texture = ctx.device.limits().max_texture_dimension_2d as usize;
+        let state = egui_winit::State::new(
+            egui_ctx.clone(),
+            egui::ViewportId::ROOT,
+            &window,
+            Some(window.scale_factor() as f32),
+            None,
+            Some(max_texture),
+        );
+        let gui = Gui {
+            ctx: egui_ctx,
+            state,
+            visible: !args.hide_panel,
+            dirty: true,
+            stats: PanelStats {
+                adapter: ctx.describe(),
+                ..PanelStats::default()
+            },
+        };
         Ok(Self {
             window,
             surface,
             ctx,
             app,
+            gui,
+            mouse: Mouse::default(),
             frames: 0,
             skipped: 0,
+            frames_while_minimized: 0,
+            minimized: false,
             lose_device_after: args.lose_device_after,
             fps_since: Instant::now(),
             fps_frames: 0,
+            last_present: None,
+            screenshot_pending: false,
+            screenshot_dir: args.screenshot_dir.clone(),
+            screenshots: 0,
         })
     }
 
@@ -165,44 +249,173 @@ impl Running {
         )))
     }
 
+    /// Follows a new size; 0 × 0 is what a minimised window reports on some systems.
     fn resize(&mut self, width: u32, height: u32) {
         self.surface.resize(&self.ctx, width, height);
-        if !self.surface.is_minimized() {
+        self.minimized = self.surface.is_minimized();
+        if !self.minimized {
             let mut target = self.app.world.resource_mut::<FrameTarget>();
             target.width = self.surface.config.width;
             target.height = self.surface.config.height;
         }
+        self.gui.dirty = true;
     }
 
-    /// Space: pause (time stands still) or resume from where it stood.
-    fn toggle_pause(&mut self) {
-        let paused = self.app.world.resource::<Clock>().is_paused();
-        let now = self.app.world.resource::<Time>().seconds;
-        let clock = if paused { Clock::real_from(now) } else { Clock::Manual };
-        log::info!("{} at t = {now:.3} s", if paused { "resumed" } else { "paused" });
-        self.app.insert_resource(clock);
+    /// Carries out a command from a key, the panel or a script. Returns
+    /// whether the program should quit.
+    fn command(&mut self, command: Command) -> bool {
+        match command {
+            Command::Quit => return true,
+            Command::Screenshot => self.screenshot_pending = true,
+            Command::TogglePanel => {
+                self.gui.visible = !self.gui.visible;
+                self.gui.dirty = true;
+                self.app.world.resource_mut::<OverlayFrame>().visible = self.gui.visible;
+            }
+            Command::ToggleFullscreen => {
+                let next = match self.window.fullscreen() {
+                    Some(_) => None,
+                    None => Some(Fullscreen::Borderless(None)),
+                };
+                log::info!("fullscreen {}", if next.is_some() { "on" } else { "off" });
+                self.window.set_fullscreen(next);
+            }
+            other => {
+                controls::apply(&mut self.app.world, other);
+            }
+        }
+        false
     }
 
-    /// One frame. Returns an error only for what ends the program (device lost).
-    /// When nothing visible changed (paused, say), nothing is acquired or
-    /// rendered: the last presented frame stays on screen.
-    fn frame(&mut self) -> Result<(), EngineError> {
+    /// A scripted window action: what the window system would do, then the
+    /// event it would send. Bare Xvfb has no window manager to minimise a
+    /// window or to report 0 × 0, so the size a minimised window reports
+    /// (0 × 0, as on Windows) is fed to the same handler as a real resize.
+    fn scripted(&mut self, step: Step) -> bool {
+        eprintln!("script: {step:?}");
+        match step {
+            Step::Command(c) => return self.command(c),
+            Step::Resize(w, h) => {
+                if w > 0 && h > 0 {
+                    let _ = self.window.request_inner_size(PhysicalSize::new(w, h));
+                }
+                self.resize(w, h);
+            }
+            Step::Minimize => {
+                self.window.set_minimized(true);
+                self.resize(0, 0);
+            }
+            Step::Restore => {
+                self.window.set_minimized(false);
+                let size = self.window.inner_size();
+                self.resize(size.width, size.height);
+            }
+            Step::Wait(_) => {}
+        }
+        false
+    }
+
+    /// Runs the panel when it is shown and something may have changed: edits
+    /// go to the World, buttons become commands, the shapes go to the overlay
+    /// pass. Returns whether to quit.
+    fn run_gui(&mut self) -> bool {
+        if !self.gui.visible || !(self.gui.dirty || self.app.world.resource::<FrameNeed>().needed) {
+            return false;
+        }
+        self.gui.dirty = false;
+        self.gui.stats.gpu = self.app.world.resource::<GpuTimings>().clone();
+        self.gui.stats.surface = format!(
+            "{}×{} {:?}, {:?}",
+            self.surface.config.width,
+            self.surface.config.height,
+            self.surface.config.format,
+            self.surface.config.present_mode
+        );
+        let input = self.gui.state.take_egui_input(&self.window);
+        let before = SceneControls::read(&mut self.app.world);
+        let mut edited = before.clone();
+        let mut commands = Vec::new();
+        let stats = &self.gui.stats;
+        let output = self
+            .gui
+            .ctx
+            .run_ui(input, |ui| panel::show(ui, &mut edited, stats, &mut commands));
+        edited.write(&before, &mut self.app.world);
+        self.gui
+            .state
+            .handle_platform_output(&self.window, output.platform_output);
+        if output
+            .viewport_output
+            .get(&egui::ViewportId::ROOT)
+            .is_some_and(|v| v.repaint_delay.is_zero())
+        {
+            log::debug!(
+                "egui asks to run again: {:?}",
+                output
+                    .viewport_output
+                    .get(&egui::ViewportId::ROOT)
+                    .map(|v| &v.repaint_delay)
+            );
+            self.gui.dirty = true;
+        }
+        let primitives = self.gui.ctx.tessellate(output.shapes, output.pixels_per_point);
+        {
+            // Written without change detection: marking the overlay changed
+            // would make the next update's change check ask for another frame,
+            // which would run the panel again, forever. The window asks for
+            // this one frame itself.
+            let mut overlay = self.app.world.resource_mut::<OverlayFrame>();
+            let overlay = overlay.bypass_change_detection();
+            overlay.visible = true;
+            overlay.primitives = primitives;
+            overlay.textures.append(output.textures_delta);
+            overlay.pixels_per_point = output.pixels_per_point;
+            self.app.world.resource_mut::<FrameNeed>().needed = true;
+        }
+        commands.into_iter().any(|c| self.command(c))
+    }
+
+    /// One frame. Returns an error only for what ends the program (device
+    /// lost), and `Ok(true)` when a panel button asked to quit. When nothing
+    /// visible changed (paused, say), nothing is acquired or rendered: the
+    /// last presented frame stays on screen.
+    fn frame(&mut self) -> Result<bool, EngineError> {
         if self.lose_device_after == Some(self.frames) {
             self.ctx.lose_device();
         }
         self.ctx.check_device()?;
+        let started = Instant::now();
+        if self.screenshot_pending {
+            self.app.world.resource_mut::<CaptureRequest>().0 = true;
+        }
         self.app.update();
+        if self.minimized {
+            // Nothing is drawn; the panel waits too.
+            self.skipped += 1;
+            return Ok(false);
+        }
+        if self.run_gui() {
+            return Ok(true);
+        }
+        self.app.world.resource_mut::<CameraInput>().viewport_height = self.surface.config.height as f32;
         if !self.app.world.resource::<FrameNeed>().needed {
             self.skipped += 1;
-            return Ok(());
+            return Ok(false);
+        }
+        if self.screenshot_pending && !self.surface.config.usage.contains(wgpu::TextureUsages::COPY_SRC) {
+            return self.screenshot_offscreen(started);
         }
         let frame = match self.surface.acquire(&self.ctx) {
             Acquired::Frame(frame) => frame,
             Acquired::Skip(reason) => {
                 log::debug!("frame skipped: {reason}");
-                return self.ctx.take_errors("acquiring the window surface");
+                self.ctx.take_errors("acquiring the window surface")?;
+                return Ok(false);
             }
         };
+        if self.surface.is_minimized() {
+            self.frames_while_minimized += 1;
+        }
         let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
         {
             // A new surface texture each frame is not a change of the scene:
@@ -224,24 +437,136 @@ impl Running {
             target.texture = None;
             target.view = None;
         }
+        self.save_screenshot();
         self.surface.present(&self.ctx, frame);
-        self.frames += 1;
-        self.fps_frames += 1;
-        let elapsed = self.fps_since.elapsed().as_secs_f64();
-        if elapsed >= 1.0 {
-            let fps = f64::from(self.fps_frames) / elapsed;
-            self.window
-                .set_title(&format!("engine — seed scene — {fps:.0} fps — {}", self.ctx.describe()));
-            self.fps_since = Instant::now();
-            self.fps_frames = 0;
-        }
+        self.count_frame(started);
         match self.ctx.take_errors(&format!("rendering window frame {}", self.frames)) {
             Err(EngineError::Gpu { doing, message }) => {
                 // A validation error is a bug to report, not a reason to close the window.
                 log::error!("GPU error while {doing}: {message}");
-                Ok(())
+                Ok(false)
             }
-            other => other,
+            Err(e) => Err(e),
+            Ok(()) => Ok(false),
+        }
+    }
+
+    fn count_frame(&mut self, started: Instant) {
+        let now = Instant::now();
+        self.gui.stats.cpu_ms = (now - started).as_secs_f64() * 1e3;
+        if let Some(last) = self.last_present {
+            self.gui
+                .stats
+                .push_frame_time(((now - last).as_secs_f64() * 1e3) as f32);
+        }
+        self.last_present = Some(now);
+        self.gui.stats.frame = *self.app.world.resource::<FrameStats>();
+        self.frames += 1;
+        self.fps_frames += 1;
+        let elapsed = self.fps_since.elapsed().as_secs_f64();
+        if elapsed >= 1.0 {
+            self.gui.stats.fps = f64::from(self.fps_frames) / elapsed;
+            self.window.set_title(&format!(
+                "engine — seed scene — {:.0} fps — {}",
+                self.gui.stats.fps,
+                self.ctx.describe()
+            ));
+            self.fps_since = Instant::now();
+            self.fps_frames = 0;
+        }
+    }
+
+    /// A screenshot where the surface cannot be copied from (GL): this frame
+    /// is rendered, panel included, into an offscreen texture of the same
+    /// size and format and read back from there; the next frame presents.
+    fn screenshot_offscreen(&mut self, started: Instant) -> Result<bool, EngineError> {
+        let (width, height, format) = (
+            self.surface.config.width,
+            self.surface.config.height,
+            self.surface.config.format,
+        );
+        let offscreen = FrameTarget::offscreen(&self.ctx, width, height, format)?;
+        {
+            let mut target = self.app.world.resource_mut::<FrameTarget>();
+            let target = target.bypass_change_detection();
+            target.texture = offscreen.texture;
+            target.view = offscreen.view;
+        }
+        self.app.render();
+        {
+            let mut target = self.app.world.resource_mut::<FrameTarget>();
+            let target = target.bypass_change_detection();
+            target.texture = None;
+            target.view = None;
+        }
+        self.save_screenshot();
+        self.app.world.resource_mut::<FrameNeed>().needed = true;
+        self.gui.stats.cpu_ms = started.elapsed().as_secs_f64() * 1e3;
+        self.ctx.take_errors("rendering a screenshot")?;
+        Ok(false)
+    }
+
+    /// Writes the frame captured for F12, if any, and prints its path.
+    fn save_screenshot(&mut self) {
+        if !self.screenshot_pending {
+            return;
+        }
+        self.screenshot_pending = false;
+        let Some(capture) = self.app.world.resource_mut::<CapturedFrame>().0.take() else {
+            log::error!("the screenshot could not be read back (see the log above)");
+            return;
+        };
+        let time = self.app.world.resource::<Time>().seconds;
+        self.screenshots += 1;
+        let path = self
+            .screenshot_dir
+            .join(format!("screenshot-{:03}-t{time:.2}.png", self.screenshots));
+        let result = std::fs::create_dir_all(&self.screenshot_dir)
+            .map_err(|e| format!("cannot create {}: {e}", self.screenshot_dir.display()))
+            .and_then(|()| write_png(&path, &capture.to_rgba8()).map_err(|e| e.to_string()));
+        match result {
+            Ok(()) => println!("screenshot: {}", path.display()),
+            Err(e) => log::error!("screenshot not saved: {e}"),
+        }
+    }
+
+    /// Mouse input for the camera, unless egui is using the pointer.
+    fn mouse_event(&mut self, event: &WindowEvent, egui_consumed: bool) {
+        let over_panel = self.gui.visible && (egui_consumed || self.gui.ctx.egui_is_using_pointer());
+        match *event {
+            WindowEvent::MouseInput { state, button, .. } => {
+                let pressed = state == ElementState::Pressed;
+                let over = self.gui.visible && self.gui.ctx.is_pointer_over_egui();
+                match button {
+                    MouseButton::Left => self.mouse.orbit = pressed && !over,
+                    MouseButton::Right => self.mouse.pan = pressed && !over,
+                    _ => {}
+                }
+            }
+            WindowEvent::CursorMoved { position, .. } => {
+                if let Some(last) = self.mouse.last
+                    && (self.mouse.orbit || self.mouse.pan)
+                {
+                    let delta = [(position.x - last.x) as f32, (position.y - last.y) as f32];
+                    let mut input = self.app.world.resource_mut::<CameraInput>();
+                    let acc = if self.mouse.orbit {
+                        &mut input.orbit
+                    } else {
+                        &mut input.pan
+                    };
+                    acc[0] += delta[0];
+                    acc[1] += delta[1];
+                }
+                self.mouse.last = Some(position);
+            }
+            WindowEvent::MouseWheel { delta, .. } if !over_panel => {
+                let steps = match delta {
+                    MouseScrollDelta::LineDelta(_, y) => y,
+                    MouseScrollDelta::PixelDelta(p) => (p.y / 50.0) as f32,
+                };
+                self.app.world.resource_mut::<CameraInput>().zoom += steps;
+            }
+            _ => {}
         }
     }
 }
@@ -270,20 +595,40 @@ impl ApplicationHandler for WindowApp {
         let Some(running) = self.running.as_mut() else {
             return;
         };
+        // Redraw requests are ours (every loop turn asks for one), not input for egui.
+        let consumed = if running.gui.visible && !matches!(event, WindowEvent::RedrawRequested) {
+            let response = running.gui.state.on_window_event(&running.window, &event);
+            if response.repaint {
+                log::debug!("egui repaint for {event:?}");
+            }
+            running.gui.dirty |= response.repaint;
+            response.consumed
+        } else {
+            false
+        };
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => running.resize(size.width, size.height),
-            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed => match event.logical_key
-            {
-                Key::Named(NamedKey::Escape) => event_loop.exit(),
-                Key::Named(NamedKey::Space) => running.toggle_pause(),
-                _ => {}
-            },
-            WindowEvent::RedrawRequested => {
-                if let Err(e) = running.frame() {
-                    self.error = Some(AppError::Runtime(format!("{e}; the window closes")));
+            WindowEvent::Occluded(occluded) => log::debug!("window occluded: {occluded}"),
+            WindowEvent::KeyboardInput { event, .. } if event.state == ElementState::Pressed && !consumed => {
+                if let Some(command) = Command::from_key(&event.logical_key)
+                    && running.command(command)
+                {
                     event_loop.exit();
-                    return;
+                }
+            }
+            WindowEvent::MouseInput { .. } | WindowEvent::CursorMoved { .. } | WindowEvent::MouseWheel { .. } => {
+                running.mouse_event(&event, consumed)
+            }
+            WindowEvent::RedrawRequested => {
+                match running.frame() {
+                    Ok(true) => event_loop.exit(),
+                    Ok(false) => {}
+                    Err(e) => {
+                        self.error = Some(AppError::Runtime(format!("{e}; the window closes")));
+                        event_loop.exit();
+                        return;
+                    }
                 }
                 if self
                     .args
@@ -298,14 +643,22 @@ impl ApplicationHandler for WindowApp {
     }
 
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
-        if let Some(running) = &self.running {
-            // While nothing changes, look again at 60 Hz instead of spinning.
-            if running.app.world.resource::<FrameNeed>().needed {
-                event_loop.set_control_flow(ControlFlow::Poll);
-            } else {
-                event_loop.set_control_flow(ControlFlow::WaitUntil(Instant::now() + Duration::from_millis(16)));
-            }
-            running.window.request_redraw();
+        let Some(running) = self.running.as_mut() else {
+            return;
+        };
+        if let Some(step) = self.script.next()
+            && running.scripted(step)
+        {
+            event_loop.exit();
+            return;
         }
+        // While nothing changes, look again at 60 Hz instead of spinning.
+        let busy = running.app.world.resource::<FrameNeed>().needed || running.gui.dirty || running.screenshot_pending;
+        if busy && !running.minimized {
+            event_loop.set_control_flow(ControlFlow::Poll);
+        } else {
+            event_loop.set_control_flow(ControlFlow::WaitUntil(Instant::now() + Duration::from_millis(16)));
+        }
+        running.window.request_redraw();
     }
 }

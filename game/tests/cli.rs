@@ -201,6 +201,7 @@ fn a_paused_window_presents_once_and_then_skips_unchanged_frames() {
         .env_remove("WAYLAND_DISPLAY")
         .args([
             "--start-paused",
+            "--hide-panel",
             "--exit-after-frames",
             "12",
             "--width",
@@ -213,7 +214,7 @@ fn a_paused_window_presents_once_and_then_skips_unchanged_frames() {
     let err = stderr(&o);
     assert!(o.status.success(), "the window failed: {err}");
     assert!(
-        err.contains("after 1 presented frames (11 skipped as unchanged)"),
+        err.contains("after 1 presented frames (11 skipped as unchanged"),
         "{err}"
     );
 }
@@ -307,4 +308,172 @@ fn an_unknown_backend_is_an_error_naming_it() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("WGPU_BACKEND=\"quantum\""), "{}", stderr(&o));
+}
+
+/// Presented and skipped frame counts from the window's closing line.
+fn frame_counts(err: &str) -> (u64, u64) {
+    let line = err
+        .lines()
+        .find(|l| l.starts_with("window closed after"))
+        .unwrap_or_else(|| panic!("{err}"));
+    let numbers: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    (numbers[0], numbers[1])
+}
+
+#[test]
+fn a_paused_window_with_the_panel_open_settles_and_skips_frames() {
+    let xvfb = start_xvfb();
+    let o = game()
+        .env("DISPLAY", &xvfb.1)
+        .env_remove("WAYLAND_DISPLAY")
+        .args([
+            "--start-paused",
+            "--exit-after-frames",
+            "40",
+            "--width",
+            "480",
+            "--height",
+            "360",
+        ])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert!(o.status.success(), "the window failed: {err}");
+    let (presented, skipped) = frame_counts(&err);
+    assert!(
+        (1..=8).contains(&presented),
+        "egui should settle after a few frames: {err}"
+    );
+    assert_eq!(presented + skipped, 40, "{err}");
+}
+
+fn load(path: &std::path::Path) -> image::RgbaImage {
+    image::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgba8()
+}
+
+/// Mean absolute difference per channel, and the share of pixels differing by more than `tolerance`.
+fn difference(a: &image::RgbaImage, b: &image::RgbaImage, columns: std::ops::Range<u32>, tolerance: u8) -> (f64, f64) {
+    assert_eq!(a.dimensions(), b.dimensions());
+    let (mut sum, mut over, mut n) = (0u64, 0u64, 0u64);
+    for y in 0..a.height() {
+        for x in columns.clone() {
+            let (p, q) = (a.get_pixel(x, y), b.get_pixel(x, y));
+            let d = (0..3).map(|c| p[c].abs_diff(q[c])).max().unwrap();
+            sum += (0..3).map(|c| u64::from(p[c].abs_diff(q[c]))).sum::<u64>();
+            over += u64::from(d > tolerance);
+            n += 1;
+        }
+    }
+    (sum as f64 / (3 * n) as f64, over as f64 / n as f64)
+}
+
+/// The real-window test of the interactive scene: frames, resizes down to
+/// 0 × 0, minimise and restore, a sphere spawned and removed through the
+/// spawner system, and screenshots through the F12 path, each compared with
+/// a headless render of the same scene time.
+#[test]
+fn the_window_survives_resizes_spawns_and_screenshots_the_scene() {
+    // On each backend that has an adapter here: lavapipe's Vulkan surface can
+    // be copied from, llvmpipe's GL surface cannot (screenshots go offscreen).
+    let ran: Vec<&str> = ["vulkan", "gl"].into_iter().filter(|b| window_session(b)).collect();
+    assert!(!ran.is_empty(), "no backend could open the window");
+    eprintln!("window session passed on: {ran:?}");
+}
+
+/// Runs the scripted session on `backend`; false when it has no adapter here.
+fn window_session(backend: &str) -> bool {
+    let xvfb = start_xvfb();
+    let dir = out_dir(&format!("window_script_{backend}"));
+    let shots = dir.join("shots");
+    let _ = std::fs::remove_dir_all(&shots);
+    let (w, h) = (480, 360);
+    let script = format!(
+        "wait 10; screenshot; wait 3; resize 320x240; wait 3; resize 0x0; wait 3; minimize; wait 3; restore; \
+         resize {w}x{h}; wait 5; panel; spawn; wait 5; screenshot; wait 3; remove; wait 5; screenshot; wait 3; quit"
+    );
+    let o = game()
+        .env("DISPLAY", &xvfb.1)
+        .env("WGPU_BACKEND", backend)
+        .env_remove("WAYLAND_DISPLAY")
+        .args([
+            "--start-paused",
+            "--time",
+            "3",
+            "--width",
+            &w.to_string(),
+            "--height",
+            &h.to_string(),
+        ])
+        .arg("--screenshot-dir")
+        .arg(&shots)
+        .args(["--script", &script])
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    if err.contains("no adapter can present") {
+        return false;
+    }
+    assert!(o.status.success(), "the window failed on {backend}: {err}");
+    assert!(err.contains("0 rendered while minimised"), "{err}");
+    let out = String::from_utf8_lossy(&o.stdout);
+    let paths: Vec<PathBuf> = out
+        .lines()
+        .filter_map(|l| l.strip_prefix("screenshot: "))
+        .map(PathBuf::from)
+        .collect();
+    assert_eq!(paths.len(), 3, "three screenshots printed: {out}\n{err}");
+
+    let reference = dir.join("headless.png");
+    let r = game()
+        .env("WGPU_BACKEND", backend)
+        .args([
+            "render",
+            "--time",
+            "3",
+            "--width",
+            &w.to_string(),
+            "--height",
+            &h.to_string(),
+            "--out",
+        ])
+        .arg(&reference)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", stderr(&r));
+    let reference = load(&reference);
+    let [with_panel, with_sphere, restored] = [0, 1, 2].map(|i| load(&paths[i]));
+    for shot in [&with_panel, &with_sphere, &restored] {
+        assert_eq!(shot.dimensions(), (w, h), "the screenshot has the window's size");
+    }
+    // Panel hidden, spawned sphere removed: the window shows what `render` renders.
+    let (mean, share) = difference(&restored, &reference, 0..w, 8);
+    assert!(
+        mean < 1.0 && share < 0.01,
+        "window vs headless: mean {mean:.3}, {:.2}% over 8 levels",
+        share * 100.0
+    );
+    // The panel covers the left of the first screenshot and nothing else.
+    let (panel_mean, _) = difference(&with_panel, &reference, 0..200, 8);
+    assert!(
+        panel_mean > 5.0,
+        "no panel drawn: mean difference {panel_mean:.2} on the left"
+    );
+    let (right_mean, right_share) = difference(&with_panel, &reference, 340..w, 8);
+    assert!(
+        right_mean < 1.0 && right_share < 0.01,
+        "the panel's frame differs on the right: {right_mean:.3}"
+    );
+    // The spawned sphere is in the second, and is gone from the third.
+    let (_, sphere_share) = difference(&with_sphere, &reference, 0..w, 24);
+    assert!(
+        sphere_share > 0.002,
+        "no spawned sphere visible: {:.3}% changed",
+        sphere_share * 100.0
+    );
+    true
 }
