@@ -110,11 +110,12 @@ fn frame_time_plot(ui: &mut Ui, history: &VecDeque<f32>) {
     if history.len() < 2 {
         return;
     }
+    let span = (history.len() - 1) as f32;
     let points: Vec<egui::Pos2> = history
         .iter()
         .enumerate()
         .map(|(i, &ms)| {
-            let x = rect.left() + rect.width() * i as f32 / (HISTORY - 1) as f32;
+            let x = rect.left() + rect.width() * i as f32 / span;
             let y = rect.bottom() - rect.height() * (ms / max).clamp(0.0, 1.0);
             egui::pos2(x, y)
         })
