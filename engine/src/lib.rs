@@ -14,10 +14,12 @@
 //! [`App`] and [`Plugin`] mirror bevy_app's shape without depending on it;
 //! [`headless::HeadlessRenderer`] is the shortest path from a scene to pixels.
 
+pub mod accuracy;
 pub mod app;
 pub mod core;
 pub mod error;
 pub mod headless;
+pub mod reference;
 pub mod render;
 pub mod soak;
 pub mod state;

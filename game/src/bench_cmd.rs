@@ -141,6 +141,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     match args.kind {
         BenchKind::Skip => run_skip(args),
         BenchKind::Soak => run_soak(args),
+        BenchKind::Accuracy => crate::accuracy_cmd::run(args),
     }
 }
 

@@ -178,6 +178,9 @@ pub enum BenchKind {
     Skip,
     /// Many frames while the scene changes; host memory and live GPU objects per cycle.
     Soak,
+    /// Run time against error: quality knobs swept, each configuration timed
+    /// and compared with the CPU ground truth; writes a table, a CSV and a plot.
+    Accuracy,
 }
 
 /// Options of `game bench`.
@@ -196,9 +199,19 @@ pub struct BenchArgs {
     /// Target height.
     #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16384))]
     pub height: u32,
-    /// Also write the Markdown table to this file.
+    /// Also write the Markdown table to this file (`accuracy`: also the CSV
+    /// and PNG beside it, same name; default `accuracy.md`).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// `accuracy`: scene times compared with the ground truth, seconds.
+    #[arg(long, value_delimiter = ',', default_values_t = [1.3, 3.0, 7.7], value_parser = parse_time)]
+    pub times: Vec<f64>,
+    /// `accuracy`: only four configurations (default, original, 8 bands, 1× MSAA): a smoke test.
+    #[arg(long)]
+    pub quick: bool,
+    /// `accuracy`: the ground truth's samples per pixel are this squared (stratified).
+    #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(4..=16))]
+    pub spp: u32,
 }
 
 /// Options of `game scene`.

@@ -3,7 +3,7 @@
 //! licence in `assets/fonts/`, is compiled in.
 
 /// DejaVu Sans, regular.
-const DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+pub const DEJAVU_SANS: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
 
 /// Makes DejaVu Sans egui's proportional and monospace font.
 pub fn install(ctx: &egui::Context) {

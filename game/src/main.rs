@@ -3,6 +3,7 @@
 //! 0 success, 1 a `stress --check` over its limits, 2 invalid input (bad flags
 //! or values, no display), 3 a failure at run time (no adapter, GPU error, I/O).
 
+mod accuracy_cmd;
 mod bench_cmd;
 mod cli;
 mod controls;

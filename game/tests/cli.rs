@@ -477,3 +477,28 @@ fn window_session(backend: &str) -> bool {
     );
     true
 }
+
+#[test]
+fn bench_accuracy_writes_the_table_the_csv_and_the_plot() {
+    let dir = out_dir("bench_accuracy");
+    let md = dir.join("quick.md");
+    let o = game()
+        .args([
+            "bench", "accuracy", "--quick", "--width", "96", "--height", "64", "--frames", "2", "--times", "3",
+        ])
+        .arg("--out")
+        .arg(&md)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read_to_string(&md).unwrap();
+    assert!(table.contains("**default**") && table.contains("frontier"), "{table}");
+    let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
+    let lines: Vec<&str> = csv.lines().collect();
+    assert!(lines[0].starts_with("bands,map_size,filter,msaa,ms_per_frame"), "{csv}");
+    assert!(lines.len() >= 4, "one row per configuration: {csv}");
+    let png = image::open(md.with_extension("png")).unwrap();
+    assert_eq!((png.width(), png.height()), (1000, 640));
+    let o = game().args(["bench", "accuracy", "--spp", "99"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "a bad sample count is refused");
+}

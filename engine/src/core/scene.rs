@@ -29,6 +29,9 @@ pub struct DefaultScene {
     pub lights: [Entity; 2],
 }
 
+/// Latitude and longitude bands of the default scene's sphere (the original's 40).
+pub const DEFAULT_SPHERE_BANDS: u32 = 40;
+
 /// The original's sphere material: roughness 0.03, dielectric, rippled.
 pub fn seed_sphere_material() -> Material {
     Material {
@@ -89,8 +92,8 @@ pub fn default_scene_file() -> SceneFile {
         spheres: Bounded(vec![Validated(SphereEntry {
             name: Some("sphere".into()),
             radius: 1.0,
-            lat_bands: 40,
-            lon_bands: 40,
+            lat_bands: DEFAULT_SPHERE_BANDS,
+            lon_bands: DEFAULT_SPHERE_BANDS,
             material: Validated(seed_sphere_material()),
             position: Vec3::ZERO,
             pivot: Pivot::WorldOrigin,

@@ -1,0 +1,351 @@
+//! Run time against error: the quality knobs ([`Quality`]), a GPU frame of a
+//! scene with the masks the metrics need, its comparison with the
+//! [`crate::reference`] ground truth ([`compare`]), and the GPU time of a
+//! configuration ([`gpu_time`]).
+//!
+//! The masks come from extra renders of the same scene, not from the frame's
+//! colours: the silhouette from a render where every sphere is white and
+//! lit only by ambient 1 and everything else is black (its pixels are the MSAA
+//! coverage), the cast shadows from one render per light with ambient 0 and
+//! shadow factor 0, with and without the casters (a pixel the casters darken
+//! below half is in their shadow).
+
+use bevy_ecs::prelude::*;
+use glam::{DVec3, Vec3};
+
+use crate::core::components::*;
+use crate::core::mesh::sphere_error_bound;
+use crate::core::motion::ColorCycle;
+use crate::error::EngineError;
+use crate::headless::{HeadlessOptions, HeadlessRenderer};
+use crate::reference::metrics::{self, Flip};
+use crate::reference::{ReferenceFrame, ReferenceScene};
+use crate::render::RenderSettings;
+use crate::render::capture::CapturePixels;
+use crate::render::context::GpuContext;
+use crate::render::timing::GpuTimings;
+
+/// The knobs the sweep turns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+pub struct Quality {
+    /// Latitude and longitude bands of every sphere.
+    pub bands: u32,
+    /// Shadow map side.
+    pub map_size: u32,
+    /// Shadow filter.
+    pub filter: ShadowFilter,
+    /// MSAA samples requested.
+    pub msaa: u32,
+}
+
+impl Quality {
+    /// The original program's settings: 40 × 40 bands, 8× MSAA, a 1024² map (one hardware tap).
+    pub const ORIGINAL: Quality = Quality {
+        bands: 40,
+        map_size: 1024,
+        filter: ShadowFilter::Hardware2x2,
+        msaa: 8,
+    };
+
+    /// The engine's defaults: the scene's bands and the default shadow and render settings.
+    pub fn engine_default() -> Self {
+        Quality {
+            bands: crate::core::scene::DEFAULT_SPHERE_BANDS,
+            map_size: ShadowSettings::default().map_size,
+            filter: ShadowSettings::default().filter,
+            msaa: RenderSettings::default().msaa,
+        }
+    }
+
+    /// Sets the knobs in `world`: every sphere's bands, the shadow settings, MSAA.
+    pub fn apply(&self, world: &mut World) {
+        for mut sphere in world.query::<&mut Sphere>().iter_mut(world) {
+            sphere.lat_bands = self.bands;
+            sphere.lon_bands = self.bands;
+        }
+        let mut shadow = world.resource_mut::<ShadowSettings>();
+        shadow.map_size = self.map_size;
+        shadow.filter = self.filter;
+        world.resource_mut::<RenderSettings>().msaa = self.msaa;
+    }
+
+    /// A compact label: `bands 40 · map 1024 · hardware 2×2 · 4× MSAA`.
+    pub fn label(&self) -> String {
+        format!(
+            "bands {} · map {} · {} · {}× MSAA",
+            self.bands,
+            self.map_size,
+            self.filter.label(),
+            self.msaa
+        )
+    }
+}
+
+/// Every error metric of one frame against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Comparison {
+    /// FLIP mean.
+    pub flip_mean: f64,
+    /// FLIP 99th percentile.
+    pub flip_p99: f64,
+    /// RMSE of linear RGB.
+    pub rmse: f64,
+    /// IoU of the sphere silhouettes.
+    pub silhouette_iou: f64,
+    /// IoU of the cast-shadow regions on the receivers.
+    pub shadow_iou: f64,
+    /// The mesh's measured radial error, world units (sphere of the scene's first radius).
+    pub mesh_error: f64,
+    /// The closed form r(1 − cos(√2·π/n)).
+    pub mesh_bound: f64,
+}
+
+/// The images behind a comparison, for failure reports and the README.
+pub struct ComparisonImages {
+    /// The GPU frame, sRGB.
+    pub gpu: image::RgbImage,
+    /// The truth, sRGB.
+    pub reference: image::RgbImage,
+    /// FLIP's error map.
+    pub flip: image::RgbImage,
+}
+
+/// A scene builder: spawns the scene into a fresh World.
+pub type SceneSetup<'a> = &'a dyn Fn(&mut World);
+
+fn renderer(
+    ctx: &GpuContext,
+    width: u32,
+    height: u32,
+    quality: &Quality,
+    setup: SceneSetup,
+) -> Result<HeadlessRenderer, EngineError> {
+    let mut r = HeadlessRenderer::with_context(
+        ctx.clone(),
+        HeadlessOptions {
+            width,
+            height,
+            format: wgpu::TextureFormat::Rgba16Float,
+            msaa: quality.msaa,
+        },
+    )?;
+    setup(r.world());
+    quality.apply(r.world());
+    Ok(r)
+}
+
+fn linear(pixels: CapturePixels) -> Result<Vec<[f32; 4]>, EngineError> {
+    match pixels {
+        CapturePixels::LinearF32(px) => Ok(px),
+        CapturePixels::Rgba8(_) => Err(EngineError::Readback("expected a float capture".into())),
+    }
+}
+
+/// A GPU frame in linear RGBA with its silhouette and cast-shadow masks.
+struct GpuFrame {
+    linear: Vec<[f32; 4]>,
+    silhouette: Vec<bool>,
+    shadow: Vec<bool>,
+}
+
+/// Renders `setup`'s scene at `time` with `quality`: the frame and its two masks.
+fn gpu_frame(
+    ctx: &GpuContext,
+    (width, height): (u32, u32),
+    time: f64,
+    quality: &Quality,
+    setup: SceneSetup,
+) -> Result<GpuFrame, EngineError> {
+    let mut r = renderer(ctx, width, height, quality, setup)?;
+    let frame = linear(r.render_at(time)?.pixels)?;
+
+    // Silhouette: white spheres under ambient 1, everything else black.
+    let mut r = renderer(ctx, width, height, quality, setup)?;
+    {
+        let w = r.world();
+        let lights = w.query::<&PointLight>().iter(w).count().max(1) as f32;
+        let cycles: Vec<Entity> = w.query_filtered::<Entity, With<ColorCycle>>().iter(w).collect();
+        for e in cycles {
+            w.entity_mut(e).remove::<ColorCycle>();
+        }
+        for mut l in w.query::<&mut PointLight>().iter_mut(w) {
+            l.color = Vec3::ONE;
+            l.intensity = 0.0;
+            l.ambient = 1.0 / lights;
+        }
+        for (mut m, sphere) in w.query::<(&mut Material, Option<&Sphere>)>().iter_mut(w) {
+            m.base_color = if sphere.is_some() { Vec3::ONE } else { Vec3::ZERO };
+            m.ripple = false;
+        }
+        w.resource_mut::<RenderSettings>().clear_color = [0.0, 0.0, 0.0, 1.0];
+    }
+    let silhouette: Vec<bool> = linear(r.render_at(time)?.pixels)?.iter().map(|p| p[0] >= 0.5).collect();
+
+    // Cast shadows: per light, alone, ambient 0, factor 0; with and without casters.
+    let mut shadow = vec![false; silhouette.len()];
+    let light_count = {
+        let mut r = renderer(ctx, width, height, quality, setup)?;
+        let w = r.world();
+        w.query::<&PointLight>().iter(w).count()
+    };
+    for k in 0..light_count {
+        let mut pair = Vec::new();
+        for keep_casters in [true, false] {
+            let mut r = renderer(ctx, width, height, quality, setup)?;
+            {
+                let w = r.world();
+                let mut lights: Vec<Entity> = w.query_filtered::<Entity, With<PointLight>>().iter(w).collect();
+                lights.sort();
+                for (i, e) in lights.into_iter().enumerate() {
+                    if let Some(mut l) = w.get_mut::<PointLight>(e) {
+                        l.ambient = 0.0;
+                        if i != k {
+                            l.intensity = 0.0;
+                        }
+                    }
+                }
+                w.resource_mut::<ShadowSettings>().factor = 0.0;
+                if !keep_casters {
+                    let casters: Vec<Entity> = w.query_filtered::<Entity, With<ShadowCaster>>().iter(w).collect();
+                    for e in casters {
+                        w.entity_mut(e).remove::<ShadowCaster>();
+                    }
+                }
+            }
+            pair.push(linear(r.render_at(time)?.pixels)?);
+        }
+        let luminance = |p: &[f32; 4]| 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+        for (i, (with, without)) in pair[0].iter().zip(&pair[1]).enumerate() {
+            let lit = luminance(without);
+            if !silhouette[i] && lit > 1e-4 && luminance(with) < 0.5 * lit {
+                shadow[i] = true;
+            }
+        }
+    }
+    Ok(GpuFrame {
+        linear: frame,
+        silhouette,
+        shadow,
+    })
+}
+
+/// Renders the truth for the scene `setup` builds, at `time`, with `n × n` samples a pixel.
+pub fn reference_frame(
+    ctx: &GpuContext,
+    (width, height): (u32, u32),
+    time: f64,
+    n: u32,
+    setup: SceneSetup,
+) -> Result<ReferenceFrame, EngineError> {
+    let mut r = renderer(ctx, 16, 16, &Quality::engine_default(), setup)?;
+    r.set_time(time)?;
+    let truth =
+        ReferenceScene::from_world(r.world()).ok_or_else(|| EngineError::Readback("the scene has no camera".into()))?;
+    Ok(truth.render(width, height, n))
+}
+
+/// Compares a GPU frame of `setup` at `time` with `quality` against `truth`
+/// (rendered with [`reference_frame`] at the same size and time).
+pub fn compare(
+    ctx: &GpuContext,
+    truth: &ReferenceFrame,
+    time: f64,
+    quality: &Quality,
+    setup: SceneSetup,
+) -> Result<(Comparison, ComparisonImages), EngineError> {
+    let (w, h) = (truth.width, truth.height);
+    let GpuFrame {
+        linear: frame,
+        silhouette,
+        shadow,
+    } = gpu_frame(ctx, (w, h), time, quality, setup)?;
+    let reference_srgb = metrics::srgb_image(w, h, &truth.color);
+    let gpu_linear: Vec<DVec3> = frame
+        .iter()
+        .map(|p| DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .collect();
+    let gpu_srgb = metrics::srgb_image(w, h, &gpu_linear);
+    let Flip { mean, p99, map } = metrics::flip(&reference_srgb, &gpu_srgb);
+    let truth_silhouette: Vec<bool> = truth.info.iter().map(|i| i.sphere >= 0.5).collect();
+    let truth_shadow: Vec<bool> = truth.info.iter().map(|i| i.cast_shadow >= 0.5).collect();
+    let radius = {
+        let mut r = renderer(ctx, 16, 16, quality, setup)?;
+        let world = r.world();
+        world.query::<&Sphere>().iter(world).next().map_or(1.0, |s| s.radius)
+    };
+    let sphere = Sphere::new(radius, quality.bands, quality.bands)?;
+    Ok((
+        Comparison {
+            flip_mean: mean,
+            flip_p99: p99,
+            rmse: metrics::rmse(&truth.color, &frame),
+            silhouette_iou: metrics::iou(&truth_silhouette, &silhouette),
+            shadow_iou: metrics::iou(&truth_shadow, &shadow),
+            mesh_error: metrics::mesh_radial_error(&sphere)?,
+            mesh_bound: sphere_error_bound(radius, quality.bands),
+        },
+        ComparisonImages {
+            gpu: gpu_srgb,
+            reference: reference_srgb,
+            flip: map,
+        },
+    ))
+}
+
+/// How a frame time was measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub enum TimeSource {
+    /// The sum of the passes' GPU timestamps.
+    GpuTimestamps,
+    /// CPU wall time of render and wait (no timestamp queries here).
+    CpuWall,
+}
+
+/// Mean GPU milliseconds per frame of `setup`'s animated scene at `quality`,
+/// over `frames` frames after 5 warm-up frames, in the final output format.
+pub fn gpu_time(
+    ctx: &GpuContext,
+    (width, height): (u32, u32),
+    quality: &Quality,
+    frames: u32,
+    setup: SceneSetup,
+) -> Result<(f64, TimeSource), EngineError> {
+    let mut r = HeadlessRenderer::with_context(
+        ctx.clone(),
+        HeadlessOptions {
+            width,
+            height,
+            format: wgpu::TextureFormat::Rgba8UnormSrgb,
+            msaa: quality.msaa,
+        },
+    )?;
+    setup(r.world());
+    quality.apply(r.world());
+    let supported = ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+    let (mut sum, mut count, mut last_frame) = (0.0, 0u32, 0u64);
+    let started = std::time::Instant::now();
+    let mut timed_start = started;
+    for i in 0..(frames + 5) {
+        if i == 5 {
+            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            timed_start = std::time::Instant::now();
+        }
+        r.set_time(1.0 + f64::from(i) / 60.0)?;
+        r.render()?;
+        let t = r.world().resource::<GpuTimings>();
+        if i >= 5 && t.frame > last_frame && !t.passes.is_empty() {
+            last_frame = t.frame;
+            sum += t.total_ms();
+            count += 1;
+        }
+    }
+    let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+    if supported && count > 0 {
+        Ok((sum / f64::from(count), TimeSource::GpuTimestamps))
+    } else {
+        Ok((
+            timed_start.elapsed().as_secs_f64() * 1e3 / f64::from(frames.max(1)),
+            TimeSource::CpuWall,
+        ))
+    }
+}
