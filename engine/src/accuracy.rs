@@ -113,10 +113,21 @@ pub struct ComparisonImages {
 /// A scene builder: spawns the scene into a fresh World.
 pub type SceneSetup<'a> = &'a dyn Fn(&mut World);
 
+/// A float-target renderer of `setup`'s scene at `quality` (what the metrics read).
 fn renderer(
     ctx: &GpuContext,
     width: u32,
     height: u32,
+    quality: &Quality,
+    setup: SceneSetup,
+) -> Result<HeadlessRenderer, EngineError> {
+    renderer_in(ctx, (width, height), wgpu::TextureFormat::Rgba16Float, quality, setup)
+}
+
+fn renderer_in(
+    ctx: &GpuContext,
+    (width, height): (u32, u32),
+    format: wgpu::TextureFormat,
     quality: &Quality,
     setup: SceneSetup,
 ) -> Result<HeadlessRenderer, EngineError> {
@@ -125,7 +136,7 @@ fn renderer(
         HeadlessOptions {
             width,
             height,
-            format: wgpu::TextureFormat::Rgba16Float,
+            format,
             msaa: quality.msaa,
         },
     )?;
@@ -310,17 +321,13 @@ pub fn gpu_time(
     frames: u32,
     setup: SceneSetup,
 ) -> Result<(f64, TimeSource), EngineError> {
-    let mut r = HeadlessRenderer::with_context(
-        ctx.clone(),
-        HeadlessOptions {
-            width,
-            height,
-            format: wgpu::TextureFormat::Rgba8UnormSrgb,
-            msaa: quality.msaa,
-        },
+    let mut r = renderer_in(
+        ctx,
+        (width, height),
+        wgpu::TextureFormat::Rgba8UnormSrgb,
+        quality,
+        setup,
     )?;
-    setup(r.world());
-    quality.apply(r.world());
     let supported = ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
     let (mut sum, mut count, mut last_frame) = (0.0, 0u32, 0u64);
     let started = std::time::Instant::now();

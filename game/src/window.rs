@@ -426,17 +426,8 @@ impl Running {
                 target.width = w;
                 target.height = h;
             }
-            let target = target.bypass_change_detection();
-            target.texture = Some(frame.texture.clone());
-            target.view = Some(view);
         }
-        self.app.render();
-        {
-            let mut target = self.app.world.resource_mut::<FrameTarget>();
-            let target = target.bypass_change_detection();
-            target.texture = None;
-            target.view = None;
-        }
+        self.render_into(frame.texture.clone(), view);
         self.save_screenshot();
         self.surface.present(&self.ctx, frame);
         self.count_frame(started);
@@ -476,6 +467,21 @@ impl Running {
         }
     }
 
+    /// Runs the render schedule into `texture` (a surface texture or an
+    /// offscreen one). Swapping the texture is not a change of the scene, so
+    /// it bypasses change detection; only a new size counts as one.
+    fn render_into(&mut self, texture: wgpu::Texture, view: wgpu::TextureView) {
+        let set = |app: &mut App, texture, view| {
+            let mut target = app.world.resource_mut::<FrameTarget>();
+            let target = target.bypass_change_detection();
+            target.texture = texture;
+            target.view = view;
+        };
+        set(&mut self.app, Some(texture), Some(view));
+        self.app.render();
+        set(&mut self.app, None, None);
+    }
+
     /// A screenshot where the surface cannot be copied from (GL): this frame
     /// is rendered, panel included, into an offscreen texture of the same
     /// size and format and read back from there; the next frame presents.
@@ -486,18 +492,8 @@ impl Running {
             self.surface.config.format,
         );
         let offscreen = FrameTarget::offscreen(&self.ctx, width, height, format)?;
-        {
-            let mut target = self.app.world.resource_mut::<FrameTarget>();
-            let target = target.bypass_change_detection();
-            target.texture = offscreen.texture;
-            target.view = offscreen.view;
-        }
-        self.app.render();
-        {
-            let mut target = self.app.world.resource_mut::<FrameTarget>();
-            let target = target.bypass_change_detection();
-            target.texture = None;
-            target.view = None;
+        if let (Some(texture), Some(view)) = (offscreen.texture, offscreen.view) {
+            self.render_into(texture, view);
         }
         self.save_screenshot();
         self.app.world.resource_mut::<FrameNeed>().needed = true;

@@ -141,36 +141,27 @@ impl Drop for Xvfb {
     }
 }
 
+/// An Xvfb server on a display number it picks itself (`-displayfd`), so
+/// parallel tests and parallel test runs never share or steal one; returns
+/// once the server has said it is ready.
 fn start_xvfb() -> Xvfb {
-    // A display number of our own, so parallel test runs don't collide.
-    static NEXT: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
-    let n = 90 + (std::process::id() % 400) * 2 + NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let display = format!(":{n}");
-    let child = Command::new("Xvfb")
-        .args([display.as_str(), "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
-        .stdout(Stdio::null())
+    use std::io::BufRead;
+    let mut child = Command::new("Xvfb")
+        .args(["-displayfd", "1", "-screen", "0", "1024x768x24", "-nolisten", "tcp"])
+        .stdout(Stdio::piped())
         .stderr(Stdio::null())
         .spawn()
         .expect("Xvfb is needed for the window test: apt-get install xvfb (.ci/run installs it)");
-    let socket = format!("/tmp/.X11-unix/X{n}");
-    for _ in 0..100 {
-        if std::path::Path::new(&socket).exists() {
-            break;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    }
-    Xvfb(child, display)
+    let mut line = String::new();
+    let stdout = child.stdout.take().expect("Xvfb's stdout");
+    std::io::BufReader::new(stdout).read_line(&mut line).expect("Xvfb reports its display");
+    let n: u32 = line.trim().parse().unwrap_or_else(|_| panic!("Xvfb printed {line:?}, not a display number"));
+    Xvfb(child, format!(":{n}"))
 }
 
 #[test]
 fn the_window_opens_and_presents_frames_under_xvfb() {
-    let xvfb = start_xvfb();
-    let o = game()
-        .env("DISPLAY", &xvfb.1)
-        .env_remove("WAYLAND_DISPLAY")
-        .args(["--exit-after-frames", "15", "--width", "320", "--height", "240"])
-        .output()
-        .unwrap();
+    let o = window(&["--exit-after-frames", "15", "--width", "320", "--height", "240"]);
     let err = stderr(&o);
     assert!(o.status.success(), "the window failed: {err}");
     assert!(
@@ -193,24 +184,29 @@ fn stress_reports_deviations_within_1e_5_at_a_billion_seconds() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
-#[test]
-fn a_paused_window_presents_once_and_then_skips_unchanged_frames() {
+/// The window on a display of its own under Xvfb, with `args`.
+fn window(args: &[&str]) -> Output {
     let xvfb = start_xvfb();
-    let o = game()
+    game()
         .env("DISPLAY", &xvfb.1)
         .env_remove("WAYLAND_DISPLAY")
-        .args([
-            "--start-paused",
-            "--hide-panel",
-            "--exit-after-frames",
-            "12",
-            "--width",
-            "320",
-            "--height",
-            "240",
-        ])
+        .args(args)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+#[test]
+fn a_paused_window_presents_once_and_then_skips_unchanged_frames() {
+    let o = window(&[
+        "--start-paused",
+        "--hide-panel",
+        "--exit-after-frames",
+        "12",
+        "--width",
+        "320",
+        "--height",
+        "240",
+    ]);
     let err = stderr(&o);
     assert!(o.status.success(), "the window failed: {err}");
     assert!(
@@ -271,22 +267,16 @@ fn a_lost_device_ends_render_and_the_window_with_a_clear_message() {
     assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
     assert!(stderr(&o).contains("the GPU device was lost"), "{}", stderr(&o));
     assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
-    let xvfb = start_xvfb();
-    let o = game()
-        .env("DISPLAY", &xvfb.1)
-        .env_remove("WAYLAND_DISPLAY")
-        .args([
-            "--lose-device-after",
-            "3",
-            "--exit-after-frames",
-            "50",
-            "--width",
-            "160",
-            "--height",
-            "120",
-        ])
-        .output()
-        .unwrap();
+    let o = window(&[
+        "--lose-device-after",
+        "3",
+        "--exit-after-frames",
+        "50",
+        "--width",
+        "160",
+        "--height",
+        "120",
+    ]);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(
@@ -325,21 +315,15 @@ fn frame_counts(err: &str) -> (u64, u64) {
 
 #[test]
 fn a_paused_window_with_the_panel_open_settles_and_skips_frames() {
-    let xvfb = start_xvfb();
-    let o = game()
-        .env("DISPLAY", &xvfb.1)
-        .env_remove("WAYLAND_DISPLAY")
-        .args([
-            "--start-paused",
-            "--exit-after-frames",
-            "40",
-            "--width",
-            "480",
-            "--height",
-            "360",
-        ])
-        .output()
-        .unwrap();
+    let o = window(&[
+        "--start-paused",
+        "--exit-after-frames",
+        "40",
+        "--width",
+        "480",
+        "--height",
+        "360",
+    ]);
     let err = stderr(&o);
     assert!(o.status.success(), "the window failed: {err}");
     let (presented, skipped) = frame_counts(&err);
