@@ -37,6 +37,9 @@ impl Default for App {
 impl App {
     /// An empty app with empty [`Update`] and [`Render`] schedules.
     pub fn new() -> Self {
+        // `par_iter` in the motion systems runs on bevy's compute pool: one
+        // thread per core, created once per process.
+        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
         let mut world = World::new();
         // The systems are small and mostly ordered: spawning a task per system
         // costs more than it saves (measured: a paused frame took 0.17 ms with

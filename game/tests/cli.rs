@@ -154,8 +154,13 @@ fn start_xvfb() -> Xvfb {
         .expect("Xvfb is needed for the window test: apt-get install xvfb (.ci/run installs it)");
     let mut line = String::new();
     let stdout = child.stdout.take().expect("Xvfb's stdout");
-    std::io::BufReader::new(stdout).read_line(&mut line).expect("Xvfb reports its display");
-    let n: u32 = line.trim().parse().unwrap_or_else(|_| panic!("Xvfb printed {line:?}, not a display number"));
+    std::io::BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("Xvfb reports its display");
+    let n: u32 = line
+        .trim()
+        .parse()
+        .unwrap_or_else(|_| panic!("Xvfb printed {line:?}, not a display number"));
     Xvfb(child, format!(":{n}"))
 }
 
@@ -485,4 +490,36 @@ fn bench_accuracy_writes_the_table_the_csv_and_the_plot() {
     assert_eq!((png.width(), png.height()), (1000, 640));
     let o = game().args(["bench", "accuracy", "--spp", "99"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "a bad sample count is refused");
+}
+
+/// HiDPI: at scale factor 1.5 a 400 × 300 logical window is 600 × 450
+/// physical pixels, and the screenshot (panel included) has that size; the
+/// fullscreen toggle and mouse-free camera reset go through without harm.
+#[test]
+fn the_window_respects_the_scale_factor() {
+    let dir = out_dir("hidpi");
+    let shots = dir.join("shots");
+    let _ = std::fs::remove_dir_all(&shots);
+    let xvfb = start_xvfb();
+    let o = game()
+        .env("DISPLAY", &xvfb.1)
+        .env("WINIT_X11_SCALE_FACTOR", "1.5")
+        .env_remove("WAYLAND_DISPLAY")
+        .args(["--start-paused", "--width", "400", "--height", "300"])
+        .arg("--screenshot-dir")
+        .arg(&shots)
+        .args([
+            "--script",
+            "wait 5; fullscreen; wait 3; fullscreen; reset-camera; wait 5; screenshot; wait 2; quit",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    let path = out
+        .lines()
+        .find_map(|l| l.strip_prefix("screenshot: "))
+        .expect("a screenshot path");
+    let shot = load(std::path::Path::new(path));
+    assert_eq!(shot.dimensions(), (600, 450), "physical pixels at scale 1.5");
 }

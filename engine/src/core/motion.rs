@@ -228,47 +228,50 @@ impl ColorCycle {
     }
 }
 
+// Each motion system evaluates its closed form per entity in parallel
+// (`par_iter_mut` over bevy's compute task pool, batched by bevy), and assigns
+// only on change, so `Changed<Transform>` means something.
+
 /// Moves [`Wander`] entities' translation.
 pub fn wander_system(time: Res<Time>, mut query: Query<(&Wander, &mut Transform)>) {
     let t = time.seconds;
-    for (wander, mut transform) in &mut query {
+    query.par_iter_mut().for_each(|(wander, mut transform)| {
         let p = wander.position_at(t).as_vec3();
-        // Assign only on change, so `Changed<Transform>` means something.
         if transform.translation != p {
             transform.translation = p;
         }
-    }
+    });
 }
 
 /// Turns [`Spin`] entities.
 pub fn spin_system(time: Res<Time>, mut query: Query<(&Spin, &mut Transform)>) {
     let t = time.seconds;
-    for (spin, mut transform) in &mut query {
+    query.par_iter_mut().for_each(|(spin, mut transform)| {
         let r = spin.rotation_at(t);
         if transform.rotation != r {
             transform.rotation = r;
         }
-    }
+    });
 }
 
 /// Moves [`Orbit`] entities' translation.
 pub fn orbit_system(time: Res<Time>, mut query: Query<(&Orbit, &mut Transform)>) {
     let t = time.seconds;
-    for (orbit, mut transform) in &mut query {
+    query.par_iter_mut().for_each(|(orbit, mut transform)| {
         let p = orbit.position_at(t).as_vec3();
         if transform.translation != p {
             transform.translation = p;
         }
-    }
+    });
 }
 
 /// Sets the colour of lights with a [`ColorCycle`].
 pub fn color_cycle_system(time: Res<Time>, mut query: Query<(&ColorCycle, &mut PointLight)>) {
     let t = time.seconds;
-    for (cycle, mut light) in &mut query {
+    query.par_iter_mut().for_each(|(cycle, mut light)| {
         let c = cycle.color_at(t);
         if light.color != c {
             light.color = c;
         }
-    }
+    });
 }
