@@ -23,7 +23,6 @@ use crate::reference::{ReferenceFrame, ReferenceScene};
 use crate::render::RenderSettings;
 use crate::render::capture::CapturePixels;
 use crate::render::context::GpuContext;
-use crate::render::timing::GpuTimings;
 
 /// The knobs the sweep turns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -312,47 +311,23 @@ pub enum TimeSource {
     CpuWall,
 }
 
-/// Mean GPU milliseconds per frame of `setup`'s animated scene at `quality`,
-/// over `frames` frames after 5 warm-up frames, in the final output format.
+/// Mean GPU milliseconds per frame of `setup`'s animated scene at `quality`
+/// over `frames` frames (see [`crate::perf::measure`]), in the final sRGB
+/// output format; CPU wall time per frame where the adapter has no timestamps.
 pub fn gpu_time(
     ctx: &GpuContext,
-    (width, height): (u32, u32),
+    size: (u32, u32),
     quality: &Quality,
     frames: u32,
     setup: SceneSetup,
 ) -> Result<(f64, TimeSource), EngineError> {
-    let mut r = renderer_in(
-        ctx,
-        (width, height),
-        wgpu::TextureFormat::Rgba8UnormSrgb,
-        quality,
-        setup,
-    )?;
-    let supported = ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
-    let (mut sum, mut count, mut last_frame) = (0.0, 0u32, 0u64);
-    let started = std::time::Instant::now();
-    let mut timed_start = started;
-    for i in 0..(frames + 5) {
-        if i == 5 {
-            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
-            timed_start = std::time::Instant::now();
-        }
-        r.set_time(1.0 + f64::from(i) / 60.0)?;
-        r.render()?;
-        let t = r.world().resource::<GpuTimings>();
-        if i >= 5 && t.frame > last_frame && !t.passes.is_empty() {
-            last_frame = t.frame;
-            sum += t.total_ms();
-            count += 1;
-        }
-    }
-    let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
-    if supported && count > 0 {
-        Ok((sum / f64::from(count), TimeSource::GpuTimestamps))
-    } else {
-        Ok((
-            timed_start.elapsed().as_secs_f64() * 1e3 / f64::from(frames.max(1)),
-            TimeSource::CpuWall,
-        ))
-    }
+    let scene = |w: &mut World| {
+        setup(w);
+        quality.apply(w);
+    };
+    let cost = crate::perf::measure(ctx, size, quality.msaa, frames, &scene)?;
+    Ok(match cost.gpu_ms {
+        Some(ms) => (ms, TimeSource::GpuTimestamps),
+        None => (1e3 / cost.fps, TimeSource::CpuWall),
+    })
 }

@@ -19,6 +19,7 @@ pub mod app;
 pub mod core;
 pub mod error;
 pub mod headless;
+pub mod perf;
 pub mod reference;
 pub mod render;
 pub mod soak;

@@ -142,6 +142,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         BenchKind::Skip => run_skip(args),
         BenchKind::Soak => run_soak(args),
         BenchKind::Accuracy => crate::accuracy_cmd::run(args),
+        BenchKind::Perf => crate::perf_cmd::run(args),
     }
 }
 

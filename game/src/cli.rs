@@ -181,6 +181,9 @@ pub enum BenchKind {
     /// Run time against error: quality knobs swept, each configuration timed
     /// and compared with the CPU ground truth; writes a table, a CSV and a plot.
     Accuracy,
+    /// Frame cost: GPU time per pass, CPU time and fps at 720p, 1080p and
+    /// 4K against the clear-and-resolve floor, and scaling with spheres and bands.
+    Perf,
 }
 
 /// Options of `game bench`.
@@ -206,7 +209,11 @@ pub struct BenchArgs {
     /// `accuracy`: scene times compared with the ground truth, seconds.
     #[arg(long, value_delimiter = ',', default_values_t = [1.3, 3.0, 7.7], value_parser = parse_time)]
     pub times: Vec<f64>,
-    /// `accuracy`: only four configurations (default, original, 8 bands, 1× MSAA): a smoke test.
+    /// `perf`: the largest sphere count (1, 10, 100, … up to this).
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub max_spheres: u32,
+    /// `accuracy`: only four configurations (default, original, 8 bands, 1× MSAA);
+    /// `perf`: one 320 × 240 target. A smoke test.
     #[arg(long)]
     pub quick: bool,
     /// `accuracy`: the ground truth's samples per pixel are this squared (stratified).

@@ -10,6 +10,7 @@ mod controls;
 mod fonts;
 mod output;
 mod panel;
+mod perf_cmd;
 mod render_cmd;
 mod scene_cmd;
 mod script;

@@ -523,3 +523,28 @@ fn the_window_respects_the_scale_factor() {
     let shot = load(std::path::Path::new(path));
     assert_eq!(shot.dimensions(), (600, 450), "physical pixels at scale 1.5");
 }
+
+#[test]
+fn bench_perf_writes_the_table_the_csv_and_the_plot() {
+    let dir = out_dir("bench_perf");
+    let md = dir.join("quick.md");
+    let o = game()
+        .args(["bench", "perf", "--quick", "--frames", "2", "--max-spheres", "10"])
+        .arg("--out")
+        .arg(&md)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read_to_string(&md).unwrap();
+    for row in [
+        "| 320×240 |",
+        "| 1 spheres | 4 |",
+        "| 10 spheres | 31 |",
+        "| 256 bands |",
+    ] {
+        assert!(table.contains(row), "{row} missing: {table}");
+    }
+    let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 1 + 2 + 6, "{csv}");
+    assert!(image::open(md.with_extension("png")).is_ok());
+}
