@@ -445,7 +445,8 @@ impl ShadowSettings {
 /// Computes [`GlobalTransform`] from [`Transform`] after motion has run, for
 /// transforms that changed (or were added) only.
 pub fn propagate_transforms(mut query: Query<(&Transform, &mut GlobalTransform), Changed<Transform>>) {
-    query.par_iter_mut().for_each(|(transform, mut global)| {
+    let changed = query.iter().count();
+    crate::for_each_item!(query, changed, |(transform, mut global)| {
         let m = transform.world_from_local();
         if global.world_from_local != m {
             global.world_from_local = m;

@@ -72,8 +72,14 @@ impl Time {
 
 /// `(rate * t + offset) mod 2π`, in f64: the angle of a periodic term, reduced
 /// before it is narrowed to f32 anywhere.
+///
+/// `x − ⌊x / 2π⌋·2π` rather than `rem_euclid`: the same result to the rounding
+/// of `x` itself (at x = 10⁹, one ulp is 1.2 × 10⁻⁷ rad either way) at a
+/// fraction of the cost (`rem_euclid` is a libm `fmod`); clamped into [0, 2π).
 pub fn phase(t: f64, rate: f64, offset: f64) -> f64 {
-    (rate * t + offset).rem_euclid(TAU)
+    let x = rate * t + offset;
+    let r = x - (x / TAU).floor() * TAU;
+    if (0.0..TAU).contains(&r) { r } else { r.clamp(0.0, TAU.next_down()) }
 }
 
 /// Sets [`Time`] from the [`Clock`]. Runs first in the update schedule.
