@@ -110,7 +110,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             _ => "—".into(),
         };
         text += &format!(
-            "| {w}×{h} | {} | {} | {} | {} | {} | {ratio} | {:.3} | {:.0} |\n",
+            "| {w}×{h} | {} | {} | {} | {} | {} | {ratio} | {:.3} | {:.1} |\n",
             ms(c.gpu_ms),
             pass("shadow"),
             pass("lit"),
@@ -159,7 +159,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         );
         for l in lines.iter() {
             text += &format!(
-                "| {} | {} | {} | {} | {:.3} | {:.0} |\n",
+                "| {} | {} | {} | {} | {:.3} | {:.1} |\n",
                 l.what,
                 l.cost.stats.draws,
                 l.cost.stats.triangles,

@@ -103,13 +103,15 @@ pub fn spawn_requested_spheres(
     }
     // Entities removed by others (a script, a test) are forgotten first.
     spawner.spawned.retain(|e| live.contains(*e));
-    for _ in 0..std::mem::take(&mut spawner.remove) {
+    let (remove, spawn) = (std::mem::take(&mut spawner.remove), std::mem::take(&mut spawner.spawn));
+    let mut removed = 0;
+    for _ in 0..remove {
         if let Some(entity) = spawner.spawned.pop() {
             commands.entity(entity).despawn();
-            log::info!("removed a sphere ({} spawned remain)", spawner.spawned.len());
+            removed += 1;
         }
     }
-    for _ in 0..std::mem::take(&mut spawner.spawn) {
+    for _ in 0..spawn {
         let n = spawner.serial;
         spawner.serial += 1;
         let (sphere, material, wander, spin) = spawned_sphere(n);
@@ -129,6 +131,9 @@ pub fn spawn_requested_spheres(
             ))
             .id();
         spawner.spawned.push(entity);
-        log::info!("spawned sphere {n} ({} spawned)", spawner.spawned.len());
     }
+    log::info!(
+        "spawner: {spawn} added, {removed} removed; {} spawned spheres now",
+        spawner.spawned.len()
+    );
 }

@@ -79,7 +79,11 @@ impl Time {
 pub fn phase(t: f64, rate: f64, offset: f64) -> f64 {
     let x = rate * t + offset;
     let r = x - (x / TAU).floor() * TAU;
-    if (0.0..TAU).contains(&r) { r } else { r.clamp(0.0, TAU.next_down()) }
+    if (0.0..TAU).contains(&r) {
+        r
+    } else {
+        r.clamp(0.0, TAU.next_down())
+    }
 }
 
 /// Sets [`Time`] from the [`Clock`]. Runs first in the update schedule.
