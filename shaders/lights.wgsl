@@ -1,7 +1,8 @@
 // The view, the lights and their shadow maps, and the seed's shadow rule.
-// Rust twins: GpuView, GpuLight, GpuLights.
+// Rust twins: GpuView, GpuLight (GpuLights is the whole lights buffer).
 
-const MAX_LIGHTS: u32 = 8u;
+// Size of the lights storage buffer (Rust: gpu_types::MAX_LIGHTS).
+const MAX_LIGHTS: u32 = 16u;
 
 struct View {
     clip_from_world: mat4x4<f32>,
@@ -34,12 +35,8 @@ struct Light {
     _pad2: u32,
 }
 
-struct Lights {
-    items: array<Light, MAX_LIGHTS>,
-}
-
 @group(0) @binding(0) var<uniform> view: View;
-@group(0) @binding(1) var<uniform> lights: Lights;
+@group(0) @binding(1) var<storage, read> lights: array<Light>;
 @group(0) @binding(2) var shadow_maps: texture_depth_2d_array;
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 

@@ -10,15 +10,18 @@ struct VertexOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
+    @location(2) @interpolate(flat) slot: u32,
 }
 
 @vertex
 fn vs_lit(in: VertexIn) -> VertexOut {
+    let object = objects[in.slot];
     let world = object.world_from_local * vec4<f32>(in.position, 1.0);
     var out: VertexOut;
     out.clip = view.clip_from_world * world;
     out.world = world.xyz;
     out.normal = (object.normal_from_local * vec4<f32>(in.normal, 0.0)).xyz;
+    out.slot = in.slot;
     return out;
 }
 
@@ -45,11 +48,12 @@ fn fs_lit(in: VertexOut) -> @location(0) vec4<f32> {
         n = ripple_normal(n, in.world);
     }
     let v = safe_normalize(view.eye.xyz - in.world, n);
+    let object = objects[in.slot];
     let base = object.base_color.rgb;
     var color = vec3<f32>(0.0);
-    let count = min(view.light_count, MAX_LIGHTS);
+    let count = min(view.light_count, min(MAX_LIGHTS, arrayLength(&lights)));
     for (var i = 0u; i < count; i++) {
-        let light = lights.items[i];
+        let light = lights[i];
         let l = safe_normalize(light.position.xyz - in.world, n);
         color += light.ambient.rgb * base;
         let direct = cook_torrance(n, v, l, base, object.roughness, object.metallic) * light.radiance.rgb;

@@ -1,4 +1,7 @@
 // Per-object data and the vertex layout shared by the shadow and lit passes.
+// Every object's `Object` lives in one storage buffer at a stable slot; each
+// instanced draw reads the slots of its instances from an instance-rate
+// vertex buffer, so one draw covers every object of a mesh in a pass.
 // Rust twin: engine::render::gpu_types::GpuObject (layout checked by a test).
 
 struct Object {
@@ -12,9 +15,11 @@ struct Object {
     _pad1: f32,
 }
 
-@group(1) @binding(0) var<uniform> object: Object;
+@group(1) @binding(0) var<storage, read> objects: array<Object>;
 
 struct VertexIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,
+    // Per instance: the object's slot in `objects`.
+    @location(2) slot: u32,
 }

@@ -9,5 +9,5 @@ struct ShadowView {
 
 @vertex
 fn vs_shadow(in: VertexIn) -> @builtin(position) vec4<f32> {
-    return shadow_view.clip_from_world * object.world_from_local * vec4<f32>(in.position, 1.0);
+    return shadow_view.clip_from_world * objects[in.slot].world_from_local * vec4<f32>(in.position, 1.0);
 }

@@ -13,6 +13,7 @@ use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::{Spawned, SphereSpawner};
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::capture::CapturePixels;
+use engine::render::meshes::MeshCache;
 use engine::render::timing::GpuTimings;
 use engine_tests::adapters;
 use glam::Vec3;
@@ -141,11 +142,17 @@ fn spawned_spheres_wander_and_are_drawn_then_removed() {
             .collect();
         assert_eq!(spawned.len(), 50);
         let grown = r.stats();
-        // Every spawned sphere casts into both maps and is drawn lit unless culled.
+        // Every spawned sphere casts into both maps and is drawn lit unless culled...
         assert_eq!(
-            grown.draws - base.draws,
+            grown.instances - base.instances,
             50 * 3 - (grown.culled - base.culled),
             "{base:?} → {grown:?}"
+        );
+        // ...in one instanced draw per mesh (LOD level) and pass, not one per sphere.
+        let meshes = r.world().resource::<MeshCache>().len() as u32;
+        assert!(
+            grown.draws <= 3 * meshes && grown.draws - base.draws < 50,
+            "{meshes} meshes: {base:?} → {grown:?}"
         );
         let p0 = r.world().get::<GlobalTransform>(spawned[7]).unwrap().translation();
         r.set_time(3.5).unwrap();

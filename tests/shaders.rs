@@ -108,7 +108,6 @@ fn gpu_twins_have_the_wgsl_sizes() {
         (&lit, "Object", std::mem::size_of::<GpuObject>()),
         (&lit, "View", std::mem::size_of::<GpuView>()),
         (&lit, "Light", std::mem::size_of::<GpuLight>()),
-        (&lit, "Lights", std::mem::size_of::<GpuLights>()),
         (&shadow, "ShadowView", std::mem::size_of::<GpuShadowView>()),
     ] {
         assert_eq!(
@@ -117,7 +116,16 @@ fn gpu_twins_have_the_wgsl_sizes() {
             "struct {name}: WGSL and Rust sizes differ"
         );
     }
-    assert!(std::mem::size_of::<GpuObject>() as u64 <= UNIFORM_STRIDE);
+    assert_eq!(
+        std::mem::size_of::<GpuLights>(),
+        MAX_LIGHTS * std::mem::size_of::<GpuLight>(),
+        "the lights buffer holds MAX_LIGHTS lights"
+    );
+    assert_eq!(
+        std::mem::size_of::<GpuObject>() % 16,
+        0,
+        "storage array stride of Object"
+    );
 }
 
 #[test]

@@ -17,7 +17,7 @@ pub mod group {
 pub mod lit_view {
     /// `View` uniform.
     pub const VIEW: u32 = 0;
-    /// `Lights` uniform.
+    /// `lights` storage buffer (`array<Light>`).
     pub const LIGHTS: u32 = 1;
     /// Shadow depth map array.
     pub const SHADOW_MAPS: u32 = 2;
@@ -33,8 +33,8 @@ pub mod shadow_view {
 
 /// Bindings in [`group::OBJECT`].
 pub mod object {
-    /// `Object` uniform, dynamic offset per object.
-    pub const OBJECT: u32 = 0;
+    /// `objects` storage buffer (`array<Object>`), indexed by instance slot.
+    pub const OBJECTS: u32 = 0;
 }
 
 /// Bindings of the compute job.
@@ -49,8 +49,8 @@ pub const TABLE: &[(&str, &str, u32, u32)] = &[
     ("lit", "lights", group::VIEW, lit_view::LIGHTS),
     ("lit", "shadow_maps", group::VIEW, lit_view::SHADOW_MAPS),
     ("lit", "shadow_sampler", group::VIEW, lit_view::SHADOW_SAMPLER),
-    ("lit", "object", group::OBJECT, object::OBJECT),
+    ("lit", "objects", group::OBJECT, object::OBJECTS),
     ("shadow", "shadow_view", group::VIEW, shadow_view::SHADOW_VIEW),
-    ("shadow", "object", group::OBJECT, object::OBJECT),
+    ("shadow", "objects", group::OBJECT, object::OBJECTS),
     ("compute", "result", group::COMPUTE, compute::RESULT),
 ];

@@ -10,6 +10,7 @@ use bevy_ecs::prelude::*;
 
 use super::capture::{CaptureRequest, LastCapture};
 use super::frame::FrameTarget;
+use super::lod::LodSettings;
 use super::overlay::OverlayFrame;
 use super::{RenderSettings, SkipMode};
 use crate::core::components::*;
@@ -49,7 +50,7 @@ pub fn detect_changes(
     mut removed_cameras: RemovedComponents<Camera>,
     mut removed_casters: RemovedComponents<ShadowCaster>,
     (time, ripple, shadow): (Res<Time>, Res<Ripple>, Res<ShadowSettings>),
-    (settings, target): (Res<RenderSettings>, Res<FrameTarget>),
+    (settings, target, lod): (Res<RenderSettings>, Res<FrameTarget>, Option<Res<LodSettings>>),
     (capture, last_capture): (Res<CaptureRequest>, Res<LastCapture>),
     overlay: Option<Res<OverlayFrame>>,
     mut need: ResMut<FrameNeed>,
@@ -71,6 +72,7 @@ pub fn detect_changes(
         || shadow.is_changed()
         || settings.is_changed()
         || target.is_changed()
+        || lod.is_some_and(|l| l.is_changed())
         || overlay.is_some_and(|o| o.is_changed())
         // Pixels asked for and none kept from the last drawn frame: draw it again.
         || (capture.0 && last_capture.0.is_none())

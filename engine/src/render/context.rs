@@ -169,6 +169,20 @@ impl GpuContext {
                 .await
                 .into_iter()
                 .filter(|a| surface.is_none_or(|s| a.is_surface_supported(s)))
+                .filter(|a| {
+                    // Instancing reads the objects storage buffer in the vertex stage.
+                    let ok = a
+                        .get_downlevel_capabilities()
+                        .flags
+                        .contains(wgpu::DownlevelFlags::VERTEX_STORAGE);
+                    if !ok {
+                        log::warn!(
+                            "adapter {} skipped: it has no storage buffers in vertex shaders, which instancing needs",
+                            a.get_info().name
+                        );
+                    }
+                    ok
+                })
                 .collect();
             adapters.sort_by_key(|a| device_type_rank(a.get_info().device_type));
             if let Some(a) = adapters.into_iter().next() {

@@ -93,13 +93,15 @@ pub struct FrameStats {
     pub shadow_passes: u32,
     /// Lit passes among them.
     pub lit_passes: u32,
-    /// Draw calls.
+    /// Draw calls (each instanced draw counts once).
     pub draws: u32,
-    /// Triangles submitted in draws (all passes).
+    /// Objects drawn, summed over passes (instances of the draws).
+    pub instances: u32,
+    /// Triangles submitted in draws (all passes, all instances).
     pub triangles: u64,
-    /// Lit-pass draws with the ripple variant.
+    /// Objects drawn in the lit pass with the ripple variant.
     pub ripple_draws: u32,
-    /// Lit-pass draws with the ripple-free variant.
+    /// Objects drawn in the lit pass with the ripple-free variant.
     pub plain_draws: u32,
     /// Objects outside the camera frustum, not drawn in the lit pass.
     pub culled: u32,
@@ -119,6 +121,11 @@ pub struct FrameStats {
     pub submits: u32,
     /// Readback copies recorded (pixels, compute results).
     pub readbacks_recorded: u32,
+    /// Lights beyond [`super::gpu_types::MAX_LIGHTS`], not shaded (an error is logged).
+    pub lights_unshaded: u32,
+    /// Casting lights that needed a shadow map beyond
+    /// [`super::gpu_types::MAX_SHADOW_LIGHTS`] and got none (an error is logged).
+    pub shadows_unmapped: u32,
 }
 
 /// Starts a frame: zeroed counters, and a fresh encoder when the frame will

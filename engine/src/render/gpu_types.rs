@@ -5,10 +5,13 @@
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec4};
 
-/// Most lights the lit pass shades (`MAX_LIGHTS` in `lights.wgsl`).
-pub const MAX_LIGHTS: usize = 8;
-/// Most lights with a shadow map.
-pub const MAX_SHADOW_LIGHTS: usize = 4;
+/// Most lights the lit pass shades (`MAX_LIGHTS` in `lights.wgsl`): the size
+/// of the lights storage buffer. Scene files with more are refused; a world
+/// with more shades the first, by entity, and reports the rest once.
+pub const MAX_LIGHTS: usize = 16;
+/// Most lights with a shadow map: layers of the shadow-map array. Casting
+/// lights beyond it are refused in scene files and reported once at run time.
+pub const MAX_SHADOW_LIGHTS: usize = 8;
 /// Stride between dynamic-offset uniforms; 256 is every adapter's maximum
 /// `min_uniform_buffer_offset_alignment`.
 pub const UNIFORM_STRIDE: u64 = 256;
@@ -90,10 +93,6 @@ pub struct GpuLight {
     pub _pad2: u32,
 }
 
-/// `Lights` in `lights.wgsl`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
-pub struct GpuLights {
-    /// The lights; entries past `GpuView::light_count` are ignored.
-    pub items: [GpuLight; MAX_LIGHTS],
-}
+/// The lights storage buffer (`lights: array<Light>` in `lights.wgsl`);
+/// entries past `GpuView::light_count` are ignored.
+pub type GpuLights = [GpuLight; MAX_LIGHTS];

@@ -8,12 +8,14 @@ use std::collections::HashMap;
 
 use bevy_ecs::prelude::*;
 
+use super::batches::{Batches, draw_batch};
 use super::bindings;
 use super::changes::frame_needed;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats, FrameTarget};
 use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
-use super::prepare::{DrawList, ObjectUniforms, PreparedLights, ViewUniforms, draw_item};
+use super::objects::ObjectBuffer;
+use super::prepare::{DrawList, PreparedLights, ViewUniforms};
 use super::shaders;
 use super::shadow::{ShadowMaps, prepare_shadow_maps};
 use super::timing::GpuTimer;
@@ -30,7 +32,7 @@ pub struct LitPlugin;
 impl Plugin for LitPlugin {
     fn build(&self, app: &mut App) {
         let ctx = app.world.resource::<GpuContext>().clone();
-        let pipelines = LitPipelines::new(&ctx, &app.world.resource::<ObjectUniforms>().layout);
+        let pipelines = LitPipelines::new(&ctx, &app.world.resource::<ObjectBuffer>().layout);
         app.insert_resource(pipelines)
             .insert_resource(LitTargets::default())
             .insert_resource(LitBindGroup::default());
@@ -86,7 +88,16 @@ impl LitPipelines {
             label: Some("lit view layout"),
             entries: &[
                 uniform(bindings::lit_view::VIEW),
-                uniform(bindings::lit_view::LIGHTS),
+                wgpu::BindGroupLayoutEntry {
+                    binding: bindings::lit_view::LIGHTS,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Storage { read_only: true },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
+                    count: None,
+                },
                 wgpu::BindGroupLayoutEntry {
                     binding: bindings::lit_view::SHADOW_MAPS,
                     visibility: wgpu::ShaderStages::FRAGMENT,
@@ -318,7 +329,8 @@ pub fn prepare_lit(
     }
 }
 
-/// Records the lit pass: clear, draw every object, resolve into the output.
+/// Records the lit pass: clear, one instanced draw per (variant, mesh) of
+/// the objects in view, resolve into the output.
 #[allow(clippy::too_many_arguments)]
 pub fn lit_pass(
     target: Res<FrameTarget>,
@@ -329,9 +341,9 @@ pub fn lit_pass(
     pipelines: Res<LitPipelines>,
     targets: Res<LitTargets>,
     bind_group: Res<LitBindGroup>,
-    draws: Res<DrawList>,
+    batches: Res<Batches>,
     meshes: Res<MeshCache>,
-    objects: Res<ObjectUniforms>,
+    objects: Res<ObjectBuffer>,
     mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
     mut stats: ResMut<FrameStats>,
@@ -383,6 +395,7 @@ pub fn lit_pass(
         return;
     }
     pass.set_bind_group(bindings::group::VIEW, group, &[]);
+    pass.set_bind_group(bindings::group::OBJECT, &objects.bind_group, &[]);
     for ripple_variant in [false, true] {
         let key = LitKey {
             format: target.format,
@@ -395,12 +408,12 @@ pub fn lit_pass(
             continue;
         };
         pass.set_pipeline(pipeline);
-        for item in draws.items.iter().filter(|i| i.in_view && i.ripple == ripple_variant) {
-            draw_item(&mut pass, item, &meshes, &objects, &mut stats);
+        for batch in batches.lit.iter().filter(|b| b.ripple == ripple_variant) {
+            draw_batch(&mut pass, batch, &batches.instances, &meshes, &mut stats);
             if ripple_variant {
-                stats.ripple_draws += 1;
+                stats.ripple_draws += batch.count;
             } else {
-                stats.plain_draws += 1;
+                stats.plain_draws += batch.count;
             }
         }
     }

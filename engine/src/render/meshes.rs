@@ -1,6 +1,7 @@
-//! GPU meshes, built once per distinct shape and shared: equal spheres (same
-//! radius and bands) use one vertex and index buffer. A mesh no frame has
-//! drawn for a while is freed.
+//! GPU meshes, built once per distinct shape and shared: every sphere of the
+//! same bands (any radius: the mesh is the unit sphere, scaled by the
+//! object's matrix) uses one vertex and index buffer, and so do equal planes.
+//! A mesh no frame has drawn for a while is freed.
 
 use std::collections::HashMap;
 
@@ -11,13 +12,12 @@ use super::context::GpuContext;
 use crate::core::mesh::MeshData;
 use crate::error::SceneError;
 
-/// Identifies a mesh by the parameters it is built from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+/// Identifies a mesh by the parameters it is built from. Ordered, so draws
+/// can be grouped by mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum MeshKey {
-    /// A UV sphere.
+    /// A UV sphere of radius 1.
     Sphere {
-        /// `radius.to_bits()`.
-        radius_bits: u32,
         /// Latitude bands.
         lat: u32,
         /// Longitude bands.
@@ -30,6 +30,11 @@ pub enum MeshKey {
         /// `half_extent.y.to_bits()`.
         z_bits: u32,
     },
+}
+
+/// Whether `key` is a sphere of the LOD ladder (same bands both ways).
+fn is_lod_level(key: &MeshKey) -> bool {
+    matches!(key, MeshKey::Sphere { lat, lon } if lat == lon && super::lod::LOD_LADDER.contains(lat))
 }
 
 /// A mesh on the GPU: interleaved position + normal, u32 indices.
@@ -53,12 +58,26 @@ pub const VERTEX_STRIDE: u64 = 24;
 /// Vertex attributes: `@location(0) position`, `@location(1) normal`.
 pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
 
-/// The vertex buffers every mesh pipeline reads: one interleaved buffer.
-pub const VERTEX_BUFFERS: &[Option<wgpu::VertexBufferLayout<'static>>] = &[Some(wgpu::VertexBufferLayout {
-    array_stride: VERTEX_STRIDE,
-    step_mode: wgpu::VertexStepMode::Vertex,
-    attributes: &VERTEX_ATTRIBUTES,
-})];
+/// Instance attribute: `@location(2) slot`, the object's index in the objects storage buffer.
+pub const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![2 => Uint32];
+
+/// Bytes per instance: one `u32` slot.
+pub const INSTANCE_STRIDE: u64 = 4;
+
+/// The vertex buffers every mesh pipeline reads: the mesh's interleaved
+/// vertices (slot 0) and the draw's instance slots (slot 1).
+pub const VERTEX_BUFFERS: &[Option<wgpu::VertexBufferLayout<'static>>] = &[
+    Some(wgpu::VertexBufferLayout {
+        array_stride: VERTEX_STRIDE,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &VERTEX_ATTRIBUTES,
+    }),
+    Some(wgpu::VertexBufferLayout {
+        array_stride: INSTANCE_STRIDE,
+        step_mode: wgpu::VertexStepMode::Instance,
+        attributes: &INSTANCE_ATTRIBUTES,
+    }),
+];
 
 /// The vertex stage of a pipeline drawing these meshes with `entry_point` of `module`.
 pub fn mesh_vertex_state<'a>(module: &'a wgpu::ShaderModule, entry_point: &'a str) -> wgpu::VertexState<'a> {
@@ -147,11 +166,13 @@ impl MeshCache {
     }
 
     /// Frees meshes no frame has drawn for [`MESH_GRACE_FRAMES`], so shapes
-    /// that come and go (user spheres of ever-new sizes) don't accumulate.
+    /// that come and go (planes of ever-new sizes, spheres of odd bands)
+    /// don't accumulate. The spheres of the LOD ladder stay once built: a
+    /// sphere wandering across a level boundary must not rebuild its mesh.
     pub fn evict_unused(&mut self, frame: u64) -> usize {
         let before = self.meshes.len();
         self.meshes
-            .retain(|_, m| frame.saturating_sub(m.last_used) <= MESH_GRACE_FRAMES);
+            .retain(|key, m| is_lod_level(key) || frame.saturating_sub(m.last_used) <= MESH_GRACE_FRAMES);
         before - self.meshes.len()
     }
 }

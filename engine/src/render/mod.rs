@@ -4,6 +4,7 @@
 //!
 //! Requires a [`context::GpuContext`] and a [`frame::FrameTarget`] resource.
 
+pub mod batches;
 pub mod bindings;
 pub mod capture;
 pub mod changes;
@@ -12,7 +13,9 @@ pub mod context;
 pub mod frame;
 pub mod gpu_types;
 pub mod lit;
+pub mod lod;
 pub mod meshes;
+pub mod objects;
 pub mod overlay;
 pub mod prepare;
 pub mod shaders;
@@ -99,6 +102,7 @@ impl Plugin for RenderPlugin {
             );
         });
         app.world.init_resource::<RenderSettings>();
+        app.world.init_resource::<lod::LodSettings>();
         app.world.init_resource::<frame::FrameEncoder>();
         app.world.init_resource::<frame::FrameStats>();
         app.world.init_resource::<meshes::MeshCache>();
@@ -113,7 +117,8 @@ impl Plugin for RenderPlugin {
         app.world.init_resource::<timing::GpuTimings>();
         app.insert_resource(timing::GpuTimer::new(&ctx));
         app.insert_resource(prepare::ViewUniforms::new(&ctx));
-        app.insert_resource(prepare::ObjectUniforms::new(&ctx));
+        app.insert_resource(objects::ObjectBuffer::new(&ctx));
+        app.insert_resource(batches::Batches::new(&ctx));
         // After motion (so the window can skip acquiring when nothing changed)
         // and again before rendering (for changes made in between).
         app.add_systems(Update, changes::detect_changes.after(MotionSet::Propagate));
@@ -125,6 +130,7 @@ impl Plugin for RenderPlugin {
                 timing::begin_timing,
                 prepare::prepare_objects.run_if(changes::frame_needed),
                 prepare::prepare_view_and_lights.run_if(changes::frame_needed),
+                batches::prepare_batches.run_if(changes::frame_needed),
             )
                 .chain()
                 .in_set(RenderSet::Prepare),

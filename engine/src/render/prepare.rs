@@ -1,7 +1,8 @@
 //! Prepare systems: turn components into `Gpu*` structs and upload what
-//! changed, build the frame's draw list with culling, and assign shadow map
-//! layers to the lights that need one. Gameplay data stays in components;
-//! what the passes read lives in the resources here.
+//! changed, build the frame's draw list with culling and level of detail,
+//! and assign shadow map layers to the lights that need one. Gameplay data
+//! stays in components; what the passes read lives in the resources here,
+//! in [`super::objects`] and in [`super::batches`].
 
 use std::collections::HashSet;
 
@@ -9,11 +10,12 @@ use bevy_ecs::prelude::*;
 use bytemuck::Zeroable;
 use glam::{Mat4, Vec3, Vec4};
 
-use super::bindings;
 use super::context::GpuContext;
 use super::frame::{FrameStats, FrameTarget};
 use super::gpu_types::*;
+use super::lod::{self, LodSettings};
 use super::meshes::{MeshCache, MeshKey};
+use super::objects::ObjectBuffer;
 use super::{RenderSettings, SkipMode};
 use crate::core::components::*;
 use crate::core::math;
@@ -23,10 +25,10 @@ use crate::core::time::{Time, ripple_phase};
 /// One object to draw this frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DrawItem {
-    /// Which mesh.
+    /// Which mesh (for a sphere, the unit sphere of its LOD bands).
     pub mesh: MeshKey,
-    /// Index of its `GpuObject` in [`ObjectUniforms`].
-    pub object_index: u32,
+    /// Slot of its `GpuObject` in [`ObjectBuffer`].
+    pub slot: u32,
     /// Whether it takes the ripple variant of the lit pipeline.
     pub ripple: bool,
     /// Whether it is drawn into shadow maps.
@@ -37,7 +39,7 @@ pub struct DrawItem {
     pub shadow_layers: u32,
     /// Bounding sphere centre, world space.
     pub centre: Vec3,
-    /// Bounding sphere radius.
+    /// Bounding sphere radius, world units.
     pub radius: f32,
     /// The entity it came from.
     pub entity: Entity,
@@ -61,105 +63,37 @@ pub struct PreparedLights {
     pub has_camera: bool,
 }
 
-/// Uniform buffers of the view and lights (lit pass group 0, bindings 0 and 1),
+/// The view uniform and the lights storage buffer (lit pass group 0, bindings 0 and 1),
 /// with the values last uploaded, so unchanged ones are not uploaded again.
 #[derive(Resource)]
 pub struct ViewUniforms {
     /// `GpuView`.
     pub view: wgpu::Buffer,
-    /// `GpuLights`.
+    /// `GpuLights`: [`MAX_LIGHTS`] lights.
     pub lights: wgpu::Buffer,
     last_view: Option<GpuView>,
     last_lights: Option<GpuLights>,
 }
 
-/// All objects' `GpuObject`s in one dynamic-offset uniform buffer.
-#[derive(Resource)]
-pub struct ObjectUniforms {
-    /// Layout of group 1, shared by the shadow and lit pipelines.
-    pub layout: wgpu::BindGroupLayout,
-    /// The buffer, `capacity × UNIFORM_STRIDE` bytes.
-    pub buffer: wgpu::Buffer,
-    /// Bind group over it.
-    pub bind_group: wgpu::BindGroup,
-    /// How many objects fit.
-    pub capacity: u32,
-    /// Entities in buffer order as last uploaded.
-    uploaded: Vec<Entity>,
-}
-
-/// Entities already reported as invalid, so each is logged once, not every frame.
+/// Entities already reported as invalid, so each is logged once, not every
+/// frame; and the light-limit excess last reported, so it is logged when it changes.
 #[derive(Resource, Default)]
-pub struct ReportedInvalid(HashSet<Entity>);
-
-impl ObjectUniforms {
-    /// Creates the layout and an initial buffer.
-    pub fn new(ctx: &GpuContext) -> Self {
-        let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("object layout"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: bindings::object::OBJECT,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: true,
-                    min_binding_size: wgpu::BufferSize::new(std::mem::size_of::<GpuObject>() as u64),
-                },
-                count: None,
-            }],
-        });
-        let (buffer, bind_group) = Self::allocate(ctx, &layout, 16);
-        Self {
-            layout,
-            buffer,
-            bind_group,
-            capacity: 16,
-            uploaded: Vec::new(),
-        }
-    }
-
-    fn allocate(ctx: &GpuContext, layout: &wgpu::BindGroupLayout, capacity: u32) -> (wgpu::Buffer, wgpu::BindGroup) {
-        let buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("objects"),
-            size: u64::from(capacity) * UNIFORM_STRIDE,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
-        let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("objects"),
-            layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: bindings::object::OBJECT,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: &buffer,
-                    offset: 0,
-                    size: wgpu::BufferSize::new(std::mem::size_of::<GpuObject>() as u64),
-                }),
-            }],
-        });
-        (buffer, bind_group)
-    }
-
-    /// The dynamic offset of object `index`.
-    pub fn offset(index: u32) -> u32 {
-        (u64::from(index) * UNIFORM_STRIDE) as u32
-    }
-}
+pub struct ReportedInvalid(HashSet<Entity>, (u32, u32));
 
 impl ViewUniforms {
     /// Creates both buffers.
     pub fn new(ctx: &GpuContext) -> Self {
-        let make = |label, size: usize| {
+        let make = |label, size: usize, usage| {
             ctx.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size: size as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                usage: usage | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         };
         Self {
-            view: make("view", std::mem::size_of::<GpuView>()),
-            lights: make("lights", std::mem::size_of::<GpuLights>()),
+            view: make("view", std::mem::size_of::<GpuView>(), wgpu::BufferUsages::UNIFORM),
+            lights: make("lights", std::mem::size_of::<GpuLights>(), wgpu::BufferUsages::STORAGE),
             last_view: None,
             last_lights: None,
         }
@@ -184,6 +118,15 @@ fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
     }
 }
 
+/// Largest scale of the upper 3 × 3 of `m`: what a local length becomes at most.
+fn max_scale(m: &Mat4) -> f32 {
+    m.x_axis
+        .truncate()
+        .length()
+        .max(m.y_axis.truncate().length())
+        .max(m.z_axis.truncate().length())
+}
+
 /// Planes of the frustum of `clip_from_world` (wgpu depth 0..1), as
 /// `n·p + d ≥ 0` inside, normalised.
 pub fn frustum_planes(clip_from_world: Mat4) -> [Vec4; 6] {
@@ -200,27 +143,28 @@ pub fn sphere_in_frustum(planes: &[Vec4; 6], centre: Vec3, radius: f32) -> bool 
 /// What `prepare_objects` reads of a drawable shape `S`, with change ticks.
 type Drawable<S> = (
     Entity,
-    &'static S,
+    Ref<'static, S>,
     Ref<'static, Material>,
     Ref<'static, GlobalTransform>,
     Has<ShadowCaster>,
 );
 
-/// Builds the draw list (with frustum culling against the camera) and uploads
-/// the `GpuObject` of every object that changed, or all of them when the list
-/// itself changed; builds meshes not built yet. Invalid entities are skipped
-/// and logged once.
+/// Builds the draw list (frustum culling against the camera, LOD bands for
+/// spheres), builds the meshes not built yet, and stores every object in
+/// [`ObjectBuffer`], uploading only those that changed (all of them when
+/// nothing is skipped). Invalid entities are skipped and logged once.
 #[allow(clippy::too_many_arguments)]
 pub fn prepare_objects(
     ctx: Res<GpuContext>,
     ripple: Res<Ripple>,
     settings: Res<RenderSettings>,
+    lod: Res<LodSettings>,
     target: Res<FrameTarget>,
     cameras: Query<(Entity, &Camera)>,
     spheres: Query<Drawable<Sphere>>,
     planes: Query<Drawable<Plane>>,
     mut meshes: ResMut<MeshCache>,
-    mut objects: ResMut<ObjectUniforms>,
+    mut objects: ResMut<ObjectBuffer>,
     mut draws: ResMut<DrawList>,
     mut stats: ResMut<FrameStats>,
     mut reported: ResMut<ReportedInvalid>,
@@ -233,44 +177,71 @@ pub fn prepare_objects(
         .min_by_key(|(e, _)| *e)
         .map(|(_, c)| *c);
     let planes_of_view = camera.map(|c| frustum_planes(math::camera_clip_from_world(&c, target.aspect())));
-
-    struct Found {
-        entity: Entity,
-        key: MeshKey,
-        object: GpuObject,
-        changed: bool,
-        ripple: bool,
-        caster: bool,
-        centre: Vec3,
-        radius: f32,
-    }
-    let mut found: Vec<Found> = Vec::new();
-    let mut add = |entity, key, material: &Ref<Material>, global: &Ref<GlobalTransform>, caster, radius: f32| {
-        found.push(Found {
+    let pixels_per_unit = camera.map_or(0.0, |c| lod::pixels_per_unit_at_one(&c, target.height));
+    let frame = stats.frame;
+    draws.items.clear();
+    let mut stats_local = *stats;
+    let mut add = |entity,
+                   key: MeshKey,
+                   world_from_local: Mat4,
+                   material: &Ref<Material>,
+                   changed: bool,
+                   caster,
+                   radius: f32,
+                   objects: &mut ObjectBuffer| {
+        let centre = world_from_local.w_axis.truncate();
+        let in_view = !cull
+            || planes_of_view
+                .as_ref()
+                .is_none_or(|p| sphere_in_frustum(p, centre, radius));
+        let slot = objects.claim(
             entity,
-            key,
-            object: gpu_object(global.world_from_local, material),
-            changed: material.is_changed() || global.is_changed(),
+            frame,
+            || gpu_object(world_from_local, material),
+            changed || material.is_changed(),
+        );
+        draws.items.push(DrawItem {
+            mesh: key,
+            slot,
             ripple: material.ripple && ripple_on,
-            caster,
-            centre: global.translation(),
+            casts_shadow: caster,
+            in_view,
+            shadow_layers: 0,
+            centre,
             radius,
+            entity,
         });
     };
     for (entity, sphere, material, global, caster) in &spheres {
-        let key = MeshKey::Sphere {
-            radius_bits: sphere.radius.to_bits(),
-            lat: sphere.lat_bands,
-            lon: sphere.lon_bands,
+        let radius = sphere.radius * max_scale(&global.world_from_local);
+        let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
+        let (lat, lon) = lod::bands_for(&sphere, distance, pixels_per_unit, &lod);
+        let key = MeshKey::Sphere { lat, lon };
+        let unit = Sphere {
+            radius: 1.0,
+            lat_bands: lat,
+            lon_bands: lon,
         };
         match material
             .validate()
-            .and_then(|()| meshes.ensure(&ctx, key, stats.frame, || mesh::sphere_mesh(sphere)))
+            .and_then(|()| sphere.validate())
+            .and_then(|()| meshes.ensure(&ctx, key, frame, || mesh::sphere_mesh(&unit)))
         {
             Ok(bytes) => {
-                stats.bytes_uploaded += bytes;
-                stats.resources_created += 2 * u32::from(bytes > 0);
-                add(entity, key, &material, &global, caster, sphere.radius);
+                stats_local.bytes_uploaded += bytes;
+                stats_local.resources_created += 2 * u32::from(bytes > 0);
+                let world_from_local = global.world_from_local * Mat4::from_scale(Vec3::splat(sphere.radius));
+                let changed = sphere.is_changed() || global.is_changed();
+                add(
+                    entity,
+                    key,
+                    world_from_local,
+                    &material,
+                    changed,
+                    caster,
+                    radius,
+                    &mut objects,
+                );
             }
             Err(e) => report(&mut reported, entity, &e),
         }
@@ -282,62 +253,34 @@ pub fn prepare_objects(
         };
         match material
             .validate()
-            .and_then(|()| meshes.ensure(&ctx, key, stats.frame, || mesh::plane_mesh(plane)))
+            .and_then(|()| meshes.ensure(&ctx, key, frame, || mesh::plane_mesh(&plane)))
         {
             Ok(bytes) => {
-                stats.bytes_uploaded += bytes;
-                stats.resources_created += 2 * u32::from(bytes > 0);
-                add(entity, key, &material, &global, caster, plane.half_extent.length());
+                stats_local.bytes_uploaded += bytes;
+                stats_local.resources_created += 2 * u32::from(bytes > 0);
+                let radius = plane.half_extent.length() * max_scale(&global.world_from_local);
+                let changed = plane.is_changed() || global.is_changed();
+                add(
+                    entity,
+                    key,
+                    global.world_from_local,
+                    &material,
+                    changed,
+                    caster,
+                    radius,
+                    &mut objects,
+                );
             }
             Err(e) => report(&mut reported, entity, &e),
         }
     }
-    found.sort_by_key(|f| f.entity);
-    meshes.evict_unused(stats.frame);
-
-    let needed = found.len() as u32;
-    let mut upload_all = !cull;
-    if needed > objects.capacity {
-        let capacity = needed.next_power_of_two();
-        let (buffer, bind_group) = ObjectUniforms::allocate(&ctx, &objects.layout, capacity);
-        objects.buffer = buffer;
-        objects.bind_group = bind_group;
-        objects.capacity = capacity;
-        stats.resources_created += 1;
-        upload_all = true;
-    }
-    if objects.uploaded.len() != found.len() || objects.uploaded.iter().zip(&found).any(|(e, f)| *e != f.entity) {
-        upload_all = true;
-    }
-    draws.items.clear();
-    objects.uploaded.clear();
-    for (i, f) in found.into_iter().enumerate() {
-        if upload_all || f.changed {
-            ctx.queue.write_buffer(
-                &objects.buffer,
-                u64::from(ObjectUniforms::offset(i as u32)),
-                bytemuck::bytes_of(&f.object),
-            );
-            stats.bytes_uploaded += std::mem::size_of::<GpuObject>() as u64;
-        }
-        let in_view = !cull
-            || planes_of_view
-                .as_ref()
-                .is_none_or(|p| sphere_in_frustum(p, f.centre, f.radius));
-        stats.culled += u32::from(!in_view);
-        objects.uploaded.push(f.entity);
-        draws.items.push(DrawItem {
-            mesh: f.key,
-            object_index: i as u32,
-            ripple: f.ripple,
-            casts_shadow: f.caster,
-            in_view,
-            shadow_layers: 0,
-            centre: f.centre,
-            radius: f.radius,
-            entity: f.entity,
-        });
-    }
+    draws.items.sort_unstable_by_key(|d| d.entity);
+    stats_local.culled += draws.items.iter().filter(|d| !d.in_view).count() as u32;
+    meshes.evict_unused(frame);
+    let (bytes, created) = objects.finish_frame(&ctx, frame, !cull);
+    stats_local.bytes_uploaded += bytes;
+    stats_local.resources_created += created;
+    *stats = stats_local;
 }
 
 /// Uploads the camera, ripple and every light (up to [`MAX_LIGHTS`]) when
@@ -384,12 +327,8 @@ pub fn prepare_view_and_lights(
         })
         .collect();
     sorted.sort_by_key(|(e, _, _)| *e);
-    if sorted.len() > MAX_LIGHTS && reported.0.insert(Entity::PLACEHOLDER) {
-        log::warn!(
-            "{} lights in the scene; only the first {MAX_LIGHTS} are shaded",
-            sorted.len()
-        );
-    }
+    let unshaded = sorted.len().saturating_sub(MAX_LIGHTS) as u32;
+    let mut unmapped = 0u32;
     let mut gpu_lights = GpuLights::zeroed();
     prepared.shadow_layers.clear();
     for (slot, (_, light, global)) in sorted.iter().take(MAX_LIGHTS).enumerate() {
@@ -404,6 +343,7 @@ pub fn prepare_view_and_lights(
                 || (draws.items.iter().any(|d| d.casts_shadow && inside(d))
                     && draws.items.iter().any(|d| d.in_view && inside(d)));
             layer = -2;
+            unmapped += u32::from(needs_map && prepared.shadow_layers.len() == MAX_SHADOW_LIGHTS);
             if needs_map && prepared.shadow_layers.len() < MAX_SHADOW_LIGHTS {
                 let k = prepared.shadow_layers.len();
                 layer = k as i32;
@@ -415,7 +355,7 @@ pub fn prepare_view_and_lights(
                 }
             }
         }
-        gpu_lights.items[slot] = GpuLight {
+        gpu_lights[slot] = GpuLight {
             clip_from_world: clip,
             position: position.extend(1.0),
             radiance: (light.color * light.intensity).extend(0.0),
@@ -427,6 +367,24 @@ pub fn prepare_view_and_lights(
         };
     }
     prepared.count = sorted.len().min(MAX_LIGHTS) as u32;
+    stats.lights_unshaded = unshaded;
+    stats.shadows_unmapped = unmapped;
+    if (unshaded, unmapped) != reported.1 {
+        reported.1 = (unshaded, unmapped);
+        if unshaded > 0 {
+            log::error!(
+                "{} lights in the scene, more than the {MAX_LIGHTS} the engine shades: the {unshaded} \
+                 after the first {MAX_LIGHTS} (by entity) are not shaded",
+                sorted.len()
+            );
+        }
+        if unmapped > 0 {
+            log::error!(
+                "{unmapped} shadow-casting lights need a shadow map beyond the {MAX_SHADOW_LIGHTS} the engine \
+                 has: they are shaded without one (only the outside-the-box rule applies)"
+            );
+        }
+    }
 
     // The phase only matters when the ripple is on: otherwise it stays 0 and
     // time alone never causes an upload.
@@ -467,27 +425,4 @@ pub fn prepare_view_and_lights(
         stats.bytes_uploaded += std::mem::size_of::<GpuLights>() as u64;
         uniforms.last_lights = Some(gpu_lights);
     }
-}
-
-/// Records one draw of `item` (bind group 1 and buffers) into `pass`.
-pub fn draw_item(
-    pass: &mut wgpu::RenderPass<'_>,
-    item: &DrawItem,
-    meshes: &MeshCache,
-    objects: &ObjectUniforms,
-    stats: &mut FrameStats,
-) {
-    let Some(mesh) = meshes.get(&item.mesh) else {
-        return;
-    };
-    pass.set_bind_group(
-        bindings::group::OBJECT,
-        &objects.bind_group,
-        &[ObjectUniforms::offset(item.object_index)],
-    );
-    pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-    pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-    pass.draw_indexed(0..mesh.index_count, 0, 0..1);
-    stats.draws += 1;
-    stats.triangles += u64::from(mesh.index_count / 3);
 }

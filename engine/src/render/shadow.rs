@@ -9,13 +9,15 @@
 
 use bevy_ecs::prelude::*;
 
+use super::batches::{Batches, draw_batch, prepare_batches};
 use super::bindings;
 use super::changes::frame_needed;
 use super::context::GpuContext;
 use super::frame::{FrameEncoder, FrameStats};
 use super::gpu_types::{GpuShadowView, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
 use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
-use super::prepare::{DrawList, ObjectUniforms, PreparedLights, draw_item, prepare_view_and_lights};
+use super::objects::ObjectBuffer;
+use super::prepare::PreparedLights;
 use super::shaders;
 use super::timing::GpuTimer;
 use super::{RenderSet, RenderSettings, SkipMode};
@@ -32,13 +34,13 @@ impl Plugin for ShadowPlugin {
     fn build(&self, app: &mut App) {
         let ctx = app.world.resource::<GpuContext>().clone();
         let maps = ShadowMaps::new(&ctx);
-        let pipeline = ShadowPipeline::new(&ctx, &app.world.resource::<ObjectUniforms>().layout, &maps.view_layout);
+        let pipeline = ShadowPipeline::new(&ctx, &app.world.resource::<ObjectBuffer>().layout, &maps.view_layout);
         app.insert_resource(maps).insert_resource(pipeline);
         app.add_systems(
             Render,
             prepare_shadow_maps
                 .in_set(RenderSet::Prepare)
-                .after(prepare_view_and_lights)
+                .after(prepare_batches)
                 .run_if(frame_needed),
         );
         app.add_systems(Render, shadow_pass.in_set(RenderSet::Shadow).run_if(frame_needed));
@@ -297,15 +299,15 @@ pub fn prepare_shadow_maps(
 }
 
 /// Records one depth pass per shadow layer, drawing the casters inside that
-/// light's box. No layer (no casting light, or none with a caster and a
+/// light's box, one instanced draw per mesh. No layer (no casting light, or none with a caster and a
 /// receiver in its box): no pass.
 #[allow(clippy::too_many_arguments)]
 pub fn shadow_pass(
     maps: Res<ShadowMaps>,
     pipeline: Res<ShadowPipeline>,
-    draws: Res<DrawList>,
+    batches: Res<Batches>,
     meshes: Res<MeshCache>,
-    objects: Res<ObjectUniforms>,
+    objects: Res<ObjectBuffer>,
     mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
     mut stats: ResMut<FrameStats>,
@@ -341,8 +343,9 @@ pub fn shadow_pass(
             &maps.view_bind_group,
             &[(u64::from(layer) * UNIFORM_STRIDE) as u32],
         );
-        for item in draws.items.iter().filter(|i| i.shadow_layers & (1 << layer) != 0) {
-            draw_item(&mut pass, item, &meshes, &objects, &mut stats);
+        pass.set_bind_group(bindings::group::OBJECT, &objects.bind_group, &[]);
+        for batch in batches.shadow.get(layer as usize).into_iter().flatten() {
+            draw_batch(&mut pass, batch, &batches.instances, &meshes, &mut stats);
         }
     }
     encoder.pop_debug_group();

@@ -1,0 +1,183 @@
+//! Instanced draws: the frame's objects grouped by mesh (and, in the lit
+//! pass, by pipeline variant), one draw per group per pass. Each group's
+//! instances are a run of object slots in one instance-rate vertex buffer
+//! (`@location(2) slot`), rewritten only when the lists change.
+
+use bevy_ecs::prelude::*;
+
+use super::context::GpuContext;
+use super::frame::FrameStats;
+use super::meshes::{INSTANCE_STRIDE, MeshCache, MeshKey};
+use super::prepare::DrawList;
+use super::{RenderSettings, SkipMode};
+
+/// One instanced draw.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Batch {
+    /// The mesh all its instances share.
+    pub mesh: MeshKey,
+    /// Lit pass: whether it takes the ripple variant (always false in shadow passes).
+    pub ripple: bool,
+    /// First instance in the instance buffer.
+    pub first: u32,
+    /// Instances.
+    pub count: u32,
+}
+
+/// This frame's draws, per pass, and the instance buffer they read.
+#[derive(Resource)]
+pub struct Batches {
+    /// The lit pass's draws, ordered by (variant, mesh).
+    pub lit: Vec<Batch>,
+    /// Per shadow layer, its draws, ordered by mesh.
+    pub shadow: Vec<Vec<Batch>>,
+    /// Object slots of every batch, back to back.
+    pub instances: wgpu::Buffer,
+    capacity: u64,
+    uploaded: Vec<u32>,
+    scratch: Vec<u32>,
+}
+
+impl Batches {
+    /// An empty set with a small instance buffer.
+    pub fn new(ctx: &GpuContext) -> Self {
+        let capacity = 256;
+        Self {
+            lit: Vec::new(),
+            shadow: Vec::new(),
+            instances: Self::allocate(ctx, capacity),
+            capacity,
+            uploaded: Vec::new(),
+            scratch: Vec::new(),
+        }
+    }
+
+    fn allocate(ctx: &GpuContext, slots: u64) -> wgpu::Buffer {
+        ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("instance slots"),
+            size: slots * INSTANCE_STRIDE,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+}
+
+/// Appends the runs of equal keys in `sorted` ((key, ripple, slot) triples) as batches.
+fn group(sorted: &[(MeshKey, bool, u32)], slots: &mut Vec<u32>, out: &mut Vec<Batch>) {
+    for &(mesh, ripple, slot) in sorted {
+        match out.last_mut() {
+            Some(b) if b.mesh == mesh && b.ripple == ripple => b.count += 1,
+            _ => out.push(Batch {
+                mesh,
+                ripple,
+                first: slots.len() as u32,
+                count: 1,
+            }),
+        }
+        slots.push(slot);
+    }
+}
+
+/// Groups the draw list into batches for the lit pass (objects in view) and
+/// each shadow layer (casters in its box), and uploads the instance slots
+/// when they differ from the last upload.
+pub fn prepare_batches(
+    ctx: Res<GpuContext>,
+    settings: Res<RenderSettings>,
+    draws: Res<DrawList>,
+    mut batches: ResMut<Batches>,
+    mut stats: ResMut<FrameStats>,
+) {
+    let batches = &mut *batches;
+    let mut slots = std::mem::take(&mut batches.scratch);
+    slots.clear();
+    batches.lit.clear();
+    let mut keys: Vec<(MeshKey, bool, u32)> = draws
+        .items
+        .iter()
+        .filter(|d| d.in_view)
+        .map(|d| (d.mesh, d.ripple, d.slot))
+        .collect();
+    keys.sort_unstable_by_key(|&(mesh, ripple, slot)| (ripple, mesh, slot));
+    group(&keys, &mut slots, &mut batches.lit);
+    let layers = draws.items.iter().fold(0u32, |acc, d| acc | d.shadow_layers);
+    let layer_count = (32 - layers.leading_zeros()) as usize;
+    batches.shadow.resize_with(layer_count, Vec::new);
+    for (layer, out) in batches.shadow.iter_mut().enumerate() {
+        out.clear();
+        keys.clear();
+        keys.extend(
+            draws
+                .items
+                .iter()
+                .filter(|d| d.shadow_layers & (1 << layer) != 0)
+                .map(|d| (d.mesh, false, d.slot)),
+        );
+        keys.sort_unstable_by_key(|&(mesh, _, slot)| (mesh, slot));
+        group(&keys, &mut slots, out);
+    }
+    let force = settings.skip == SkipMode::Never;
+    if force || slots != batches.uploaded {
+        let needed = slots.len() as u64;
+        if needed > batches.capacity {
+            batches.capacity = needed.next_power_of_two();
+            batches.instances = Batches::allocate(&ctx, batches.capacity);
+            stats.resources_created += 1;
+        }
+        if !slots.is_empty() {
+            ctx.queue
+                .write_buffer(&batches.instances, 0, bytemuck::cast_slice(&slots));
+            stats.bytes_uploaded += needed * INSTANCE_STRIDE;
+        }
+        std::mem::swap(&mut batches.uploaded, &mut slots);
+    }
+    batches.scratch = slots;
+}
+
+/// Records `batch` as one instanced draw into `pass` (the pipeline and bind
+/// groups already set).
+pub fn draw_batch(
+    pass: &mut wgpu::RenderPass<'_>,
+    batch: &Batch,
+    instances: &wgpu::Buffer,
+    meshes: &MeshCache,
+    stats: &mut FrameStats,
+) {
+    let Some(mesh) = meshes.get(&batch.mesh) else {
+        return;
+    };
+    let start = u64::from(batch.first) * INSTANCE_STRIDE;
+    let end = start + u64::from(batch.count) * INSTANCE_STRIDE;
+    pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+    pass.set_vertex_buffer(1, instances.slice(start..end));
+    pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+    pass.draw_indexed(0..mesh.index_count, 0, 0..batch.count);
+    stats.draws += 1;
+    stats.instances += batch.count;
+    stats.triangles += u64::from(mesh.index_count / 3) * u64::from(batch.count);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sphere(bands: u32) -> MeshKey {
+        MeshKey::Sphere { lat: bands, lon: bands }
+    }
+
+    #[test]
+    fn equal_keys_become_one_batch_with_contiguous_slots() {
+        let sorted = [
+            (sphere(8), false, 4),
+            (sphere(8), false, 9),
+            (sphere(16), false, 1),
+            (sphere(16), true, 2),
+            (sphere(16), true, 3),
+        ];
+        let (mut slots, mut out) = (vec![7], Vec::new());
+        group(&sorted, &mut slots, &mut out);
+        assert_eq!(slots, [7, 4, 9, 1, 2, 3]);
+        let spans: Vec<_> = out.iter().map(|b| (b.first, b.count, b.ripple)).collect();
+        assert_eq!(spans, [(1, 2, false), (3, 1, false), (4, 2, true)]);
+    }
+}
