@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use engine::core::scene::default_scene_file;
-use engine::core::scene_file::{MAX_SPHERES, SceneFile, SceneFileError};
+use engine::core::scene_file::{MAX_LIGHTS, MAX_SHADOW_LIGHTS, MAX_SPHERES, SceneFile, SceneFileError};
 use proptest::prelude::*;
 
 fn assets() -> PathBuf {
@@ -124,6 +124,31 @@ fn too_many_spheres_are_refused_by_the_documented_limit() {
     assert!(message.contains(&format!("the limit is {MAX_SPHERES}")), "{message}");
     let ok = format!("(spheres: [{}])", entry.repeat(1000));
     assert_eq!(SceneFile::parse(&ok, "ok.ron").unwrap().spheres.0.len(), 1000);
+}
+
+#[test]
+fn lights_beyond_what_the_engine_shades_or_maps_are_refused() {
+    let plain = "(casts_shadow: false),";
+    let casting = "(casts_shadow: true),";
+    // 16 lights, 8 of them casting: the most the engine takes.
+    let full = format!(
+        "(lights: [{}{}])",
+        casting.repeat(MAX_SHADOW_LIGHTS),
+        plain.repeat(MAX_LIGHTS - MAX_SHADOW_LIGHTS)
+    );
+    assert_eq!(SceneFile::parse(&full, "ok.ron").unwrap().lights.0.len(), 16);
+    let (_, _, message) = error_of(&format!("(lights: [{}])", plain.repeat(MAX_LIGHTS + 1)));
+    assert!(message.contains("the limit is 16"), "{message}");
+    let (line, _, message) = error_of(&format!(
+        "(lights: [\n{}\n{}])",
+        plain.repeat(3),
+        casting.repeat(MAX_SHADOW_LIGHTS + 1)
+    ));
+    assert!(
+        message.contains("light 12 casts a shadow, but at most 8 lights may"),
+        "{message}"
+    );
+    assert_eq!(line, 3, "the casting lights are on line 3");
 }
 
 #[test]

@@ -26,8 +26,10 @@ use crate::error::SceneError;
 pub const MAX_SPHERES: usize = 100_000;
 /// Most planes a scene file may hold.
 pub const MAX_PLANES: usize = 1_024;
-/// Most lights a scene file may hold (the first 8 are shaded).
-pub const MAX_LIGHTS: usize = 64;
+/// Most lights a scene file may hold: as many as the engine shades.
+pub const MAX_LIGHTS: usize = crate::render::gpu_types::MAX_LIGHTS;
+/// Most lights of a scene file that may cast shadows: the shadow maps the engine has.
+pub const MAX_SHADOW_LIGHTS: usize = crate::render::gpu_types::MAX_SHADOW_LIGHTS;
 /// Largest scene file read, bytes.
 pub const MAX_FILE_BYTES: u64 = 64 * 1024 * 1024;
 /// Deepest nesting the parser follows.
@@ -57,22 +59,68 @@ impl<T, const MAX: usize> Default for Bounded<T, MAX> {
     }
 }
 
-impl<'de, T: Deserialize<'de>, const MAX: usize> Deserialize<'de> for Bounded<T, MAX> {
+/// A limit on a list that depends on the entries before (e.g. how many
+/// cast shadows), checked entry by entry while the list is read.
+pub trait ListLimit {
+    /// What the check remembers of the entries so far.
+    type Seen: Default;
+    /// Whether entry `index` (from 0) may follow; the message says why not.
+    fn admit(_seen: &mut Self::Seen, _index: usize, _next: &Self) -> Result<(), String> {
+        Ok(())
+    }
+}
+
+impl<T: ListLimit> ListLimit for Validated<T> {
+    type Seen = T::Seen;
+    fn admit(seen: &mut Self::Seen, index: usize, next: &Self) -> Result<(), String> {
+        T::admit(seen, index, &next.0)
+    }
+}
+
+impl ListLimit for SphereEntry {
+    type Seen = ();
+}
+
+impl ListLimit for PlaneEntry {
+    type Seen = ();
+}
+
+impl ListLimit for LightEntry {
+    /// Casting lights so far.
+    type Seen = usize;
+    fn admit(casting: &mut usize, index: usize, next: &Self) -> Result<(), String> {
+        if next.casts_shadow {
+            if *casting == MAX_SHADOW_LIGHTS {
+                return Err(format!(
+                    "light {} casts a shadow, but at most {MAX_SHADOW_LIGHTS} lights may (the engine has \
+                     {MAX_SHADOW_LIGHTS} shadow maps): set casts_shadow: false on the others",
+                    index + 1
+                ));
+            }
+            *casting += 1;
+        }
+        Ok(())
+    }
+}
+
+impl<'de, T: Deserialize<'de> + ListLimit, const MAX: usize> Deserialize<'de> for Bounded<T, MAX> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         struct V<T, const MAX: usize>(PhantomData<T>);
-        impl<'de, T: Deserialize<'de>, const MAX: usize> Visitor<'de> for V<T, MAX> {
+        impl<'de, T: Deserialize<'de> + ListLimit, const MAX: usize> Visitor<'de> for V<T, MAX> {
             type Value = Bounded<T, MAX>;
             fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
                 write!(f, "a list of at most {MAX} entries")
             }
             fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
                 let mut items = Vec::new();
+                let mut seen = T::Seen::default();
                 while let Some(item) = seq.next_element()? {
                     if items.len() == MAX {
                         return Err(de::Error::custom(format!(
                             "more than {MAX} entries: the limit is {MAX}"
                         )));
                     }
+                    T::admit(&mut seen, items.len(), &item).map_err(de::Error::custom)?;
                     items.push(item);
                 }
                 Ok(Bounded(items))

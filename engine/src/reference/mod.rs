@@ -187,7 +187,7 @@ impl ReferenceScene {
             .iter(world)
             .map(|(e, l, g)| (e, *l, g.translation()))
             .collect();
-        lights.sort_by_key(|(e, _, _)| *e);
+        lights.sort_by_key(|(e, _, _)| e.index_u32());
         let lights = lights
             .into_iter()
             .take(crate::render::gpu_types::MAX_LIGHTS)

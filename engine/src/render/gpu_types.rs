@@ -7,7 +7,7 @@ use glam::{Mat4, Vec4};
 
 /// Most lights the lit pass shades (`MAX_LIGHTS` in `lights.wgsl`): the size
 /// of the lights storage buffer. Scene files with more are refused; a world
-/// with more shades the first, by entity, and reports the rest once.
+/// with more shades the first by entity index (spawn order) and reports the rest.
 pub const MAX_LIGHTS: usize = 16;
 /// Most lights with a shadow map: layers of the shadow-map array. Casting
 /// lights beyond it are refused in scene files and reported once at run time.

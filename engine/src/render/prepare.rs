@@ -326,7 +326,8 @@ pub fn prepare_view_and_lights(
             }
         })
         .collect();
-    sorted.sort_by_key(|(e, _, _)| *e);
+    // Spawn order (the entity index), so the lights beyond the limit are the last spawned.
+    sorted.sort_by_key(|(e, _, _)| e.index_u32());
     let unshaded = sorted.len().saturating_sub(MAX_LIGHTS) as u32;
     let mut unmapped = 0u32;
     let mut gpu_lights = GpuLights::zeroed();
@@ -374,7 +375,7 @@ pub fn prepare_view_and_lights(
         if unshaded > 0 {
             log::error!(
                 "{} lights in the scene, more than the {MAX_LIGHTS} the engine shades: the {unshaded} \
-                 after the first {MAX_LIGHTS} (by entity) are not shaded",
+                 after the first {MAX_LIGHTS} (by entity index) are not shaded",
                 sorted.len()
             );
         }

@@ -1,0 +1,271 @@
+//! Fast at scale: instanced draws (one per mesh and pass, each instance with
+//! its own data), level of detail (fewer triangles far away, within its
+//! pixel budget), the light limits (16 shaded, 8 shadow maps, the excess
+//! reported) and uploads that stay proportional to what changed. On every
+//! adapter present.
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use bevy_ecs::prelude::*;
+use engine::core::components::*;
+use engine::core::scene::{default_light, spawn_default_scene};
+use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::render::capture::CapturePixels;
+use engine::render::context::GpuContext;
+use engine::render::frame::FrameStats;
+use engine::render::gpu_types::{GpuObject, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
+use engine::render::lod::LodSettings;
+use engine_tests::*;
+use glam::{Vec2, Vec3};
+
+const W: u32 = 320;
+const H: u32 = 240;
+
+fn renderer(ctx: &GpuContext, msaa: u32) -> HeadlessRenderer {
+    HeadlessRenderer::with_context(
+        ctx.clone(),
+        HeadlessOptions {
+            width: W,
+            height: H,
+            format: wgpu::TextureFormat::Rgba16Float,
+            msaa,
+        },
+    )
+    .unwrap()
+}
+
+/// Updates (transforms propagate) at t = 1 and captures.
+fn pixels(r: &mut HeadlessRenderer) -> Vec<[f32; 4]> {
+    match r.render_at(1.0).unwrap().pixels {
+        CapturePixels::LinearF32(p) => p,
+        CapturePixels::Rgba8(_) => panic!("expected a float capture"),
+    }
+}
+
+fn looking_at_origin(eye: Vec3) -> Camera {
+    Camera {
+        eye,
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        fov_y: 45f32.to_radians(),
+        near: 0.1,
+        far: 200.0,
+    }
+}
+
+fn matte(color: Vec3) -> Material {
+    Material {
+        base_color: color,
+        roughness: 1.0,
+        metallic: 0.0,
+        ripple: false,
+    }
+}
+
+fn light(world: &mut World, position: Vec3, light: PointLight) -> Entity {
+    world
+        .spawn((light, Transform::from_translation(position), GlobalTransform::default()))
+        .id()
+}
+
+fn ball(world: &mut World, centre: Vec3, radius: f32, bands: u32, material: Material) -> Entity {
+    world
+        .spawn((
+            Sphere::new(radius, bands, bands).unwrap(),
+            material,
+            Transform::from_translation(centre),
+            GlobalTransform::default(),
+        ))
+        .id()
+}
+
+/// Updates at t = 1, renders, and returns the frame's counters.
+fn stats(r: &mut HeadlessRenderer) -> FrameStats {
+    r.set_time(1.0).unwrap();
+    r.render().unwrap();
+    r.stats()
+}
+
+/// A 10 × 10 grid of equal-band spheres in front of the camera, colour (i/9, j/9, 0.5).
+fn grid(world: &mut World) -> Vec<(Entity, Vec3, Vec3)> {
+    let mut out = Vec::new();
+    for i in 0..10 {
+        for j in 0..10 {
+            let centre = Vec3::new(i as f32 - 4.5, j as f32 - 4.5, 0.0);
+            let color = Vec3::new(i as f32 / 9.0, j as f32 / 9.0, 0.5);
+            // Radii differ: they still share the unit mesh.
+            let radius = 0.3 + 0.01 * (i + j) as f32;
+            out.push((ball(world, centre, radius, 16, matte(color)), centre, color));
+        }
+    }
+    out
+}
+
+fn grid_scene(world: &mut World) -> Vec<(Entity, Vec3, Vec3)> {
+    world.spawn(looking_at_origin(Vec3::new(0.0, 0.0, -14.0)));
+    world.insert_resource(LodSettings::OFF);
+    // Ambient only (no direct term): each sphere's pixels are its base colour × 1.
+    light(
+        world,
+        Vec3::new(0.0, 0.0, -20.0),
+        PointLight {
+            color: Vec3::ONE,
+            intensity: 0.0,
+            ambient: 1.0,
+            casts_shadow: false,
+            ..default_light()
+        },
+    );
+    grid(world)
+}
+
+#[test]
+fn a_hundred_spheres_of_one_mesh_are_one_draw_each_with_its_own_colour() {
+    for ctx in &adapters() {
+        let mut r = renderer(ctx, 1);
+        let balls = grid_scene(r.world());
+        let px = pixels(&mut r);
+        let s = r.stats();
+        assert_eq!((s.draws, s.instances, s.lit_passes), (1, 100, 1), "{s:?}");
+        // Each sphere's centre pixel is its own material: the slots index the right objects.
+        let ph = Pinhole::new(Vec3::new(0.0, 0.0, -14.0), Vec3::ZERO, Vec3::Y, 45f32.to_radians(), W, H);
+        for (_, centre, color) in &balls {
+            let (x, y) = ph.project(*centre).unwrap();
+            let p = px[(y as u32 * W + x as u32) as usize];
+            let got = Vec3::new(p[0], p[1], p[2]);
+            assert!(
+                (got - *color).abs().max_element() < 0.02,
+                "{}: sphere at {centre} is {got}, its material says {color}",
+                ctx.describe()
+            );
+        }
+    }
+}
+
+#[test]
+fn moving_one_of_a_hundred_uploads_one_object_and_despawning_reuses_its_slot() {
+    for ctx in &adapters() {
+        let mut r = renderer(ctx, 1);
+        let balls = grid_scene(r.world());
+        stats(&mut r);
+        let object = std::mem::size_of::<GpuObject>() as u64;
+        r.world().get_mut::<Transform>(balls[37].0).unwrap().translation.y += 0.05;
+        let s = stats(&mut r);
+        assert_eq!(s.bytes_uploaded, object, "{s:?}");
+        // Despawn one and spawn another: one new object, one new instance list, no regrowth.
+        r.world().despawn(balls[5].0);
+        stats(&mut r);
+        ball(r.world(), Vec3::new(0.0, 0.0, 2.0), 0.4, 16, matte(Vec3::X));
+        let s = stats(&mut r);
+        assert_eq!(s.resources_created, 0, "the freed slot is reused: {s:?}");
+        assert_eq!(s.bytes_uploaded, object + 100 * 4, "{s:?}");
+    }
+}
+
+#[test]
+fn far_spheres_are_drawn_with_fewer_bands_and_look_the_same() {
+    for ctx in &adapters() {
+        let render = |lod: LodSettings| {
+            let mut r = renderer(ctx, 4);
+            let world = r.world();
+            world.spawn(looking_at_origin(Vec3::new(0.0, 0.0, -40.0)));
+            world.insert_resource(lod);
+            light(
+                world,
+                Vec3::new(-10.0, 10.0, -30.0),
+                PointLight {
+                    casts_shadow: false,
+                    ..default_light()
+                },
+            );
+            ball(world, Vec3::ZERO, 3.0, 256, matte(Vec3::splat(0.8)));
+            let px = pixels(&mut r);
+            (px, r.stats())
+        };
+        let (full, full_stats) = render(LodSettings::OFF);
+        let (lod, lod_stats) = render(LodSettings::default());
+        assert!(
+            lod_stats.triangles * 10 < full_stats.triangles,
+            "LOD should cut a 256-band sphere 40 units away: {} → {} triangles",
+            full_stats.triangles,
+            lod_stats.triangles
+        );
+        // Within half a pixel of geometry: only rim pixels may differ, and little.
+        let covered = full.iter().filter(|p| p[0] > 0.005).count();
+        let differ = full
+            .iter()
+            .zip(&lod)
+            .filter(|(a, b)| (a[0] - b[0]).abs() > 0.1)
+            .count();
+        let radius_px = (3.0 / 40.0) * H as f32 / (2.0 * (22.5f32.to_radians()).tan());
+        let rim = (2.0 * std::f32::consts::PI * radius_px) as usize;
+        assert!(covered > 500, "{covered}");
+        assert!(
+            differ <= rim / 4,
+            "{}: {differ} pixels differ by more than 0.1 (rim {rim} px)",
+            ctx.describe()
+        );
+    }
+}
+
+#[test]
+fn sixteen_lights_are_shaded_and_the_seventeenth_is_reported() {
+    for ctx in &adapters() {
+        let mut r = renderer(ctx, 1);
+        let world = r.world();
+        world.spawn(looking_at_origin(Vec3::new(0.0, 6.0, -6.0)));
+        world.spawn((
+            Plane {
+                half_extent: Vec2::splat(20.0),
+            },
+            matte(Vec3::ONE),
+            Transform::default(),
+            GlobalTransform::default(),
+        ));
+        let dark = PointLight {
+            color: Vec3::ONE,
+            intensity: 0.0,
+            ambient: 0.0,
+            casts_shadow: false,
+            ..default_light()
+        };
+        for i in 0..MAX_LIGHTS - 1 {
+            light(r.world(), Vec3::new(i as f32, 5.0, 0.0), dark);
+        }
+        let red = PointLight {
+            color: Vec3::X,
+            intensity: 20.0,
+            ..dark
+        };
+        light(r.world(), Vec3::new(0.0, 3.0, 0.0), red);
+        let centre = ((H / 2) * W + W / 2) as usize;
+        let px = pixels(&mut r);
+        assert!(px[centre][0] > 0.1, "the 16th light is shaded: {:?}", px[centre]);
+        assert_eq!(r.stats().lights_unshaded, 0);
+        let green = PointLight {
+            color: Vec3::Y,
+            ..red
+        };
+        light(r.world(), Vec3::new(0.0, 3.0, 0.0), green);
+        let px = pixels(&mut r);
+        assert!(px[centre][1] < 1e-3, "a 17th light is not shaded: {:?}", px[centre]);
+        assert_eq!(r.stats().lights_unshaded, 1, "and it is counted (and logged)");
+    }
+}
+
+#[test]
+fn eight_lights_get_shadow_maps_and_a_ninth_caster_is_reported() {
+    for ctx in &adapters() {
+        let mut r = renderer(ctx, 1);
+        spawn_default_scene(r.world());
+        // The default scene has two casting lights; six more fill the array.
+        for i in 0..MAX_SHADOW_LIGHTS - 2 {
+            light(r.world(), Vec3::new(i as f32 - 3.0, 6.0, -3.0), default_light());
+        }
+        let s = stats(&mut r);
+        assert_eq!((s.shadow_passes, s.shadows_unmapped), (MAX_SHADOW_LIGHTS as u32, 0), "{s:?}");
+        light(r.world(), Vec3::new(4.0, 6.0, 3.0), default_light());
+        let s = stats(&mut r);
+        assert_eq!((s.shadow_passes, s.shadows_unmapped), (MAX_SHADOW_LIGHTS as u32, 1), "{s:?}");
+    }
+}
