@@ -128,7 +128,14 @@ fn a_hundred_spheres_of_one_mesh_are_one_draw_each_with_its_own_colour() {
         let s = r.stats();
         assert_eq!((s.draws, s.instances, s.lit_passes), (1, 100, 1), "{s:?}");
         // Each sphere's centre pixel is its own material: the slots index the right objects.
-        let ph = Pinhole::new(Vec3::new(0.0, 0.0, -14.0), Vec3::ZERO, Vec3::Y, 45f32.to_radians(), W, H);
+        let ph = Pinhole::new(
+            Vec3::new(0.0, 0.0, -14.0),
+            Vec3::ZERO,
+            Vec3::Y,
+            45f32.to_radians(),
+            W,
+            H,
+        );
         for (_, centre, color) in &balls {
             let (x, y) = ph.project(*centre).unwrap();
             let p = px[(y as u32 * W + x as u32) as usize];
@@ -192,11 +199,7 @@ fn far_spheres_are_drawn_with_fewer_bands_and_look_the_same() {
         );
         // Within half a pixel of geometry: only rim pixels may differ, and little.
         let covered = full.iter().filter(|p| p[0] > 0.005).count();
-        let differ = full
-            .iter()
-            .zip(&lod)
-            .filter(|(a, b)| (a[0] - b[0]).abs() > 0.1)
-            .count();
+        let differ = full.iter().zip(&lod).filter(|(a, b)| (a[0] - b[0]).abs() > 0.1).count();
         let radius_px = (3.0 / 40.0) * H as f32 / (2.0 * (22.5f32.to_radians()).tan());
         let rim = (2.0 * std::f32::consts::PI * radius_px) as usize;
         assert!(covered > 500, "{covered}");
@@ -242,10 +245,7 @@ fn sixteen_lights_are_shaded_and_the_seventeenth_is_reported() {
         let px = pixels(&mut r);
         assert!(px[centre][0] > 0.1, "the 16th light is shaded: {:?}", px[centre]);
         assert_eq!(r.stats().lights_unshaded, 0);
-        let green = PointLight {
-            color: Vec3::Y,
-            ..red
-        };
+        let green = PointLight { color: Vec3::Y, ..red };
         light(r.world(), Vec3::new(0.0, 3.0, 0.0), green);
         let px = pixels(&mut r);
         assert!(px[centre][1] < 1e-3, "a 17th light is not shaded: {:?}", px[centre]);
@@ -263,9 +263,17 @@ fn eight_lights_get_shadow_maps_and_a_ninth_caster_is_reported() {
             light(r.world(), Vec3::new(i as f32 - 3.0, 6.0, -3.0), default_light());
         }
         let s = stats(&mut r);
-        assert_eq!((s.shadow_passes, s.shadows_unmapped), (MAX_SHADOW_LIGHTS as u32, 0), "{s:?}");
+        assert_eq!(
+            (s.shadow_passes, s.shadows_unmapped),
+            (MAX_SHADOW_LIGHTS as u32, 0),
+            "{s:?}"
+        );
         light(r.world(), Vec3::new(4.0, 6.0, 3.0), default_light());
         let s = stats(&mut r);
-        assert_eq!((s.shadow_passes, s.shadows_unmapped), (MAX_SHADOW_LIGHTS as u32, 1), "{s:?}");
+        assert_eq!(
+            (s.shadow_passes, s.shadows_unmapped),
+            (MAX_SHADOW_LIGHTS as u32, 1),
+            "{s:?}"
+        );
     }
 }

@@ -23,6 +23,9 @@ use crate::reference::{ReferenceFrame, ReferenceScene};
 use crate::render::RenderSettings;
 use crate::render::capture::CapturePixels;
 use crate::render::context::GpuContext;
+use crate::render::lod::LodSettings;
+use crate::render::meshes::MeshKey;
+use crate::render::prepare::DrawList;
 
 /// The knobs the sweep turns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -35,6 +38,9 @@ pub struct Quality {
     pub filter: ShadowFilter,
     /// MSAA samples requested.
     pub msaa: u32,
+    /// Level of detail at its default 0.5 px: `bands` is then the most a
+    /// sphere gets, and fewer are drawn where they are within the budget.
+    pub lod: bool,
 }
 
 impl Quality {
@@ -44,6 +50,7 @@ impl Quality {
         map_size: 1024,
         filter: ShadowFilter::Hardware2x2,
         msaa: 8,
+        lod: false,
     };
 
     /// The engine's defaults: the scene's bands and the default shadow and render settings.
@@ -53,6 +60,7 @@ impl Quality {
             map_size: ShadowSettings::default().map_size,
             filter: ShadowSettings::default().filter,
             msaa: RenderSettings::default().msaa,
+            lod: LodSettings::default().enabled(),
         }
     }
 
@@ -66,16 +74,22 @@ impl Quality {
         shadow.map_size = self.map_size;
         shadow.filter = self.filter;
         world.resource_mut::<RenderSettings>().msaa = self.msaa;
+        world.insert_resource(if self.lod {
+            LodSettings::default()
+        } else {
+            LodSettings::OFF
+        });
     }
 
-    /// A compact label: `bands 40 · map 1024 · hardware 2×2 · 4× MSAA`.
+    /// A compact label: `bands 40 · map 1024 · hardware 2×2 · 4× MSAA`, `… · LOD` with LOD.
     pub fn label(&self) -> String {
         format!(
-            "bands {} · map {} · {} · {}× MSAA",
+            "bands {} · map {} · {} · {}× MSAA{}",
             self.bands,
             self.map_size,
             self.filter.label(),
-            self.msaa
+            self.msaa,
+            if self.lod { " · LOD" } else { "" }
         )
     }
 }
@@ -154,6 +168,8 @@ fn linear(pixels: CapturePixels) -> Result<Vec<[f32; 4]>, EngineError> {
 /// A GPU frame in linear RGBA with its silhouette and cast-shadow masks.
 struct GpuFrame {
     linear: Vec<[f32; 4]>,
+    /// Latitude bands the first sphere was drawn with (LOD may lower them).
+    drawn_bands: Option<u32>,
     silhouette: Vec<bool>,
     shadow: Vec<bool>,
 }
@@ -168,6 +184,15 @@ fn gpu_frame(
 ) -> Result<GpuFrame, EngineError> {
     let mut r = renderer(ctx, width, height, quality, setup)?;
     let frame = linear(r.render_at(time)?.pixels)?;
+    let drawn_bands = r
+        .world()
+        .resource::<DrawList>()
+        .items
+        .iter()
+        .find_map(|d| match d.mesh {
+            MeshKey::Sphere { lat, .. } => Some(lat),
+            MeshKey::Plane { .. } => None,
+        });
 
     // Silhouette: white spheres under ambient 1, everything else black.
     let mut r = renderer(ctx, width, height, quality, setup)?;
@@ -234,6 +259,7 @@ fn gpu_frame(
     }
     Ok(GpuFrame {
         linear: frame,
+        drawn_bands,
         silhouette,
         shadow,
     })
@@ -266,6 +292,7 @@ pub fn compare(
     let (w, h) = (truth.width, truth.height);
     let GpuFrame {
         linear: frame,
+        drawn_bands,
         silhouette,
         shadow,
     } = gpu_frame(ctx, (w, h), time, quality, setup)?;
@@ -283,7 +310,8 @@ pub fn compare(
         let world = r.world();
         world.query::<&Sphere>().iter(world).next().map_or(1.0, |s| s.radius)
     };
-    let sphere = Sphere::new(radius, quality.bands, quality.bands)?;
+    let bands = drawn_bands.unwrap_or(quality.bands);
+    let sphere = Sphere::new(radius, bands, bands)?;
     Ok((
         Comparison {
             flip_mean: mean,
@@ -292,7 +320,7 @@ pub fn compare(
             silhouette_iou: metrics::iou(&truth_silhouette, &silhouette),
             shadow_iou: metrics::iou(&truth_shadow, &shadow),
             mesh_error: metrics::mesh_radial_error(&sphere)?,
-            mesh_bound: sphere_error_bound(radius, quality.bands),
+            mesh_bound: sphere_error_bound(radius, bands),
         },
         ComparisonImages {
             gpu: gpu_srgb,

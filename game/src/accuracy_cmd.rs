@@ -34,15 +34,20 @@ pub struct Row {
     pub pareto: bool,
 }
 
-/// The configurations: each knob swept alone around the engine's defaults,
-/// a grid of combinations, and the original program's settings.
+/// The configurations: each knob swept alone around the engine's defaults
+/// (LOD off), a grid of combinations, the defaults with LOD and without,
+/// 256 bands under LOD, and the original program's settings.
 pub fn configurations(ctx: &GpuContext, quick: bool) -> Vec<Quality> {
-    let d = Quality::engine_default();
-    let mut list = vec![d, Quality::ORIGINAL];
+    let default = Quality::engine_default();
+    // The knobs are swept with LOD off, so each row draws the bands it names;
+    // LOD itself is measured on the default and on 256 bands.
+    let d = Quality { lod: false, ..default };
+    let mut list = vec![default, Quality::ORIGINAL];
     if quick {
         list.extend([Quality { bands: 8, ..d }, Quality { msaa: 1, ..d }]);
         return effective(ctx, list);
     }
+    list.extend([d, Quality { bands: 256, ..default }]);
     list.extend([8, 16, 24, 32, 48, 64, 96, 128, 192, 256].map(|bands| Quality { bands, ..d }));
     list.extend([256, 512, 1024, 2048, 4096].map(|map_size| Quality { map_size, ..d }));
     list.extend(ShadowFilter::ALL.map(|filter| Quality { filter, ..d }));
@@ -56,6 +61,7 @@ pub fn configurations(ctx: &GpuContext, quick: bool) -> Vec<Quality> {
                         map_size,
                         filter,
                         msaa,
+                        lod: false,
                     });
                 }
             }
@@ -195,16 +201,17 @@ fn source_label(s: TimeSource) -> &'static str {
 
 fn to_csv(rows: &[Row]) -> String {
     let mut s = String::from(
-        "bands,map_size,filter,msaa,ms_per_frame,time_source,flip_mean,flip_p99,rmse_linear,silhouette_iou,shadow_iou,mesh_error,mesh_bound,pareto\n",
+        "bands,map_size,filter,msaa,lod,ms_per_frame,time_source,flip_mean,flip_p99,rmse_linear,silhouette_iou,shadow_iou,mesh_error,mesh_bound,pareto\n",
     );
     for r in rows {
         let e = &r.error;
         s += &format!(
-            "{},{},{:?},{},{:.5},{},{:.6},{:.6},{:.6},{:.5},{:.5},{:.6},{:.6},{}\n",
+            "{},{},{:?},{},{},{:.5},{},{:.6},{:.6},{:.6},{:.5},{:.5},{:.6},{:.6},{}\n",
             r.quality.bands,
             r.quality.map_size,
             r.quality.filter,
             r.quality.msaa,
+            r.quality.lod,
             r.ms,
             source_label(r.source),
             e.flip_mean,

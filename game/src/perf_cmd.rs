@@ -6,7 +6,9 @@
 //!   beside the floor — the same targets only cleared and resolved (every pass
 //!   forced on, no objects).
 //! * Scaling with the number of spheres (1 … `--max-spheres`, spawned by the
-//!   spawner) and with the sphere's bands (8 … 256), at 1280 × 720 (320 × 240 with `--quick`).
+//!   spawner, with LOD, and the largest count again without) at 1920 × 1080,
+//!   and with the sphere's bands (8 … 256, LOD off so the bands are drawn) at
+//!   1280 × 720; both at 320 × 240 with `--quick`.
 //!
 //! Writes a Markdown table, a CSV and a log–log plot of time against work.
 
@@ -18,6 +20,7 @@ use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::perf::{FrameCost, measure};
 use engine::render::context::GpuContext;
+use engine::render::lod::LodSettings;
 use engine::render::{RenderSettings, SkipMode};
 
 use crate::cli::BenchArgs;
@@ -28,12 +31,16 @@ const MAP: u32 = 2048;
 /// MSAA of every measurement.
 const MSAA: u32 = 4;
 
-/// The default scene with `MAP`² shadow maps and `extra` spawned spheres.
-fn scene(extra: u32, bands: Option<u32>) -> impl Fn(&mut World) {
+/// The default scene with `MAP`² shadow maps and `extra` spawned spheres;
+/// `bands` replaces every sphere's bands and turns LOD off.
+fn scene(extra: u32, bands: Option<u32>, lod: bool) -> impl Fn(&mut World) {
     move |w: &mut World| {
         spawn_default_scene(w);
         w.resource_mut::<ShadowSettings>().map_size = MAP;
         w.resource_mut::<SphereSpawner>().spawn = extra;
+        if !lod || bands.is_some() {
+            w.insert_resource(LodSettings::OFF);
+        }
         if let Some(b) = bands {
             for mut s in w.query::<&mut Sphere>().iter_mut(w) {
                 s.lat_bands = b;
@@ -45,7 +52,7 @@ fn scene(extra: u32, bands: Option<u32>) -> impl Fn(&mut World) {
 
 /// The floor: the same lights and targets, every pass forced, nothing drawn.
 fn floor(w: &mut World) {
-    scene(0, None)(w);
+    scene(0, None, true)(w);
     let objects: Vec<_> = w
         .query_filtered::<bevy_ecs::entity::Entity, bevy_ecs::query::Or<(
             bevy_ecs::query::With<Sphere>,
@@ -60,6 +67,7 @@ fn floor(w: &mut World) {
     w.resource_mut::<RenderSettings>().skip = SkipMode::Never;
 }
 
+#[derive(Clone)]
 struct Line {
     what: String,
     work: f64,
@@ -84,8 +92,12 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     } else {
         &[(1280, 720), (1920, 1080), (3840, 2160)]
     };
-    // Scaling runs at the first size.
-    let base = sizes[0];
+    // Spheres scale at 1920 × 1080 (the 10 000-sphere target's size), bands at 1280 × 720.
+    let (sphere_size, band_size) = if args.quick {
+        (sizes[0], sizes[0])
+    } else {
+        ((1920, 1080), (1280, 720))
+    };
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
         "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up.\n\n",
@@ -97,7 +109,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let mut csv_text = String::from("series,work,gpu_ms,cpu_ms,fps,draws,triangles\n");
     for &(w, h) in sizes {
         eprintln!("{w}×{h}");
-        let c = measure(&ctx, (w, h), MSAA, frames, &scene(0, None))?;
+        let c = measure(&ctx, (w, h), MSAA, frames, &scene(0, None, true))?;
         let mut f = measure(&ctx, (w, h), MSAA, frames, &floor)?;
         // The forced mode also dispatches the compute job each frame; the
         // floor is the clears and the resolve only.
@@ -131,29 +143,44 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     }
     let mut spheres = Vec::new();
     let mut n = 1u32;
-    while n <= args.max_spheres.max(1) {
+    let max = args.max_spheres.max(1);
+    while n <= max {
         eprintln!("{n} spheres");
-        let cost = measure(&ctx, base, MSAA, frames, &scene(n - 1, None))?;
+        let cost = measure(&ctx, sphere_size, MSAA, frames, &scene(n - 1, None, true))?;
         spheres.push(Line {
             what: format!("{n} spheres"),
             work: f64::from(n),
             cost,
         });
-        n *= 10;
+        n = if n < max && n * 10 > max { max } else { n * 10 };
     }
+    let last = spheres.last().map_or(1, |l| l.work as u32);
+    eprintln!("{last} spheres, LOD off");
+    let no_lod = Line {
+        what: format!("{last} spheres, LOD off"),
+        work: f64::from(last),
+        cost: measure(&ctx, sphere_size, MSAA, frames, &scene(last - 1, None, false))?,
+    };
     let mut bands = Vec::new();
     for b in [8u32, 16, 32, 64, 128, 256] {
         eprintln!("{b} bands");
-        let cost = measure(&ctx, base, MSAA, frames, &scene(0, Some(b)))?;
+        let cost = measure(&ctx, band_size, MSAA, frames, &scene(0, Some(b), false))?;
         bands.push(Line {
             what: format!("{b} bands"),
             work: f64::from(b * b),
             cost,
         });
     }
-    let spheres_title = format!("spheres ({}×{})", base.0, base.1);
-    let bands_title = format!("one sphere's bands ({}×{})", base.0, base.1);
-    for (title, lines) in [(&spheres_title, &spheres), (&bands_title, &bands)] {
+    let spheres_title = format!(
+        "spheres, LOD {} px ({}×{})",
+        LodSettings::default().max_error_px,
+        sphere_size.0,
+        sphere_size.1
+    );
+    let bands_title = format!("one sphere's bands, LOD off ({}×{})", band_size.0, band_size.1);
+    let mut spheres_rows = spheres.clone();
+    spheres_rows.push(no_lod);
+    for (title, lines) in [(&spheres_title, &spheres_rows), (&bands_title, &bands)] {
         text += &format!(
             "\n| {title} | draws | triangles | GPU ms / frame | CPU ms / frame | fps |\n| --- | ---: | ---: | ---: | ---: | ---: |\n"
         );
@@ -169,10 +196,12 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             );
             csv_text += &format!(
                 "{},{},{},{:.4},{:.1},{},{}\n",
-                if title.starts_with("spheres") {
-                    "spheres"
-                } else {
+                if !title.starts_with("spheres") {
                     "bands"
+                } else if l.what.ends_with("LOD off") {
+                    "spheres without LOD"
+                } else {
+                    "spheres"
                 },
                 l.work,
                 ms(l.cost.gpu_ms),

@@ -484,7 +484,10 @@ fn bench_accuracy_writes_the_table_the_csv_and_the_plot() {
     assert!(table.contains("**default**") && table.contains("frontier"), "{table}");
     let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
-    assert!(lines[0].starts_with("bands,map_size,filter,msaa,ms_per_frame"), "{csv}");
+    assert!(
+        lines[0].starts_with("bands,map_size,filter,msaa,lod,ms_per_frame"),
+        "{csv}"
+    );
     assert!(lines.len() >= 4, "one row per configuration: {csv}");
     let png = image::open(md.with_extension("png")).unwrap();
     assert_eq!((png.width(), png.height()), (1000, 640));
@@ -539,12 +542,21 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     for row in [
         "| 320×240 |",
         "| 1 spheres | 4 |",
-        "| 10 spheres | 31 |",
+        "| 10 spheres |",
+        "| 10 spheres, LOD off |",
         "| 256 bands |",
     ] {
         assert!(table.contains(row), "{row} missing: {table}");
     }
+    // Ten spheres are far fewer than 3 × 10 draws: one per mesh and pass.
+    let draws: u32 = table
+        .lines()
+        .find(|l| l.starts_with("| 10 spheres |"))
+        .and_then(|l| l.split('|').nth(2))
+        .and_then(|d| d.trim().parse().ok())
+        .expect("a draw count");
+    assert!(draws < 3 * 10, "{draws} draws for 10 spheres: {table}");
     let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 1 + 2 + 6, "{csv}");
+    assert_eq!(csv.lines().count(), 1 + 1 + 3 + 6, "{csv}");
     assert!(image::open(md.with_extension("png")).is_ok());
 }

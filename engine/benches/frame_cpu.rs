@@ -1,0 +1,71 @@
+//! CPU time of one frame of the default scene at 1920 × 1080, 4× MSAA, two
+//! 2048² shadow maps: the render schedule alone (prepare + encode + submit)
+//! and with the update schedule before it; also with 1 000 extra wandering
+//! spheres. The GPU is waited for between iterations, outside the timing,
+//! so only CPU work is measured: `cargo bench -p engine --bench frame_cpu`.
+
+#![allow(missing_docs, clippy::unwrap_used)]
+
+use std::time::{Duration, Instant};
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use engine::core::components::ShadowSettings;
+use engine::core::scene::spawn_default_scene;
+use engine::core::spawner::SphereSpawner;
+use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::render::context::GpuContext;
+
+fn renderer(ctx: &GpuContext, extra: u32) -> HeadlessRenderer {
+    let mut r = HeadlessRenderer::with_context(
+        ctx.clone(),
+        HeadlessOptions {
+            width: 1920,
+            height: 1080,
+            format: wgpu::TextureFormat::Rgba8UnormSrgb,
+            msaa: 4,
+        },
+    )
+    .unwrap();
+    spawn_default_scene(r.world());
+    r.world().resource_mut::<ShadowSettings>().map_size = 2048;
+    r.world().resource_mut::<SphereSpawner>().spawn = extra;
+    for i in 0..20 {
+        r.set_time(1.0 + f64::from(i) / 60.0).unwrap();
+        r.render().unwrap();
+    }
+    r
+}
+
+fn frame_cpu(c: &mut Criterion) {
+    let ctx = GpuContext::new_headless().unwrap();
+    eprintln!("adapter: {}", ctx.describe());
+    let mut group = c.benchmark_group("frame_cpu");
+    group.sample_size(20).measurement_time(Duration::from_secs(3));
+    for extra in [0u32, 1_000] {
+        let mut r = renderer(&ctx, extra);
+        let mut t = 2.0;
+        for with_update in [false, true] {
+            let name = if with_update { "update+render" } else { "render" };
+            group.bench_with_input(BenchmarkId::new(name, 1 + extra), &extra, |b, _| {
+                b.iter_custom(|iters| {
+                    let mut spent = Duration::ZERO;
+                    for _ in 0..iters {
+                        t += 1.0 / 60.0;
+                        let start = Instant::now();
+                        r.set_time(t).unwrap();
+                        let update = start.elapsed();
+                        let start = Instant::now();
+                        r.render().unwrap();
+                        spent += start.elapsed() + if with_update { update } else { Duration::ZERO };
+                        let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+                    }
+                    spent
+                })
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, frame_cpu);
+criterion_main!(benches);
