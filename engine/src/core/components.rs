@@ -155,13 +155,15 @@ impl Transform {
     pub fn world_from_local(&self) -> Mat4 {
         let q = glam::DVec4::from(self.rotation.as_dquat()).normalize_or(glam::DVec4::W);
         let q = glam::DQuat::from_vec4(q);
-        let t = glam::DMat4::from_translation(self.translation.as_dvec3());
-        let r = glam::DMat4::from_quat(q);
-        match self.pivot {
-            Pivot::Local => t * r,
-            Pivot::WorldOrigin => r * t,
-        }
-        .as_mat4()
+        let mut m = glam::DMat4::from_quat(q);
+        let t = self.translation.as_dvec3();
+        // T·R keeps R and puts t in the last column; R·T puts R·t there.
+        let w = match self.pivot {
+            Pivot::Local => t,
+            Pivot::WorldOrigin => m.transform_vector3(t),
+        };
+        m.w_axis = w.extend(1.0);
+        m.as_mat4()
     }
 }
 

@@ -13,6 +13,7 @@ pub mod scene_file;
 pub mod spawner;
 pub mod stress;
 pub mod time;
+pub mod trig;
 pub mod validate;
 
 use bevy_ecs::prelude::*;

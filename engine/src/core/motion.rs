@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::components::{PointLight, Transform};
 use super::time::{Time, phase};
+use super::trig::{sin_cos_half, sin_reduced};
 use crate::error::SceneError;
 
 /// One term `amplitude · sin(rate · t + phase)`; checked finite as it is read.
@@ -61,7 +62,7 @@ impl SineTerm {
 
     /// Its value at time `t`.
     pub fn at(&self, t: f64) -> f64 {
-        self.amplitude * phase(t, self.rate, self.phase).sin()
+        self.amplitude * sin_reduced(phase(t, self.rate, self.phase))
     }
 }
 
@@ -141,7 +142,10 @@ impl Spin {
     /// Orientation at `t`. The angle is reduced mod 2π in f64 first.
     pub fn rotation_at(&self, t: f64) -> Quat {
         let axis = self.axis.as_dvec3().try_normalize().unwrap_or(glam::DVec3::Y);
-        glam::DQuat::from_axis_angle(axis, phase(t, self.rate, self.phase)).as_quat()
+        // from_axis_angle, with the half angle's sine and cosine from the reduced phase.
+        let (s, c) = sin_cos_half(0.5 * phase(t, self.rate, self.phase));
+        let v = axis * s;
+        glam::DQuat::from_xyzw(v.x, v.y, v.z, c).as_quat()
     }
 }
 

@@ -78,12 +78,23 @@ impl Time {
 /// fraction of the cost (`rem_euclid` is a libm `fmod`); clamped into [0, 2π).
 pub fn phase(t: f64, rate: f64, offset: f64) -> f64 {
     let x = rate * t + offset;
-    let r = x - (x / TAU).floor() * TAU;
+    // A multiply by 1/2π, not a divide: the quotient may round differently by an
+    // ulp right at a multiple of 2π, which the clamp below absorbs.
+    let r = x - floor(x * (1.0 / TAU)) * TAU;
     if (0.0..TAU).contains(&r) {
         r
     } else {
         r.clamp(0.0, TAU.next_down())
     }
+}
+
+/// ⌊q⌋ by truncation: `f64::floor` is a libm call on baseline x86-64 (no
+/// SSE4.1), this is one conversion each way. Exact for |q| < 2⁶³; beyond,
+/// the cast saturates and [`phase`]'s clamp keeps the result in range.
+#[inline]
+fn floor(q: f64) -> f64 {
+    let t = q as i64 as f64;
+    if t > q { t - 1.0 } else { t }
 }
 
 /// Sets [`Time`] from the [`Clock`]. Runs first in the update schedule.

@@ -205,8 +205,10 @@ impl GpuContext {
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("engine device"),
-                // Pass timings when the adapter has them; nothing else optional.
-                required_features: adapter.features() & wgpu::Features::TIMESTAMP_QUERY,
+                // Pass timings, and the adapter's own MSAA sample counts (8× on most
+                // desktop GPUs), when the adapter has them; nothing else optional.
+                required_features: adapter.features()
+                    & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES),
                 required_limits: adapter.limits(),
                 ..Default::default()
             })
@@ -284,12 +286,14 @@ impl GpuContext {
 
     /// Whether the adapter can render `format` with `samples` per pixel.
     pub fn supports_samples(&self, format: wgpu::TextureFormat, samples: u32) -> bool {
-        samples == 1
-            || self
-                .adapter
-                .get_texture_format_features(format)
-                .flags
-                .sample_count_supported(samples)
+        let features = self.device.features();
+        // Without the adapter-specific feature only WebGPU's guaranteed counts may be used.
+        let flags = if features.contains(wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES) {
+            self.adapter.get_texture_format_features(format).flags
+        } else {
+            format.guaranteed_format_features(features).flags
+        };
+        samples == 1 || flags.sample_count_supported(samples)
     }
 
     /// Live GPU buffers and textures, from wgpu's internal counters.
