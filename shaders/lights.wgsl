@@ -1,7 +1,7 @@
 // The view, the lights and their shadow maps, and the seed's shadow rule.
-// Rust twins: GpuView, GpuLight (GpuLights is the whole lights buffer).
+// Rust twins: GpuView, GpuLight, GpuLights.
 
-// Size of the lights storage buffer (Rust: gpu_types::MAX_LIGHTS).
+// Size of the lights buffer (Rust: gpu_types::MAX_LIGHTS).
 const MAX_LIGHTS: u32 = 16u;
 
 struct View {
@@ -36,7 +36,13 @@ struct Light {
 }
 
 @group(0) @binding(0) var<uniform> view: View;
-@group(0) @binding(1) var<storage, read> lights: array<Light>;
+// All lights in one buffer, bound as a uniform: on llvmpipe the fragment
+// loop over a storage binding made the lit pass 2.2× slower (docs/performance.md).
+struct Lights {
+    items: array<Light, MAX_LIGHTS>,
+}
+
+@group(0) @binding(1) var<uniform> lights: Lights;
 @group(0) @binding(2) var shadow_maps: texture_depth_2d_array;
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 

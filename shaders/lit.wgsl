@@ -10,7 +10,9 @@ struct VertexOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
     @location(1) normal: vec3<f32>,
-    @location(2) @interpolate(flat) slot: u32,
+    // The object's material, read once per vertex rather than per fragment.
+    @location(2) @interpolate(flat) base_color: vec3<f32>,
+    @location(3) @interpolate(flat) roughness_metallic: vec2<f32>,
 }
 
 @vertex
@@ -21,7 +23,8 @@ fn vs_lit(in: VertexIn) -> VertexOut {
     out.clip = view.clip_from_world * world;
     out.world = world.xyz;
     out.normal = (object.normal_from_local * vec4<f32>(in.normal, 0.0)).xyz;
-    out.slot = in.slot;
+    out.base_color = object.base_color.rgb;
+    out.roughness_metallic = vec2<f32>(object.roughness, object.metallic);
     return out;
 }
 
@@ -48,15 +51,14 @@ fn fs_lit(in: VertexOut) -> @location(0) vec4<f32> {
         n = ripple_normal(n, in.world);
     }
     let v = safe_normalize(view.eye.xyz - in.world, n);
-    let object = objects[in.slot];
-    let base = object.base_color.rgb;
+    let base = in.base_color;
     var color = vec3<f32>(0.0);
-    let count = min(view.light_count, min(MAX_LIGHTS, arrayLength(&lights)));
+    let count = min(view.light_count, MAX_LIGHTS);
     for (var i = 0u; i < count; i++) {
-        let light = lights[i];
+        let light = lights.items[i];
         let l = safe_normalize(light.position.xyz - in.world, n);
         color += light.ambient.rgb * base;
-        let direct = cook_torrance(n, v, l, base, object.roughness, object.metallic) * light.radiance.rgb;
+        let direct = cook_torrance(n, v, l, base, in.roughness_metallic.x, in.roughness_metallic.y) * light.radiance.rgb;
         color += direct * shadow_visibility(light, in.world);
     }
     return vec4<f32>(color, 1.0);

@@ -82,11 +82,29 @@ fn quality_knobs_move_their_metrics() {
     let ctx = &adapters()[0];
     let t = 1.3;
     let truth = reference_frame(ctx, SIZE, t, 4, &setup).unwrap();
-    let d = Quality::engine_default();
+    // LOD off, so the bands asked for are the bands drawn.
+    let d = Quality {
+        lod: false,
+        ..Quality::engine_default()
+    };
     let run = |q: Quality| compare(ctx, &truth, t, &q, &setup).unwrap().0;
     let coarse = run(Quality { bands: 8, ..d });
     let fine = run(Quality { bands: 128, ..d });
     assert!(fine.mesh_error < coarse.mesh_error / 100.0);
+    // LOD draws far fewer than 128 bands here, within its half-pixel budget:
+    // the silhouette stays as good as 128 bands' to within 0.005.
+    let lod = run(Quality {
+        bands: 128,
+        lod: true,
+        ..d
+    });
+    assert!(lod.mesh_error > fine.mesh_error, "LOD should have lowered the bands");
+    assert!(
+        lod.silhouette_iou > fine.silhouette_iou - 0.005,
+        "{} vs {}",
+        lod.silhouette_iou,
+        fine.silhouette_iou
+    );
     assert!(
         fine.silhouette_iou > coarse.silhouette_iou,
         "{} vs {}",

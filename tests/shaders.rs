@@ -108,6 +108,7 @@ fn gpu_twins_have_the_wgsl_sizes() {
         (&lit, "Object", std::mem::size_of::<GpuObject>()),
         (&lit, "View", std::mem::size_of::<GpuView>()),
         (&lit, "Light", std::mem::size_of::<GpuLight>()),
+        (&lit, "Lights", std::mem::size_of::<GpuLights>()),
         (&shadow, "ShadowView", std::mem::size_of::<GpuShadowView>()),
     ] {
         assert_eq!(

@@ -17,7 +17,7 @@ pub mod group {
 pub mod lit_view {
     /// `View` uniform.
     pub const VIEW: u32 = 0;
-    /// `lights` storage buffer (`array<Light>`).
+    /// `Lights` uniform: every light in one buffer.
     pub const LIGHTS: u32 = 1;
     /// Shadow depth map array.
     pub const SHADOW_MAPS: u32 = 2;

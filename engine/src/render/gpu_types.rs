@@ -6,7 +6,7 @@ use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec4};
 
 /// Most lights the lit pass shades (`MAX_LIGHTS` in `lights.wgsl`): the size
-/// of the lights storage buffer. Scene files with more are refused; a world
+/// of the lights buffer. Scene files with more are refused; a world
 /// with more shades the first by entity index (spawn order) and reports the rest.
 pub const MAX_LIGHTS: usize = 16;
 /// Most lights with a shadow map: layers of the shadow-map array. Casting
@@ -93,6 +93,6 @@ pub struct GpuLight {
     pub _pad2: u32,
 }
 
-/// The lights storage buffer (`lights: array<Light>` in `lights.wgsl`);
+/// `Lights` in `lights.wgsl`: every light in one buffer (a uniform binding);
 /// entries past `GpuView::light_count` are ignored.
 pub type GpuLights = [GpuLight; MAX_LIGHTS];

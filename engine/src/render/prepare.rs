@@ -63,7 +63,7 @@ pub struct PreparedLights {
     pub has_camera: bool,
 }
 
-/// The view uniform and the lights storage buffer (lit pass group 0, bindings 0 and 1),
+/// The view and lights uniform buffers (lit pass group 0, bindings 0 and 1),
 /// with the values last uploaded, so unchanged ones are not uploaded again.
 #[derive(Resource)]
 pub struct ViewUniforms {
@@ -93,7 +93,7 @@ impl ViewUniforms {
         };
         Self {
             view: make("view", std::mem::size_of::<GpuView>(), wgpu::BufferUsages::UNIFORM),
-            lights: make("lights", std::mem::size_of::<GpuLights>(), wgpu::BufferUsages::STORAGE),
+            lights: make("lights", std::mem::size_of::<GpuLights>(), wgpu::BufferUsages::UNIFORM),
             last_view: None,
             last_lights: None,
         }
