@@ -7,6 +7,8 @@
 
 use std::path::PathBuf;
 
+use bevy_ecs::prelude::*;
+use engine::core::components::*;
 use engine::render::context::{GpuContext, backend_order};
 use glam::Vec3;
 
@@ -129,4 +131,24 @@ pub fn save_failure_image(test: &str, file: &str, image: &image::RgbaImage) -> P
     let path = failure_dir(test).join(file);
     image.save(&path).expect("write failure image");
     path
+}
+
+/// A shadow-casting sphere of `bands` × `bands` at `centre`.
+pub fn spawn_sphere(world: &mut World, centre: Vec3, radius: f32, bands: u32, material: Material) -> Entity {
+    world
+        .spawn((
+            Sphere::new(radius, bands, bands).unwrap(),
+            material,
+            Transform::from_translation(centre),
+            GlobalTransform::default(),
+            ShadowCaster,
+        ))
+        .id()
+}
+
+/// A point light at `position`.
+pub fn spawn_light(world: &mut World, position: Vec3, light: PointLight) -> Entity {
+    world
+        .spawn((light, Transform::from_translation(position), GlobalTransform::default()))
+        .id()
 }

@@ -60,24 +60,6 @@ fn pinhole(c: &Camera) -> Pinhole {
     Pinhole::new(c.eye, c.target, c.up, c.fov_y, W, H)
 }
 
-fn spawn_sphere(world: &mut World, centre: Vec3, radius: f32, bands: u32, material: Material) -> Entity {
-    world
-        .spawn((
-            Sphere::new(radius, bands, bands).unwrap(),
-            material,
-            Transform::from_translation(centre),
-            GlobalTransform::default(),
-            ShadowCaster,
-        ))
-        .id()
-}
-
-fn spawn_light(world: &mut World, position: Vec3, light: PointLight) -> Entity {
-    world
-        .spawn((light, Transform::from_translation(position), GlobalTransform::default()))
-        .id()
-}
-
 fn matte(color: Vec3) -> Material {
     Material {
         base_color: color,

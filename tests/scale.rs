@@ -62,24 +62,6 @@ fn matte(color: Vec3) -> Material {
     }
 }
 
-fn light(world: &mut World, position: Vec3, light: PointLight) -> Entity {
-    world
-        .spawn((light, Transform::from_translation(position), GlobalTransform::default()))
-        .id()
-}
-
-fn ball(world: &mut World, centre: Vec3, radius: f32, bands: u32, material: Material) -> Entity {
-    world
-        .spawn((
-            Sphere::new(radius, bands, bands).unwrap(),
-            material,
-            Transform::from_translation(centre),
-            GlobalTransform::default(),
-        ))
-        .id()
-}
-
-/// Updates at t = 1, renders, and returns the frame's counters.
 fn stats(r: &mut HeadlessRenderer) -> FrameStats {
     r.set_time(1.0).unwrap();
     r.render().unwrap();
@@ -95,7 +77,7 @@ fn grid(world: &mut World) -> Vec<(Entity, Vec3, Vec3)> {
             let color = Vec3::new(i as f32 / 9.0, j as f32 / 9.0, 0.5);
             // Radii differ: they still share the unit mesh.
             let radius = 0.3 + 0.01 * (i + j) as f32;
-            out.push((ball(world, centre, radius, 16, matte(color)), centre, color));
+            out.push((spawn_sphere(world, centre, radius, 16, matte(color)), centre, color));
         }
     }
     out
@@ -105,7 +87,7 @@ fn grid_scene(world: &mut World) -> Vec<(Entity, Vec3, Vec3)> {
     world.spawn(looking_at_origin(Vec3::new(0.0, 0.0, -14.0)));
     world.insert_resource(LodSettings::OFF);
     // Ambient only (no direct term): each sphere's pixels are its base colour × 1.
-    light(
+    spawn_light(
         world,
         Vec3::new(0.0, 0.0, -20.0),
         PointLight {
@@ -162,7 +144,7 @@ fn moving_one_of_a_hundred_uploads_one_object_and_despawning_reuses_its_slot() {
         // Despawn one and spawn another: one new object, one new instance list, no regrowth.
         r.world().despawn(balls[5].0);
         stats(&mut r);
-        ball(r.world(), Vec3::new(0.0, 0.0, 2.0), 0.4, 16, matte(Vec3::X));
+        spawn_sphere(r.world(), Vec3::new(0.0, 0.0, 2.0), 0.4, 16, matte(Vec3::X));
         let s = stats(&mut r);
         assert_eq!(s.resources_created, 0, "the freed slot is reused: {s:?}");
         assert_eq!(s.bytes_uploaded, object + 100 * 4, "{s:?}");
@@ -177,7 +159,7 @@ fn far_spheres_are_drawn_with_fewer_bands_and_look_the_same() {
             let world = r.world();
             world.spawn(looking_at_origin(Vec3::new(0.0, 0.0, -40.0)));
             world.insert_resource(lod);
-            light(
+            spawn_light(
                 world,
                 Vec3::new(-10.0, 10.0, -30.0),
                 PointLight {
@@ -185,7 +167,7 @@ fn far_spheres_are_drawn_with_fewer_bands_and_look_the_same() {
                     ..default_light()
                 },
             );
-            ball(world, Vec3::ZERO, 3.0, 256, matte(Vec3::splat(0.8)));
+            spawn_sphere(world, Vec3::ZERO, 3.0, 256, matte(Vec3::splat(0.8)));
             let px = pixels(&mut r);
             (px, r.stats())
         };
@@ -233,20 +215,20 @@ fn sixteen_lights_are_shaded_and_the_seventeenth_is_reported() {
             ..default_light()
         };
         for i in 0..MAX_LIGHTS - 1 {
-            light(r.world(), Vec3::new(i as f32, 5.0, 0.0), dark);
+            spawn_light(r.world(), Vec3::new(i as f32, 5.0, 0.0), dark);
         }
         let red = PointLight {
             color: Vec3::X,
             intensity: 20.0,
             ..dark
         };
-        light(r.world(), Vec3::new(0.0, 3.0, 0.0), red);
+        spawn_light(r.world(), Vec3::new(0.0, 3.0, 0.0), red);
         let centre = ((H / 2) * W + W / 2) as usize;
         let px = pixels(&mut r);
         assert!(px[centre][0] > 0.1, "the 16th light is shaded: {:?}", px[centre]);
         assert_eq!(r.stats().lights_unshaded, 0);
         let green = PointLight { color: Vec3::Y, ..red };
-        light(r.world(), Vec3::new(0.0, 3.0, 0.0), green);
+        spawn_light(r.world(), Vec3::new(0.0, 3.0, 0.0), green);
         let px = pixels(&mut r);
         assert!(px[centre][1] < 1e-3, "a 17th light is not shaded: {:?}", px[centre]);
         assert_eq!(r.stats().lights_unshaded, 1, "and it is counted (and logged)");
@@ -260,7 +242,7 @@ fn eight_lights_get_shadow_maps_and_a_ninth_caster_is_reported() {
         spawn_default_scene(r.world());
         // The default scene has two casting lights; six more fill the array.
         for i in 0..MAX_SHADOW_LIGHTS - 2 {
-            light(r.world(), Vec3::new(i as f32 - 3.0, 6.0, -3.0), default_light());
+            spawn_light(r.world(), Vec3::new(i as f32 - 3.0, 6.0, -3.0), default_light());
         }
         let s = stats(&mut r);
         assert_eq!(
@@ -268,7 +250,7 @@ fn eight_lights_get_shadow_maps_and_a_ninth_caster_is_reported() {
             (MAX_SHADOW_LIGHTS as u32, 0),
             "{s:?}"
         );
-        light(r.world(), Vec3::new(4.0, 6.0, 3.0), default_light());
+        spawn_light(r.world(), Vec3::new(4.0, 6.0, 3.0), default_light());
         let s = stats(&mut r);
         assert_eq!(
             (s.shadow_passes, s.shadows_unmapped),

@@ -17,6 +17,12 @@ use crate::render::timing::GpuTimings;
 /// Warm-up frames before timing (pipelines, caches, first uploads).
 pub const WARM_UP: u32 = 10;
 
+/// Least warm-up wall time: a GPU that idled (while the accuracy sweep
+/// compares images on the CPU, say) runs at a fraction of its clock until it
+/// has been busy for a while. Measured on the H100: frames timed right after
+/// such an idle spell took 5× as long as the same frames in `bench perf`.
+pub const WARM_UP_SECONDS: f64 = 0.5;
+
 /// What one configuration costs per frame.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct FrameCost {
@@ -34,7 +40,7 @@ pub struct FrameCost {
 
 /// Renders `frames` animated frames (1/60 s apart, from t = 1) of the scene
 /// `setup` builds into a `width × height` sRGB target with `msaa`, after
-/// [`WARM_UP`] frames, and reports their cost.
+/// [`WARM_UP`] frames and [`WARM_UP_SECONDS`], and reports their cost.
 pub fn measure(
     ctx: &GpuContext,
     (width, height): (u32, u32),
@@ -54,22 +60,31 @@ pub fn measure(
     setup(r.world());
     let frames = frames.max(1);
     let mut passes: BTreeMap<&'static str, f64> = BTreeMap::new();
-    let (mut timed, mut last_frame, mut cpu) = (0u32, 0u64, 0.0);
-    let mut started = Instant::now();
-    for i in 0..(WARM_UP + frames) {
-        if i == WARM_UP {
-            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
-            started = Instant::now();
-        }
-        let t0 = Instant::now();
-        r.set_time(1.0 + f64::from(i) / 60.0)?;
+    let (mut timed, mut cpu) = (0u32, 0.0);
+    // Warm up for WARM_UP frames and at least WARM_UP_SECONDS; every frame,
+    // warm-up included, is 1/60 s after the last, so none is skipped as unchanged.
+    let warm_start = Instant::now();
+    let mut k = 0u32;
+    while k < WARM_UP || warm_start.elapsed().as_secs_f64() < WARM_UP_SECONDS {
+        r.set_time(1.0 + f64::from(k) / 60.0)?;
         r.render()?;
-        if i >= WARM_UP {
-            cpu += t0.elapsed().as_secs_f64() * 1e3;
+        k += 1;
+        if k.is_multiple_of(8) {
+            let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
         }
+    }
+    let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+    // Timings of warm-up frames may still arrive: count only frames after this one.
+    let mut last_frame = r.stats().frame;
+    let started = Instant::now();
+    for i in 0..frames {
+        let t0 = Instant::now();
+        r.set_time(1.0 + f64::from(k + i) / 60.0)?;
+        r.render()?;
+        cpu += t0.elapsed().as_secs_f64() * 1e3;
         let t = r.world().resource::<GpuTimings>();
         // Timings arrive a few frames late: count each measured frame once.
-        if i >= WARM_UP && t.frame > last_frame && !t.passes.is_empty() {
+        if t.frame > last_frame && !t.passes.is_empty() {
             last_frame = t.frame;
             timed += 1;
             for p in &t.passes {

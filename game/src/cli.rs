@@ -219,6 +219,10 @@ pub struct BenchArgs {
     /// `accuracy`: the ground truth's samples per pixel are this squared (stratified).
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(4..=16))]
     pub spp: u32,
+    /// `perf`: measure nothing; redraw the scaling plot (`--out`'s PNG) from
+    /// this CSV of an earlier run, e.g. one made on another machine.
+    #[arg(long)]
+    pub replot: Option<PathBuf>,
 }
 
 /// Options of `game scene`.

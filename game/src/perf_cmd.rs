@@ -78,10 +78,63 @@ fn ms(v: Option<f64>) -> String {
     v.map_or("—".into(), |v| format!("{v:.3}"))
 }
 
+/// The "spheres" rows of a CSV written by [`run`], as plot lines.
+fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
+    let mut lines = Vec::new();
+    for (n, row) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = row.split(',').collect();
+        if f.len() != 7 {
+            return Err(format!("line {}: expected 7 fields, found {}", n + 1, f.len()));
+        }
+        if f[0] != "spheres" {
+            continue;
+        }
+        let num = |i: usize| {
+            f[i].parse::<f64>()
+                .map_err(|e| format!("line {}: field {}: {e}", n + 1, i + 1))
+        };
+        let mut cost = FrameCost {
+            gpu_passes: Default::default(),
+            gpu_ms: f[2].parse().ok(),
+            cpu_ms: num(3)?,
+            fps: num(4)?,
+            stats: Default::default(),
+        };
+        cost.stats.draws = num(5)? as u32;
+        cost.stats.triangles = num(6)? as u64;
+        lines.push(Line {
+            what: format!("{} spheres", f[1]),
+            work: num(1)?,
+            cost,
+        });
+    }
+    if lines.is_empty() {
+        return Err("no \"spheres\" rows".into());
+    }
+    Ok(lines)
+}
+
+/// `--replot`: the plot of an earlier run's CSV.
+fn replot(csv: &Path, png: &Path) -> Result<(), AppError> {
+    // A CSV that can't be read or isn't one of ours is bad input (exit 2).
+    let text = std::fs::read_to_string(csv).map_err(|e| AppError::Usage(format!("read {}: {e}", csv.display())))?;
+    let lines = lines_from_csv(&text).map_err(|e| AppError::Usage(format!("{}: {e}", csv.display())))?;
+    let adapter = csv
+        .file_stem()
+        .map_or_else(String::new, |s| s.to_string_lossy().into_owned());
+    plot(png, &lines, &adapter).map_err(|e| AppError::Runtime(format!("plot {}: {e}", png.display())))?;
+    eprintln!("wrote {}", png.display());
+    Ok(())
+}
+
 /// Runs the benchmark.
 pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("perf.md"));
     let (md, csv, png) = (out.clone(), out.with_extension("csv"), out.with_extension("png"));
+    if let Some(from) = &args.replot {
+        check_writable(&png)?;
+        return replot(from, &png);
+    }
     for p in [&md, &csv, &png] {
         check_writable(p)?;
     }
@@ -100,9 +153,10 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     };
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up.\n\n",
+        "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).\n\n",
         ctx.describe(),
-        engine::perf::WARM_UP
+        engine::perf::WARM_UP,
+        engine::perf::WARM_UP_SECONDS
     );
     text += "| target | GPU ms / frame | shadow | lit | compute | floor (clear + resolve) | ratio to floor | CPU ms / frame | fps |\n";
     text += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";

@@ -559,4 +559,21 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
     assert_eq!(csv.lines().count(), 1 + 1 + 3 + 6, "{csv}");
     assert!(image::open(md.with_extension("png")).is_ok());
+    // The plot can be redrawn from the CSV alone (a run made on another machine).
+    let again = dir.join("replot.md");
+    let _ = std::fs::remove_file(again.with_extension("png"));
+    let o = game()
+        .args(["bench", "perf", "--replot"])
+        .arg(md.with_extension("csv"))
+        .arg("--out")
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(image::open(again.with_extension("png")).is_ok());
+    let o = game()
+        .args(["bench", "perf", "--replot", "/nonexistent.csv"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "a missing CSV is refused: {}", stderr(&o));
 }
