@@ -259,3 +259,44 @@ fn eight_lights_get_shadow_maps_and_a_ninth_caster_is_reported() {
         );
     }
 }
+
+/// `perf::measure` paces its frames (at most two queued), so the timestamp
+/// readbacks come back while it runs and most timed frames get a GPU time;
+/// unpaced, a fast CPU outran the readback ring on the H100 and none did.
+/// And a frame that submitted work leaves its submission index for pacing.
+#[test]
+fn measured_frames_are_paced_and_timed() {
+    for ctx in adapters() {
+        let setup = |w: &mut World| {
+            spawn_default_scene(w);
+        };
+        let frames = 24;
+        let cost = engine::perf::measure(&ctx, (160, 120), 1, frames, &setup).unwrap();
+        if ctx.adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
+            assert!(
+                cost.timed_frames >= frames / 2,
+                "{}: {} of {frames} frames timed",
+                ctx.describe(),
+                cost.timed_frames
+            );
+            assert!(cost.gpu_ms.is_some_and(|ms| ms > 0.0), "{}", ctx.describe());
+        }
+        let mut r = renderer(&ctx, 1);
+        spawn_default_scene(r.world());
+        r.set_time(1.0).unwrap();
+        r.render().unwrap();
+        let drawn = r
+            .world()
+            .resource_mut::<engine::render::frame::LastSubmission>()
+            .0
+            .take();
+        assert!(drawn.is_some(), "{}: a drawn frame submits", ctx.describe());
+        r.render().unwrap();
+        let unchanged = r
+            .world()
+            .resource::<engine::render::frame::LastSubmission>()
+            .0
+            .is_some();
+        assert!(!unchanged, "{}: an unchanged frame submits nothing", ctx.describe());
+    }
+}

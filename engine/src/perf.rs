@@ -3,7 +3,7 @@
 //! including the wait for the GPU to finish. Used by `game bench perf` and
 //! `game bench accuracy`.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::time::Instant;
 
 use bevy_ecs::prelude::*;
@@ -11,7 +11,7 @@ use bevy_ecs::prelude::*;
 use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::render::context::GpuContext;
-use crate::render::frame::FrameStats;
+use crate::render::frame::{FrameStats, LastSubmission};
 use crate::render::timing::GpuTimings;
 
 /// Warm-up frames before timing (pipelines, caches, first uploads).
@@ -22,6 +22,13 @@ pub const WARM_UP: u32 = 10;
 /// has been busy for a while. Measured on the H100: frames timed right after
 /// such an idle spell took 5× as long as the same frames in `bench perf`.
 pub const WARM_UP_SECONDS: f64 = 0.5;
+
+/// Frames the timed loop lets the GPU queue before it waits, as a
+/// swapchain of three images would. Without a limit a fast CPU submits every
+/// timed frame before the GPU finishes the first, the few timestamp readback
+/// buffers stay in flight, and no frame is timed: seen on the H100, where
+/// four of the rows of one `bench perf` run came out without a GPU time.
+pub const FRAMES_IN_FLIGHT: usize = 2;
 
 /// What one configuration costs per frame.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
@@ -36,11 +43,14 @@ pub struct FrameCost {
     pub fps: f64,
     /// Counters of the last frame (draws, triangles, passes).
     pub stats: FrameStats,
+    /// Timed frames whose GPU times arrived (0 without timestamp queries).
+    pub timed_frames: u32,
 }
 
 /// Renders `frames` animated frames (1/60 s apart, from t = 1) of the scene
 /// `setup` builds into a `width × height` sRGB target with `msaa`, after
-/// [`WARM_UP`] frames and [`WARM_UP_SECONDS`], and reports their cost.
+/// [`WARM_UP`] frames and [`WARM_UP_SECONDS`], with at most
+/// [`FRAMES_IN_FLIGHT`] frames queued, and reports their cost.
 pub fn measure(
     ctx: &GpuContext,
     (width, height): (u32, u32),
@@ -77,11 +87,20 @@ pub fn measure(
     // Timings of warm-up frames may still arrive: count only frames after this one.
     let mut last_frame = r.stats().frame;
     let started = Instant::now();
+    let mut in_flight = VecDeque::new();
     for i in 0..frames {
         let t0 = Instant::now();
         r.set_time(1.0 + f64::from(k + i) / 60.0)?;
         r.render()?;
         cpu += t0.elapsed().as_secs_f64() * 1e3;
+        in_flight.extend(r.world().resource_mut::<LastSubmission>().0.take());
+        while in_flight.len() > FRAMES_IN_FLIGHT {
+            let submission_index = in_flight.pop_front();
+            let _ = ctx.device.poll(wgpu::PollType::Wait {
+                submission_index,
+                timeout: None,
+            });
+        }
         let t = r.world().resource::<GpuTimings>();
         // Timings arrive a few frames late: count each measured frame once.
         if t.frame > last_frame && !t.passes.is_empty() {
@@ -104,5 +123,6 @@ pub fn measure(
         cpu_ms: cpu / f64::from(frames),
         fps: f64::from(frames) / wall.max(1e-9),
         stats: r.stats(),
+        timed_frames: timed,
     })
 }

@@ -99,6 +99,7 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
             cpu_ms: num(3)?,
             fps: num(4)?,
             stats: Default::default(),
+            timed_frames: 0,
         };
         cost.stats.draws = num(5)? as u32;
         cost.stats.triangles = num(6)? as u64;

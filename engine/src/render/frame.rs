@@ -148,12 +148,24 @@ pub fn begin_frame(
     });
 }
 
+/// The index of the last frame's submission, for a caller that paces its
+/// frames (waits for the one before last, as a swapchain would); `None`
+/// when the frame submitted nothing.
+#[derive(Resource, Debug, Default)]
+pub struct LastSubmission(pub Option<wgpu::SubmissionIndex>);
+
 /// Submits the frame's commands, if it recorded any. The CPU does not wait here.
-pub fn submit_frame(ctx: Res<GpuContext>, mut encoder: ResMut<FrameEncoder>, mut stats: ResMut<FrameStats>) {
+pub fn submit_frame(
+    ctx: Res<GpuContext>,
+    mut encoder: ResMut<FrameEncoder>,
+    mut stats: ResMut<FrameStats>,
+    mut last: ResMut<LastSubmission>,
+) {
+    last.0 = None;
     if let Some(encoder) = encoder.0.take()
         && (stats.passes > 0 || stats.readbacks_recorded > 0)
     {
-        ctx.queue.submit([encoder.finish()]);
+        last.0 = Some(ctx.queue.submit([encoder.finish()]));
         stats.submits += 1;
     }
 }

@@ -105,6 +105,7 @@ impl Plugin for RenderPlugin {
         app.world.init_resource::<lod::LodSettings>();
         app.world.init_resource::<frame::FrameEncoder>();
         app.world.init_resource::<frame::FrameStats>();
+        app.world.init_resource::<frame::LastSubmission>();
         app.world.init_resource::<meshes::MeshCache>();
         app.world.init_resource::<prepare::DrawList>();
         app.world.init_resource::<prepare::PreparedLights>();
