@@ -3,6 +3,8 @@
 //! and with the update schedule before it; also with 1 000 extra wandering
 //! spheres. The GPU is waited for between iterations, outside the timing,
 //! so only CPU work is measured: `cargo bench -p engine --bench frame_cpu`.
+//! Beside them, the floor of any frame on this driver: an encoder, one render
+//! pass that only clears the same 1920 × 1080 target, and a submit.
 
 #![allow(missing_docs, clippy::unwrap_used)]
 
@@ -64,7 +66,46 @@ fn frame_cpu(c: &mut Criterion) {
             });
         }
     }
+    let mut r = renderer(&ctx, 0);
+    let target = r.world().resource::<engine::render::frame::FrameTarget>();
+    let view = target.view.clone().unwrap();
+    group.bench_function("clear+submit", |b| {
+        b.iter_custom(|iters| {
+            let mut spent = Duration::ZERO;
+            for _ in 0..iters {
+                let start = Instant::now();
+                clear_and_submit(&ctx, &view);
+                spent += start.elapsed();
+                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            }
+            spent
+        })
+    });
     group.finish();
+}
+
+/// The least a frame can do: record a pass that clears `view`, submit it.
+fn clear_and_submit(ctx: &GpuContext, view: &wgpu::TextureView) {
+    let mut encoder = ctx
+        .device
+        .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("floor") });
+    drop(encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("clear"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations {
+                load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                store: wgpu::StoreOp::Store,
+            },
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    }));
+    ctx.queue.submit([encoder.finish()]);
 }
 
 criterion_group!(benches, frame_cpu);
