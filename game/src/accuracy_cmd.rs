@@ -1,7 +1,8 @@
 //! `game bench accuracy`: run time against error. Every configuration of the
 //! quality knobs (sphere bands, shadow map size, shadow filter, MSAA) renders
 //! the default scene; its GPU time per frame comes from timestamp queries
-//! (CPU wall time where the adapter has none, labelled so) and its error from
+//! (CPU wall time where the adapter has none, labelled so), the fastest of
+//! three rounds timed back to back before any comparison, and its error from
 //! comparisons with the CPU ground truth at several scene times. Writes a
 //! Markdown table, a CSV and a plot of time against FLIP with the Pareto
 //! frontier marked.
@@ -24,14 +25,19 @@ use crate::output::{AppError, check_writable, write_atomic};
 pub struct Row {
     /// The knobs (MSAA as the adapter gives it).
     pub quality: Quality,
-    /// Milliseconds per frame.
+    /// Milliseconds per frame: the fastest of the timing rounds.
     pub ms: f64,
+    /// How far apart the rounds were: slowest over fastest, minus 1.
+    pub spread: f64,
     /// How `ms` was measured.
     pub source: TimeSource,
     /// Metrics averaged over the scene times.
     pub error: Comparison,
     /// On the time–FLIP Pareto frontier.
     pub pareto: bool,
+    /// On the frontier of time against all three image metrics (FLIP mean,
+    /// silhouette IoU, shadow IoU): no row is faster and at least as good in all.
+    pub pareto_all: bool,
 }
 
 /// The configurations: each knob swept alone around the engine's defaults
@@ -93,15 +99,34 @@ pub fn landmarks(ctx: &GpuContext) -> (Quality, Quality) {
     (effective(Quality::engine_default()), effective(Quality::ORIGINAL))
 }
 
-/// Marks the rows no other row beats in both time and FLIP mean.
+/// Marks the frontiers. A row is off the time–FLIP frontier ([`Row::pareto`])
+/// when another is at least as fast and at least as accurate by FLIP mean,
+/// better in one; off the all-metrics one ([`Row::pareto_all`]) when another
+/// is also at least as good by silhouette and shadow IoU. Times are compared
+/// as measured: the rounds' spread ([`Row::spread`]) is reported beside them,
+/// not used to blur the frontier.
 pub fn mark_pareto(rows: &mut [Row]) {
-    let points: Vec<(f64, f64)> = rows.iter().map(|r| (r.ms, r.error.flip_mean)).collect();
-    for (i, row) in rows.iter_mut().enumerate() {
-        let (t, e) = points[i];
-        row.pareto = !points
-            .iter()
-            .enumerate()
-            .any(|(j, &(t2, e2))| j != i && t2 <= t && e2 <= e && (t2 < t || e2 < e));
+    let beats = |a: &Row, b: &Row, all: bool| {
+        let t = a.ms;
+        let (ea, eb) = (&a.error, &b.error);
+        let no_worse = ea.flip_mean <= eb.flip_mean
+            && (!all || (ea.silhouette_iou >= eb.silhouette_iou && ea.shadow_iou >= eb.shadow_iou));
+        let better = ea.flip_mean < eb.flip_mean
+            || (all && (ea.silhouette_iou > eb.silhouette_iou || ea.shadow_iou > eb.shadow_iou));
+        t <= b.ms && no_worse && (t < b.ms || better)
+    };
+    let marks: Vec<(bool, bool)> = (0..rows.len())
+        .map(|i| {
+            let others = || (0..rows.len()).filter(move |&j| j != i);
+            (
+                !others().any(|j| beats(&rows[j], &rows[i], false)),
+                !others().any(|j| beats(&rows[j], &rows[i], true)),
+            )
+        })
+        .collect();
+    for (row, (pareto, pareto_all)) in rows.iter_mut().zip(marks) {
+        row.pareto = pareto;
+        row.pareto_all = pareto_all;
     }
 }
 
@@ -118,6 +143,9 @@ fn mean_comparison(list: &[Comparison]) -> Comparison {
         mesh_bound: avg(|c| c.mesh_bound),
     }
 }
+
+/// Rounds of timing per configuration; the fastest counts, their spread is reported.
+const TIMING_ROUNDS: usize = 3;
 
 /// Paths of the outputs next to `out`: `x.md` → `x.md`, `x.csv`, `x.png`.
 fn outputs(out: &Path) -> (PathBuf, PathBuf, PathBuf) {
@@ -150,11 +178,32 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         spp,
         args.frames
     );
-    let bar = ProgressBar::new((times.len() + configs.len() * (times.len() + 1)) as u64);
+    let bar = ProgressBar::new((times.len() + configs.len() * (TIMING_ROUNDS + times.len())) as u64);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:40}] {pos}/{len} {msg}")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
+    // Timing first, every configuration back to back and in alternating order,
+    // keeping each one's fastest round: the GPU stays busy, so no
+    // configuration is timed at the low clock a GPU drops to while the CPU
+    // computes ground truths and metrics, nor favoured by its place in the list.
+    let mut timing: Vec<Option<(f64, f64, TimeSource)>> = vec![None; configs.len()];
+    for round in 0..TIMING_ROUNDS {
+        let order: Vec<usize> = if round % 2 == 0 {
+            (0..configs.len()).collect()
+        } else {
+            (0..configs.len()).rev().collect()
+        };
+        for i in order {
+            bar.set_message(format!("timing {} (round {})", configs[i].label(), round + 1));
+            let (ms, source) = gpu_time(&ctx, size, &configs[i], args.frames, &setup)?;
+            timing[i] = Some(match timing[i] {
+                None => (ms, ms, source),
+                Some((fastest, slowest, _)) => (fastest.min(ms), slowest.max(ms), source),
+            });
+            bar.inc(1);
+        }
+    }
     let mut truths = Vec::new();
     for &t in &times {
         bar.set_message(format!("ground truth at t = {t}"));
@@ -162,21 +211,22 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         bar.inc(1);
     }
     let mut rows = Vec::new();
-    for q in &configs {
-        bar.set_message(q.label());
-        let (ms, source) = gpu_time(&ctx, size, q, args.frames, &setup)?;
-        bar.inc(1);
+    for (q, timed) in configs.iter().zip(timing) {
+        bar.set_message(format!("errors of {}", q.label()));
         let mut errors = Vec::new();
         for (truth, &t) in truths.iter().zip(&times) {
             errors.push(compare(&ctx, truth, t, q, &setup)?.0);
             bar.inc(1);
         }
+        let (ms, slowest, source) = timed.unwrap_or((f64::NAN, f64::NAN, TimeSource::CpuWall));
         rows.push(Row {
             quality: *q,
             ms,
+            spread: slowest / ms - 1.0,
             source,
             error: mean_comparison(&errors),
             pareto: false,
+            pareto_all: false,
         });
     }
     bar.finish_and_clear();
@@ -201,18 +251,19 @@ fn source_label(s: TimeSource) -> &'static str {
 
 fn to_csv(rows: &[Row]) -> String {
     let mut s = String::from(
-        "bands,map_size,filter,msaa,lod,ms_per_frame,time_source,flip_mean,flip_p99,rmse_linear,silhouette_iou,shadow_iou,mesh_error,mesh_bound,pareto\n",
+        "bands,map_size,filter,msaa,lod,ms_per_frame,ms_spread,time_source,flip_mean,flip_p99,rmse_linear,silhouette_iou,shadow_iou,mesh_error,mesh_bound,pareto,pareto_all\n",
     );
     for r in rows {
         let e = &r.error;
         s += &format!(
-            "{},{},{:?},{},{},{:.5},{},{:.6},{:.6},{:.6},{:.5},{:.5},{:.6},{:.6},{}\n",
+            "{},{},{:?},{},{},{:.5},{:.4},{},{:.6},{:.6},{:.6},{:.5},{:.5},{:.6},{:.6},{},{}\n",
             r.quality.bands,
             r.quality.map_size,
             r.quality.filter,
             r.quality.msaa,
             r.quality.lod,
             r.ms,
+            r.spread,
             source_label(r.source),
             e.flip_mean,
             e.flip_p99,
@@ -221,7 +272,8 @@ fn to_csv(rows: &[Row]) -> String {
             e.shadow_iou,
             e.mesh_error,
             e.mesh_bound,
-            r.pareto
+            r.pareto,
+            r.pareto_all
         );
     }
     s
@@ -239,8 +291,8 @@ fn markdown(ctx: &GpuContext, rows: &[Row], size: (u32, u32), times: &[f64], spp
         spp,
         rows.first().map_or("-", |r| source_label(r.source))
     );
-    s += "| configuration | ms / frame | FLIP mean | FLIP p99 | RMSE (linear) | silhouette IoU | shadow IoU | mesh error (bound) | |\n";
-    s += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |\n";
+    s += "| configuration | ms / frame | round spread | FLIP mean | FLIP p99 | RMSE (linear) | silhouette IoU | shadow IoU | mesh error (bound) | |\n";
+    s += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |\n";
     let (default, original) = landmarks(ctx);
     let mut sorted: Vec<&Row> = rows.iter().collect();
     sorted.sort_by(|a, b| a.ms.total_cmp(&b.ms));
@@ -249,6 +301,8 @@ fn markdown(ctx: &GpuContext, rows: &[Row], size: (u32, u32), times: &[f64], spp
         let mut tags = Vec::new();
         if r.pareto {
             tags.push("frontier");
+        } else if r.pareto_all {
+            tags.push("frontier (all metrics)");
         }
         if r.quality == default {
             tags.push("**default**");
@@ -257,9 +311,10 @@ fn markdown(ctx: &GpuContext, rows: &[Row], size: (u32, u32), times: &[f64], spp
             tags.push("original");
         }
         s += &format!(
-            "| {} | {:.3} | {:.4} | {:.3} | {:.4} | {:.4} | {:.4} | {:.2e} ({:.2e}) | {} |\n",
+            "| {} | {:.3} | {:.0} % | {:.4} | {:.3} | {:.4} | {:.4} | {:.4} | {:.2e} ({:.2e}) | {} |\n",
             r.quality.label(),
             r.ms,
+            100.0 * r.spread,
             e.flip_mean,
             e.flip_p99,
             e.rmse,
@@ -339,6 +394,15 @@ fn plot(path: &Path, rows: &[Row], adapter: &str, (default, original): (Quality,
     chart
         .draw_series(frontier.iter().map(|&p| Circle::new(p, 4, RED.filled())))
         .map_err(|e| e.to_string())?;
+    chart
+        .draw_series(
+            rows.iter()
+                .filter(|r| r.pareto_all && !r.pareto)
+                .map(|r| Circle::new((r.ms, r.error.flip_mean), 5, RED.stroke_width(2))),
+        )
+        .map_err(|e| e.to_string())?
+        .label("on the frontier of all metrics (FLIP, silhouette, shadow) only")
+        .legend(|(x, y)| Circle::new((x, y), 5, RED.stroke_width(2)));
     let original_name = if original == default {
         "original (40 bands, 8× MSAA, 1024²) = default here".to_string()
     } else {
@@ -377,6 +441,7 @@ mod tests {
         Row {
             quality: Quality::ORIGINAL,
             ms,
+            spread: 0.0,
             source: TimeSource::GpuTimestamps,
             error: Comparison {
                 flip_mean: flip,
@@ -388,6 +453,7 @@ mod tests {
                 mesh_bound: 0.0,
             },
             pareto: false,
+            pareto_all: false,
         }
     }
 
@@ -404,5 +470,19 @@ mod tests {
         mark_pareto(&mut rows);
         let marks: Vec<bool> = rows.iter().map(|r| r.pareto).collect();
         assert_eq!(marks, [true, true, false, true, false, true]);
+    }
+
+    #[test]
+    fn the_all_metrics_frontier_keeps_a_better_shadow() {
+        // Same FLIP, the faster row's shadow IoU worse: off the FLIP frontier only.
+        let shadow = |ms, iou| {
+            let mut r = row(ms, 0.5);
+            r.error.shadow_iou = iou;
+            r
+        };
+        let mut rows = vec![shadow(1.0, 0.98), shadow(1.2, 0.99), shadow(1.3, 0.97)];
+        mark_pareto(&mut rows);
+        let marks: Vec<(bool, bool)> = rows.iter().map(|r| (r.pareto, r.pareto_all)).collect();
+        assert_eq!(marks, [(true, true), (false, true), (false, false)]);
     }
 }
