@@ -6,6 +6,8 @@
 // grazing view; the (n·l) of the specular denominator cancels against the
 // cosine of the rendering equation, so n·l → 0 divides by nothing.
 
+#define_import_path engine::brdf
+
 const PI: f32 = 3.14159265358979;
 const MIN_ROUGHNESS: f32 = 0.01;
 const MIN_DOT: f32 = 1e-4;

@@ -1,6 +1,8 @@
 // The view, the lights and their shadow maps, and the seed's shadow rule.
 // Rust twins: GpuView, GpuLight, GpuLights.
 
+#define_import_path engine::lights
+
 // Size of the lights buffer (Rust: gpu_types::MAX_LIGHTS).
 const MAX_LIGHTS: u32 = 16u;
 
@@ -12,10 +14,13 @@ struct View {
     // (time * speed) mod 2π, reduced in f64 on the CPU: no large time reaches the GPU.
     ripple_phase: f32,
     noise_scale: f32,
+    // Lights in use; entries of `lights` past it are ignored. (Read from here,
+    // not from the lights buffer itself: a loop bounded by a value of the
+    // buffer it indexes made lavapipe leak about 1 MB a frame.)
     light_count: u32,
     shadow_factor: f32,
-    _pad0: u32,
-    _pad1: u32,
+    pad_a: u32,
+    pad_b: u32,
 }
 
 struct Light {
@@ -30,9 +35,9 @@ struct Light {
     // caster or receiver is inside its box, so no map was rendered and only
     // the outside-the-box rule applies.
     shadow_layer: i32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    pad_a: u32,
+    pad_b: u32,
+    pad_c: u32,
 }
 
 @group(0) @binding(0) var<uniform> view: View;
@@ -46,22 +51,21 @@ struct Lights {
 @group(0) @binding(2) var shadow_maps: texture_depth_2d_array;
 @group(0) @binding(3) var shadow_sampler: sampler_comparison;
 
-// ShadowFilter: 0 one texel (a comparison sample at the texel's centre, where
-// the bilinear weights are 1, 0, 0, 0), 1 one hardware 2 × 2 comparison,
-// 3 or 5: an n × n grid of hardware comparisons one texel apart.
-override SHADOW_FILTER: u32 = 1u;
-
-// Fraction of the filter's taps around `uv` that are lit.
-fn shadow_lit_fraction(layer: i32, uv: vec2<f32>, depth: f32) -> f32 {
+// Fraction of the filter's taps around `uv` that are lit. `filter_kind` is the
+// ShadowFilter (the caller's pipeline constant): 0 one texel (a comparison
+// sample at the texel's centre, where the bilinear weights are 1, 0, 0, 0),
+// 1 one hardware 2 × 2 comparison, 3 or 5: an n × n grid of hardware
+// comparisons one texel apart.
+fn shadow_lit_fraction(layer: i32, uv: vec2<f32>, depth: f32, filter_kind: u32) -> f32 {
     let size = vec2<f32>(textureDimensions(shadow_maps));
-    if SHADOW_FILTER == 0u {
+    if filter_kind == 0u {
         let centre = (clamp(floor(uv * size), vec2<f32>(0.0), size - 1.0) + 0.5) / size;
         return textureSampleCompareLevel(shadow_maps, shadow_sampler, centre, layer, depth);
     }
-    if SHADOW_FILTER == 1u {
+    if filter_kind == 1u {
         return textureSampleCompareLevel(shadow_maps, shadow_sampler, uv, layer, depth);
     }
-    let radius = i32(SHADOW_FILTER / 2u);
+    let radius = i32(filter_kind / 2u);
     var sum = 0.0;
     for (var y = -radius; y <= radius; y++) {
         for (var x = -radius; x <= radius; x++) {
@@ -76,8 +80,8 @@ fn shadow_lit_fraction(layer: i32, uv: vec2<f32>, depth: f32) -> f32 {
 // How much of `light`'s direct contribution reaches `world`: 1 when lit,
 // view.shadow_factor in shadow. As the seed document says, a point outside the
 // light's box (x, y outside [0, 1] or depth outside [0, 1]) counts as in
-// shadow. Inside, the map is filtered by SHADOW_FILTER.
-fn shadow_visibility(light: Light, world: vec3<f32>) -> f32 {
+// shadow. Inside, the map is sampled with `filter_kind` (see shadow_lit_fraction).
+fn shadow_visibility(light: Light, world: vec3<f32>, filter_kind: u32) -> f32 {
     if light.shadow_layer == -1 {
         return 1.0;
     }
@@ -91,6 +95,6 @@ fn shadow_visibility(light: Light, world: vec3<f32>) -> f32 {
     if light.shadow_layer < 0 {
         return 1.0;
     }
-    let lit = shadow_lit_fraction(light.shadow_layer, uv, ndc.z);
+    let lit = shadow_lit_fraction(light.shadow_layer, uv, ndc.z, filter_kind);
     return mix(view.shadow_factor, 1.0, lit);
 }

@@ -2,9 +2,19 @@
 // map, and the water-like ripple on the normal. Writes linear colour: the
 // target is sRGB (or float), so there is no gamma by hand.
 //
-// RIPPLE = false is the ripple-free variant, chosen per material.
+// The pipeline's constants, set per pipeline (engine::render::lit::LitKey):
+// RIPPLE = false is the ripple-free variant, chosen per material; NOISE_KIND
+// picks the ripple's noise (0 value noise, 1 the original's hash);
+// SHADOW_FILTER the shadow map filter (0, 1, 3 or 5: see lights.wgsl).
+
+#import engine::object::{objects, VertexIn}
+#import engine::lights::{MAX_LIGHTS, view, lights, shadow_visibility}
+#import engine::noise::ripple_noise
+#import engine::brdf::cook_torrance
 
 override RIPPLE: bool = true;
+override NOISE_KIND: u32 = 0u;
+override SHADOW_FILTER: u32 = 1u;
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
@@ -38,7 +48,7 @@ fn safe_normalize(v: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
 
 // n + (sin(x·f + phase + noise), 0, sin(z·f + phase + noise)) · amplitude, renormalised.
 fn ripple_normal(n: vec3<f32>, world: vec3<f32>) -> vec3<f32> {
-    let noise = ripple_noise(world.xz * view.noise_scale);
+    let noise = ripple_noise(world.xz * view.noise_scale, NOISE_KIND);
     let rx = sin(world.x * view.ripple_frequency + view.ripple_phase + noise) * view.ripple_amplitude;
     let rz = sin(world.z * view.ripple_frequency + view.ripple_phase + noise) * view.ripple_amplitude;
     return safe_normalize(n + vec3<f32>(rx, 0.0, rz), n);
@@ -59,7 +69,7 @@ fn fs_lit(in: VertexOut) -> @location(0) vec4<f32> {
         let l = safe_normalize(light.position.xyz - in.world, n);
         color += light.ambient.rgb * base;
         let direct = cook_torrance(n, v, l, base, in.roughness_metallic.x, in.roughness_metallic.y) * light.radiance.rgb;
-        color += direct * shadow_visibility(light, in.world);
+        color += direct * shadow_visibility(light, in.world, SHADOW_FILTER);
     }
     return vec4<f32>(color, 1.0);
 }

@@ -1,9 +1,10 @@
 // The ripple's phase noise. CPU twin: engine::core::noise (same operations).
 // NOISE_KIND 0: value noise on an integer lattice hashed with PCG
 // (Jarzynski & Olano, JCGT 2020), exact on every GPU; 1: the original's
-// frac(sin(dot(p, c)) * 43758.5453), kept for comparison.
+// frac(sin(dot(p, c)) * 43758.5453), kept for comparison. The kind is the
+// caller's pipeline constant (lit.wgsl's NOISE_KIND).
 
-override NOISE_KIND: u32 = 0u;
+#define_import_path engine::noise
 
 fn pcg(v: u32) -> u32 {
     let state = v * 747796405u + 2891336453u;
@@ -35,8 +36,8 @@ fn seed_hash(p: vec2<f32>) -> f32 {
     return fract(sin(dot(p, vec2<f32>(12.9898, 78.233))) * 43758.5453);
 }
 
-fn ripple_noise(p: vec2<f32>) -> f32 {
-    if NOISE_KIND == 1u {
+fn ripple_noise(p: vec2<f32>, kind: u32) -> f32 {
+    if kind == 1u {
         return seed_hash(p);
     }
     return value_noise(p);

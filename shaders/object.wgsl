@@ -2,7 +2,10 @@
 // Every object's `Object` lives in one storage buffer at a stable slot; each
 // instanced draw reads the slots of its instances from an instance-rate
 // vertex buffer, so one draw covers every object of a mesh in a pass.
-// Rust twin: engine::render::gpu_types::GpuObject (layout checked by a test).
+// Rust twins: engine::render::gpu_types::GpuObject and GpuVertex (layouts
+// checked by a test).
+
+#define_import_path engine::object
 
 struct Object {
     world_from_local: mat4x4<f32>,
@@ -11,8 +14,8 @@ struct Object {
     base_color: vec4<f32>,
     roughness: f32,
     metallic: f32,
-    _pad0: f32,
-    _pad1: f32,
+    pad_a: f32,
+    pad_b: f32,
 }
 
 @group(1) @binding(0) var<storage, read> objects: array<Object>;

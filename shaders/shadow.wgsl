@@ -1,5 +1,8 @@
 // Shadow pass: depth only, rendered once per shadow-casting light with that
 // light's orthographic clip_from_world (selected by a dynamic offset).
+// Rust twin: GpuShadowView.
+
+#import engine::object::{objects, VertexIn}
 
 struct ShadowView {
     clip_from_world: mat4x4<f32>,

@@ -1,5 +1,5 @@
 //! Golden tests: the default scene's GPU frames against the CPU ground truth
-//! (`engine::reference`), on each adapter, at several scene times, with the
+//! (`engine::lab::reference`), on each adapter, at several scene times, with the
 //! engine's default quality. The thresholds are what the defaults reach on
 //! lavapipe and llvmpipe with a margin (see docs/accuracy.md); a failing
 //! comparison writes the GPU frame, the truth and FLIP's error map under
@@ -7,9 +7,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
-use engine::accuracy::{Quality, compare, reference_frame};
 use engine::core::scene::spawn_default_scene;
-use engine::reference::metrics;
+use engine::lab::accuracy::{Quality, compare, reference_frame};
+use engine::lab::reference::metrics;
 use engine_tests::{adapters, save_failure_image};
 
 const SIZE: (u32, u32) = (320, 240);
@@ -61,7 +61,7 @@ fn the_truths_own_error_is_below_what_it_measures() {
     let t = 3.0;
     let truth16 = reference_frame(ctx, SIZE, t, 4, &setup).unwrap();
     let truth64 = reference_frame(ctx, SIZE, t, 8, &setup).unwrap();
-    let srgb = |f: &engine::reference::ReferenceFrame| metrics::srgb_image(f.width, f.height, &f.color);
+    let srgb = |f: &engine::lab::reference::ReferenceFrame| metrics::srgb_image(f.width, f.height, &f.color);
     let own = metrics::flip(&srgb(&truth64), &srgb(&truth16)).mean;
     let (gpu, _) = compare(ctx, &truth64, t, &Quality::engine_default(), &setup).unwrap();
     eprintln!(

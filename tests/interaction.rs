@@ -177,7 +177,9 @@ fn gpu_timings_name_every_pass_that_ran() {
     for ctx in &adapters() {
         let mut r = HeadlessRenderer::with_context(ctx.clone(), HeadlessOptions::default()).unwrap();
         spawn_default_scene(r.world());
-        let supported = ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY);
+        // What the adapter offers, not what the device was given: an engine
+        // that forgot to ask for timestamp queries fails here.
+        let supported = ctx.adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY);
         let mut timings = GpuTimings::default();
         for i in 0..20 {
             r.set_time(f64::from(i) * 0.1).unwrap();

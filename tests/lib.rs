@@ -152,3 +152,83 @@ pub fn spawn_light(world: &mut World, position: Vec3, light: PointLight) -> Enti
         .spawn((light, Transform::from_translation(position), GlobalTransform::default()))
         .id()
 }
+
+/// What the device saw, independent of the engine's own counters: wgpu's
+/// counts of live objects (its `counters` feature) and — through
+/// [`observe_frame`] — the passes the GPU put timestamps on. A pass or an
+/// allocation the engine forgets to count still shows here.
+///
+/// wgpu-hal 30's Vulkan backend counts a texture when it is destroyed but
+/// not when it is created, so there the live textures are unknown (`None`)
+/// and their memory stands in for them; GL counts textures but no memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DeviceCounts {
+    pub buffers: isize,
+    pub textures: Option<isize>,
+    pub texture_bytes: isize,
+    pub bind_groups: isize,
+    pub pipelines: isize,
+}
+
+impl DeviceCounts {
+    /// The device's counts now, once its finished work has been cleaned up
+    /// (a wait, so objects dropped earlier are gone from the counts).
+    pub fn read(ctx: &GpuContext) -> Self {
+        let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+        let hal = ctx.device.get_internal_counters().hal;
+        Self {
+            buffers: hal.buffers.read(),
+            textures: (ctx.info.backend != wgpu::Backend::Vulkan).then(|| hal.textures.read()),
+            texture_bytes: hal.texture_memory.read(),
+            bind_groups: hal.bind_groups.read(),
+            pipelines: hal.render_pipelines.read() + hal.compute_pipelines.read(),
+        }
+    }
+
+    /// What changed from `before` to `self`.
+    pub fn since(&self, before: &Self) -> Self {
+        Self {
+            buffers: self.buffers - before.buffers,
+            textures: self.textures.zip(before.textures).map(|(a, b)| a - b),
+            texture_bytes: self.texture_bytes - before.texture_bytes,
+            bind_groups: self.bind_groups - before.bind_groups,
+            pipelines: self.pipelines - before.pipelines,
+        }
+    }
+
+    /// Nothing new is alive: no buffer, texture, texture memory, bind group or pipeline.
+    pub fn nothing_new(&self) -> bool {
+        self.buffers <= 0
+            && self.textures.is_none_or(|t| t <= 0)
+            && self.texture_bytes <= 0
+            && self.bind_groups <= 0
+            && self.pipelines <= 0
+    }
+}
+
+/// One frame at `t` with what the device saw of it: the engine's counters,
+/// wgpu's, and the labels of the passes the GPU timed in that frame (`None`
+/// where the adapter has no timestamp queries).
+pub fn observe_frame(
+    r: &mut engine::headless::HeadlessRenderer,
+    t: f64,
+) -> (engine::render::FrameStats, DeviceCounts, Option<Vec<&'static str>>) {
+    let ctx = r.context().clone();
+    r.set_time(t).unwrap();
+    let before = DeviceCounts::read(&ctx);
+    r.render().unwrap();
+    let stats = r.stats();
+    let seen = DeviceCounts::read(&ctx).since(&before);
+    // Timestamps arrive after the GPU finished the frame: read them at the
+    // next frame's readback (an unchanged frame, which records nothing).
+    r.render().unwrap();
+    let timings = r.world().resource::<engine::render::timing::GpuTimings>().clone();
+    let labels = timings.supported.then(|| {
+        if timings.frame == stats.frame {
+            timings.passes.iter().map(|p| p.label).collect()
+        } else {
+            Vec::new()
+        }
+    });
+    (stats, seen, labels)
+}

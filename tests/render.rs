@@ -12,7 +12,9 @@ use engine::Render;
 use engine::core::components::*;
 use engine::core::scene::{default_light, spawn_default_scene};
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::lab::state::SceneState;
 use engine::render::capture::{Capture, CapturePixels};
+use engine::render::compute::ComputeJob;
 use engine::render::context::GpuContext;
 use engine::render::gpu_types::MAX_LIGHTS;
 use engine_tests::*;
@@ -402,6 +404,29 @@ fn compute_result_is_two_i_and_is_not_recomputed_every_frame() {
 }
 
 #[test]
+fn the_compute_job_covers_every_element_whatever_its_length() {
+    // Lengths that are not a multiple of the workgroup size need one more
+    // group, whose extra threads must write nothing.
+    for ctx in &adapters() {
+        for len in [1, 63, 64, 1000, 1025] {
+            let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+            r.world().insert_resource(ComputeJob::new(ctx, len));
+            r.render().unwrap();
+            assert_eq!(r.stats().dispatches, 1, "len {len}");
+            let values = r.compute_result(true).expect("the result is read back");
+            assert_eq!(values.len(), len as usize);
+            let wrong: Vec<_> = values
+                .iter()
+                .enumerate()
+                .filter(|(i, v)| **v as usize != 2 * i)
+                .take(5)
+                .collect();
+            assert!(wrong.is_empty(), "len {len}: result[i] != 2i at {wrong:?}");
+        }
+    }
+}
+
+#[test]
 fn a_frame_at_time_t_is_the_same_bit_for_bit_however_it_is_reached() {
     for ctx in &adapters() {
         let mut direct = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
@@ -412,7 +437,11 @@ fn a_frame_at_time_t_is_the_same_bit_for_bit_however_it_is_reached() {
         }
         let b = wandering.render_at(3.0).unwrap().to_rgba8();
         assert!(a == b, "two renders of t = 3 differ");
+        // Back to t = 3 on the first renderer after another frame: drawn
+        // again (not the kept capture), and the same.
+        direct.render_at(5.0).unwrap();
         let c = direct.render_at(3.0).unwrap().to_rgba8();
+        assert!(direct.stats().passes > 0, "t = 3 was not drawn again");
         assert!(a == c, "rendering t = 3 again on the same renderer differs");
     }
 }
@@ -423,7 +452,7 @@ fn scene_state_json_describes_the_frame() {
         let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
         r.render_at(3.0).unwrap();
         r.compute_result(true);
-        let json: serde_json::Value = serde_json::from_str(&r.state().to_json()).unwrap();
+        let json: serde_json::Value = serde_json::from_str(&SceneState::capture(r.world()).to_json()).unwrap();
         assert_eq!(json["time"]["seconds"], 3.0);
         assert_eq!(json["spheres"].as_array().unwrap().len(), 1);
         assert_eq!(json["planes"].as_array().unwrap().len(), 1);

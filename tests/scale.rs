@@ -12,7 +12,7 @@ use engine::core::scene::{default_light, spawn_default_scene};
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::capture::CapturePixels;
 use engine::render::context::GpuContext;
-use engine::render::frame::FrameStats;
+use engine::render::data::FrameStats;
 use engine::render::gpu_types::{GpuObject, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
 use engine::render::lod::LodSettings;
 use engine_tests::*;
@@ -271,7 +271,7 @@ fn measured_frames_are_paced_and_timed() {
             spawn_default_scene(w);
         };
         let frames = 24;
-        let cost = engine::perf::measure(&ctx, (160, 120), 1, frames, &setup).unwrap();
+        let cost = engine::lab::perf::measure(&ctx, (160, 120), 1, frames, &setup).unwrap();
         if ctx.adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
             assert!(
                 cost.timed_frames >= frames / 2,
@@ -287,16 +287,12 @@ fn measured_frames_are_paced_and_timed() {
         r.render().unwrap();
         let drawn = r
             .world()
-            .resource_mut::<engine::render::frame::LastSubmission>()
+            .resource_mut::<engine::render::data::LastSubmission>()
             .0
             .take();
         assert!(drawn.is_some(), "{}: a drawn frame submits", ctx.describe());
         r.render().unwrap();
-        let unchanged = r
-            .world()
-            .resource::<engine::render::frame::LastSubmission>()
-            .0
-            .is_some();
+        let unchanged = r.world().resource::<engine::render::data::LastSubmission>().0.is_some();
         assert!(!unchanged, "{}: an unchanged frame submits nothing", ctx.describe());
     }
 }

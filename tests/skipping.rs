@@ -1,5 +1,11 @@
 //! The engine skips what a frame doesn't need, proven with the frame counters
 //! (`FrameStats`): passes, draws, dispatches, uploads, waits — on each adapter.
+//!
+//! The engine's counters are cross-checked against what the device saw
+//! (`engine_tests::observe_frame`): wgpu's own counts of buffers, textures,
+//! bind groups and pipelines, the queue's submissions, and the passes the GPU
+//! timed. A pass or an allocation that forgets to count itself fails here,
+//! and so does an unchanged frame that does work it does not count.
 
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
@@ -8,11 +14,11 @@ use engine::core::motion::{ColorCycle, Orbit, Spin, Wander};
 use engine::core::scene::{DefaultScene, spawn_default_scene};
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
-use engine::render::frame::FrameStats;
+use engine::render::data::FrameStats;
 use engine::render::gpu_types::{GpuObject, GpuView};
 use engine::render::shadow::ShadowMaps;
 use engine::render::{RenderSettings, SkipMode};
-use engine_tests::adapters;
+use engine_tests::{adapters, observe_frame};
 use glam::Vec3;
 
 fn default_scene(ctx: &GpuContext) -> (HeadlessRenderer, DefaultScene) {
@@ -48,17 +54,53 @@ fn frame(r: &mut HeadlessRenderer, t: f64) -> FrameStats {
     r.stats()
 }
 
+/// A frame at `t` whose counters agree with what the device saw of it:
+/// every pipeline counted; no buffer or texture created uncounted (some
+/// counted ones may already be freed again, so at most as many as counted
+/// are new); nothing new at all when nothing was counted; as many passes of
+/// each kind as the GPU timed.
+fn checked_frame(r: &mut HeadlessRenderer, t: f64) -> FrameStats {
+    let (stats, seen, timed) = observe_frame(r, t);
+    assert_eq!(
+        stats.pipelines_created as isize, seen.pipelines,
+        "pipelines: the engine counted {stats:?}, wgpu saw {seen:?}"
+    );
+    assert!(
+        seen.buffers + seen.textures.unwrap_or(0) <= stats.resources_created as isize,
+        "buffers or textures created uncounted: the engine counted {stats:?}, wgpu saw {seen:?}"
+    );
+    if stats.resources_created == 0 && stats.pipelines_created == 0 {
+        assert!(
+            seen.nothing_new(),
+            "GPU objects appeared in a frame that counted none: {stats:?}\n{seen:?}"
+        );
+    }
+    if let Some(labels) = timed {
+        let timed = |label| labels.iter().filter(|&&l| l == label).count() as u32;
+        assert_eq!(
+            (stats.passes, stats.shadow_passes, stats.lit_passes, stats.dispatches),
+            (labels.len() as u32, timed("shadow"), timed("lit"), timed("compute")),
+            "passes the engine counted ({stats:?}) against the passes the GPU timed ({labels:?})"
+        );
+    }
+    stats
+}
+
 #[test]
 fn first_frame_runs_two_shadow_passes_one_lit_pass_and_one_dispatch_then_no_dispatch() {
     for ctx in &adapters() {
+        assert!(
+            ctx.device.features().contains(wgpu::Features::TIMESTAMP_QUERY),
+            "both software adapters time passes, so the counters are checked against the GPU's timestamps"
+        );
         let (mut r, _) = default_scene(ctx);
-        let first = frame(&mut r, 1.0);
+        let first = checked_frame(&mut r, 1.0);
         assert_eq!(
             (first.shadow_passes, first.lit_passes, first.dispatches),
             (2, 1, 1),
             "first frame: {first:?}"
         );
-        let second = frame(&mut r, 1.1);
+        let second = checked_frame(&mut r, 1.1);
         assert_eq!(
             (second.shadow_passes, second.lit_passes, second.dispatches),
             (2, 1, 0),
@@ -80,7 +122,7 @@ fn no_casting_light_means_no_shadow_pass_and_no_shadow_map_kept() {
         for l in scene.lights {
             r.world().get_mut::<PointLight>(l).unwrap().casts_shadow = false;
         }
-        let s = frame(&mut r, 1.1);
+        let s = checked_frame(&mut r, 1.1);
         assert_eq!(s.shadow_passes, 0, "{s:?}");
         assert_eq!(s.lit_passes, 1);
         assert_eq!(
@@ -101,7 +143,7 @@ fn a_light_whose_box_holds_no_caster_renders_no_map() {
             .unwrap()
             .shadow_box
             .target = Vec3::new(0.0, 500.0, 0.0);
-        let s = frame(&mut r, 1.0);
+        let s = checked_frame(&mut r, 1.0);
         assert_eq!(s.shadow_passes, 1, "only light 1's box holds the sphere: {s:?}");
     }
 }
@@ -132,7 +174,16 @@ fn paused_and_unchanged_means_no_uploads_no_passes_and_the_last_image() {
         let a = r.render_at(2.0).unwrap();
         let s = r.stats();
         assert!(s.passes > 0 && s.bytes_uploaded > 0);
-        let again = frame(&mut r, 2.0);
+        let (again, seen, timed) = observe_frame(&mut r, 2.0);
+        assert!(
+            seen.nothing_new(),
+            "the device saw new objects in an unchanged frame: {seen:?}"
+        );
+        assert_eq!(
+            timed.unwrap_or_default(),
+            Vec::<&str>::new(),
+            "the GPU timed passes of an unchanged frame"
+        );
         assert_eq!(
             (
                 again.passes,
@@ -151,7 +202,12 @@ fn paused_and_unchanged_means_no_uploads_no_passes_and_the_last_image() {
             (0, 0, 0),
             "the capture of an unchanged frame is the last image: {s:?}"
         );
-        assert!(a == b, "the reused image differs");
+        assert!(a == b, "the reused image differs from the last one drawn");
+        let (mut fresh, _) = default_scene(ctx);
+        assert!(
+            b == fresh.render_at(2.0).unwrap(),
+            "the reused image is not the frame at t = 2 as a new renderer draws it"
+        );
         // A change makes the next frame real again.
         r.world().resource_mut::<ShadowSettings>().factor = 0.5;
         let c = r.capture().unwrap();
@@ -233,9 +289,15 @@ fn everything_every_frame_mode_does_all_the_work_and_waits() {
 fn capturing_an_unchanged_frame_that_was_not_captured_draws_it() {
     for ctx in &adapters() {
         let (mut r, _) = default_scene(ctx);
+        // A captured frame, then a newer one drawn without a capture.
+        r.render_at(1.0).unwrap();
         frame(&mut r, 2.0);
         let image = r.capture().expect("the pixels of the current frame");
         assert!(r.stats().passes > 0, "it had to be drawn again to be read");
-        assert!(image == r.render_at(2.0).unwrap(), "and it is the same frame");
+        let (mut fresh, _) = default_scene(ctx);
+        assert!(
+            image == fresh.render_at(2.0).unwrap(),
+            "the capture is not the frame at t = 2 (an older capture handed back?)"
+        );
     }
 }

@@ -15,7 +15,7 @@ use engine_tests::adapters;
 #[test]
 fn memory_and_gpu_objects_stay_flat_over_changing_frames() {
     for ctx in &adapters() {
-        let report = engine::soak::run(ctx, 6, 2, |_| {}).unwrap();
+        let report = engine::lab::soak::run(ctx, 6, 2, |_| {}).unwrap();
         let growth = report.rss_growth_percent();
         let table: Vec<String> = report.samples.iter().map(|s| format!("{s:?}")).collect();
         assert!(

@@ -286,6 +286,7 @@ proptest! {
 fn gpu_noise(ctx: &GpuContext, points: &[[f32; 2]]) -> (Vec<u32>, Vec<[f32; 2]>) {
     use wgpu::util::DeviceExt;
     let kernel = r"
+#import engine::noise::{pcg, value_noise, seed_hash}
 @group(0) @binding(0) var<storage, read> points: array<vec2<f32>>;
 @group(0) @binding(1) var<storage, read_write> hashes: array<u32>;
 @group(0) @binding(2) var<storage, read_write> values: array<vec2<f32>>;
@@ -297,11 +298,11 @@ fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
     hashes[i] = pcg(bitcast<u32>(i32(floor(p.x))) + pcg(bitcast<u32>(i32(floor(p.y)))));
     values[i] = vec2<f32>(value_noise(p), seed_hash(p));
 }";
-    let source = format!("{}\n{kernel}", shaders::NOISE.source);
+    let probe = shaders::compose("noise probe", "tests/stability.rs", kernel).unwrap_or_else(|e| panic!("{e}"));
     let d = &ctx.device;
     let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("noise probe"),
-        source: wgpu::ShaderSource::Wgsl(source.into()),
+        source: wgpu::ShaderSource::Naga(std::borrow::Cow::Owned(probe)),
     });
     let pipeline = d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("noise probe"),

@@ -67,7 +67,7 @@ fn frame_cpu(c: &mut Criterion) {
         }
     }
     let mut r = renderer(&ctx, 0);
-    let target = r.world().resource::<engine::render::frame::FrameTarget>();
+    let target = r.world().resource::<engine::render::data::FrameTarget>();
     let view = target.view.clone().unwrap();
     group.bench_function("clear+submit", |b| {
         b.iter_custom(|iters| {

@@ -13,9 +13,8 @@ use crate::error::{EngineError, SceneError};
 use crate::render::capture::{Capture, CaptureRequest, CapturedFrame};
 use crate::render::compute::{ComputeJob, ComputeResult};
 use crate::render::context::GpuContext;
-use crate::render::frame::{FrameStats, FrameTarget};
+use crate::render::data::{FrameStats, FrameTarget};
 use crate::render::{RenderPlugin, RenderSettings};
-use crate::state::SceneState;
 
 /// Size and format of a headless target.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -140,8 +139,8 @@ impl HeadlessRenderer {
             world.resource_scope(|world, mut job: Mut<ComputeJob>| {
                 world.resource_scope(|world, mut result: Mut<ComputeResult>| {
                     let ctx = world.resource::<GpuContext>().clone();
-                    let mut stats = world.resource_mut::<FrameStats>();
-                    job.wait(&ctx, &mut result, &mut stats);
+                    // A wait the caller asks for between frames is no frame's work.
+                    let _between_frames = job.wait(&ctx, &mut result);
                 });
             });
         }
@@ -151,11 +150,6 @@ impl HeadlessRenderer {
     /// Counters of the last frame.
     pub fn stats(&self) -> FrameStats {
         *self.app.world.resource::<FrameStats>()
-    }
-
-    /// The exact scene state, as `--state` writes it.
-    pub fn state(&mut self) -> SceneState {
-        SceneState::capture(&mut self.app.world)
     }
 }
 

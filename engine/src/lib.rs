@@ -14,16 +14,13 @@
 //! [`App`] and [`Plugin`] mirror bevy_app's shape without depending on it;
 //! [`headless::HeadlessRenderer`] is the shortest path from a scene to pixels.
 
-pub mod accuracy;
 pub mod app;
 pub mod core;
 pub mod error;
 pub mod headless;
-pub mod perf;
-pub mod reference;
+#[cfg(feature = "lab")]
+pub mod lab;
 pub mod render;
-pub mod soak;
-pub mod state;
 
 pub use app::{App, Plugin, Render, Update};
 pub use error::{EngineError, SceneError};

@@ -10,9 +10,9 @@
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
-use engine::accuracy::{Comparison, Quality, TimeSource, compare, gpu_time, reference_frame};
 use engine::core::components::ShadowFilter;
 use engine::core::scene::spawn_default_scene;
+use engine::lab::accuracy::{Comparison, Quality, TimeSource, compare, gpu_time, reference_frame};
 use engine::render::context::GpuContext;
 use engine::render::lit::effective_samples;
 use indicatif::{ProgressBar, ProgressStyle};

@@ -152,16 +152,16 @@ fn run_soak(args: &BenchArgs) -> Result<(), AppError> {
         check_writable(out)?;
     }
     let ctx = GpuContext::new_headless()?;
-    let cycles = u64::from(args.frames).div_ceil(engine::soak::CYCLE).max(2);
+    let cycles = u64::from(args.frames).div_ceil(engine::lab::soak::CYCLE).max(2);
     let warmup = (cycles / 10).max(1) as usize;
     eprintln!(
         "adapter: {}; {cycles} cycles of {} frames, {warmup} of warm-up",
         ctx.describe(),
-        engine::soak::CYCLE
+        engine::lab::soak::CYCLE
     );
     let start = Instant::now();
-    let report = engine::soak::run(&ctx, cycles, warmup, |s| {
-        if s.frame % (engine::soak::CYCLE * (cycles / 20).max(1)) == 0 {
+    let report = engine::lab::soak::run(&ctx, cycles, warmup, |s| {
+        if s.frame % (engine::lab::soak::CYCLE * (cycles / 20).max(1)) == 0 {
             eprintln!(
                 "frame {:>8}: rss {:>7.1} MiB, {} buffers, {} KiB of textures",
                 s.frame,

@@ -6,7 +6,7 @@ use std::collections::VecDeque;
 
 use egui::{Color32, ComboBox, Slider, Ui};
 use engine::core::components::{NoiseKind, ShadowFilter};
-use engine::render::frame::FrameStats;
+use engine::render::data::FrameStats;
 use engine::render::timing::GpuTimings;
 
 use crate::controls::{Command, SceneControls};

@@ -18,7 +18,7 @@ use bevy_ecs::world::World;
 use engine::core::components::{Material, Plane, ShadowSettings, Sphere};
 use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
-use engine::perf::{FrameCost, measure};
+use engine::lab::perf::{FrameCost, measure};
 use engine::render::context::GpuContext;
 use engine::render::lod::LodSettings;
 use engine::render::{RenderSettings, SkipMode};
@@ -101,8 +101,8 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
             stats: Default::default(),
             timed_frames: 0,
         };
-        cost.stats.draws = num(5)? as u32;
-        cost.stats.triangles = num(6)? as u64;
+        cost.stats.work.draws = num(5)? as u32;
+        cost.stats.work.triangles = num(6)? as u64;
         lines.push(Line {
             what: format!("{} spheres", f[1]),
             work: num(1)?,
@@ -156,8 +156,8 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let mut text = format!(
         "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).\n\n",
         ctx.describe(),
-        engine::perf::WARM_UP,
-        engine::perf::WARM_UP_SECONDS
+        engine::lab::perf::WARM_UP,
+        engine::lab::perf::WARM_UP_SECONDS
     );
     text += "| target | GPU ms / frame | shadow | lit | compute | floor (clear + resolve) | ratio to floor | CPU ms / frame | fps |\n";
     text += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";

@@ -3,6 +3,7 @@
 use std::time::Instant;
 
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::lab::state::SceneState;
 
 use crate::cli::RenderArgs;
 use crate::output::{AppError, check_writable, load_scene, write_atomic, write_png};
@@ -74,7 +75,7 @@ pub fn run(args: &RenderArgs) -> Result<(), AppError> {
 
     if let Some(path) = &args.state {
         renderer.compute_result(true);
-        write_atomic(path, renderer.state().to_json().as_bytes())?;
+        write_atomic(path, SceneState::capture(renderer.world()).to_json().as_bytes())?;
         eprintln!("wrote {}", path.display());
     }
     let total: f64 = times.iter().sum();

@@ -1,6 +1,6 @@
-//! `game stress`: the numerical stress report of `engine::core::stress`.
+//! `game stress`: the numerical stress report of `engine::lab::stress`.
 
-use engine::core::stress::{StressOptions, markdown, run as run_stress, worst};
+use engine::lab::stress::{StressOptions, markdown, run as run_stress, worst};
 
 use crate::cli::StressArgs;
 use crate::output::{AppError, check_writable, write_atomic};

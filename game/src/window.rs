@@ -1,27 +1,28 @@
 //! The interactive window: winit's event loop driving the engine's app with
 //! the real clock, an egui panel drawn in the same frame ([`crate::panel`]),
 //! an orbit camera, keys and scripted steps turned into [`Command`]s, and
-//! presentation through the engine's surface state machine. Resizes (0 × 0
-//! and minimise included) never panic; nothing renders while minimised; a
-//! lost device ends the loop with a clear message.
+//! presentation through the engine's [`WindowSurfacePlugin`]: the window
+//! hands the surface to the world and asks for frames; whether a frame is
+//! drawn, acquired and presented is the render schedule's business. Resizes
+//! (0 × 0 and minimise included) never panic; nothing renders while
+//! minimised; a lost device ends the loop with a clear message.
 
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use bevy_ecs::change_detection::DetectChangesMut;
 use bevy_ecs::prelude::*;
 use engine::core::CorePlugin;
 use engine::core::camera_control::{CameraInput, OrbitController};
 use engine::core::components::Camera;
 use engine::core::time::{Clock, Time};
 use engine::render::capture::{CaptureRequest, CapturedFrame};
-use engine::render::changes::FrameNeed;
 use engine::render::context::{GpuContext, backend_names, backend_order, create_instance};
-use engine::render::frame::{FrameStats, FrameTarget};
+use engine::render::data::{FrameNeed, FrameStats, NeedReason};
 use engine::render::overlay::{OverlayFrame, OverlayPlugin};
-use engine::render::surface::{Acquired, SurfaceState};
+use engine::render::surface::SurfaceState;
 use engine::render::timing::GpuTimings;
+use engine::render::window_surface::{WindowSurface, WindowSurfacePlugin};
 use engine::render::{RenderPlugin, RenderSettings};
 use engine::{App, EngineError};
 use winit::application::ApplicationHandler;
@@ -62,7 +63,7 @@ pub fn run(args: &WindowArgs) -> Result<(), AppError> {
             "window closed after {} presented frames ({} skipped as unchanged, {} rendered while minimised) on {}",
             running.frames,
             running.skipped,
-            running.frames_while_minimized,
+            running.surface().presented_while_minimized,
             running.ctx.describe()
         );
     }
@@ -101,14 +102,12 @@ struct Mouse {
 
 struct Running {
     window: Arc<Window>,
-    surface: SurfaceState,
     ctx: GpuContext,
     app: App,
     gui: Gui,
     mouse: Mouse,
     frames: u64,
     skipped: u64,
-    frames_while_minimized: u64,
     minimized: bool,
     lose_device_after: Option<u64>,
     fps_since: Instant,
@@ -137,16 +136,17 @@ impl Running {
         let (surface, ctx) = Self::device_for(&window, display)?;
         log::info!("window on {}", ctx.describe());
         let size = window.inner_size();
-        let surface = SurfaceState::new(&ctx, surface, size.width, size.height, args.present_mode.into())?;
+        let surface = WindowSurface::new(SurfaceState::new(
+            &ctx,
+            surface,
+            size.width,
+            size.height,
+            args.present_mode.into(),
+        )?);
         let mut app = App::new();
         app.insert_resource(ctx.clone())
-            .insert_resource(FrameTarget {
-                texture: None,
-                view: None,
-                width: surface.config.width,
-                height: surface.config.height,
-                format: surface.config.format,
-            })
+            .insert_resource(surface.target())
+            .insert_resource(surface)
             .insert_resource(if args.start_paused {
                 Clock::Manual
             } else {
@@ -159,7 +159,8 @@ impl Running {
             });
         app.add_plugin(CorePlugin)
             .add_plugin(RenderPlugin)
-            .add_plugin(OverlayPlugin);
+            .add_plugin(OverlayPlugin)
+            .add_plugin(WindowSurfacePlugin);
         app.world.resource_mut::<Time>().set_seconds(args.time);
         scene.spawn(&mut app.world);
         // Every camera of the scene gets the orbit controller.
@@ -197,14 +198,12 @@ impl Running {
         };
         Ok(Self {
             window,
-            surface,
             ctx,
             app,
             gui,
             mouse: Mouse::default(),
             frames: 0,
             skipped: 0,
-            frames_while_minimized: 0,
             minimized: false,
             lose_device_after: args.lose_device_after,
             fps_since: Instant::now(),
@@ -249,15 +248,17 @@ impl Running {
         )))
     }
 
-    /// Follows a new size; 0 × 0 is what a minimised window reports on some systems.
+    /// The window's surface, which the world holds.
+    fn surface(&self) -> &WindowSurface {
+        self.app.world.resource::<WindowSurface>()
+    }
+
+    /// Follows a new size; 0 × 0 is what a minimised window reports on some
+    /// systems. The frame target follows in the next frame's `Need`.
     fn resize(&mut self, width: u32, height: u32) {
-        self.surface.resize(&self.ctx, width, height);
-        self.minimized = self.surface.is_minimized();
-        if !self.minimized {
-            let mut target = self.app.world.resource_mut::<FrameTarget>();
-            target.width = self.surface.config.width;
-            target.height = self.surface.config.height;
-        }
+        let mut surface = self.app.world.resource_mut::<WindowSurface>();
+        surface.resize(&self.ctx, width, height);
+        self.minimized = surface.state.is_minimized();
         self.gui.dirty = true;
     }
 
@@ -315,21 +316,30 @@ impl Running {
         false
     }
 
+    /// Whether the scene moved in the last drawn frame (it was drawn for more
+    /// than the panel's own redraw): the panel then runs again, to show the
+    /// new figures. After a frame drawn only for the panel it waits for input,
+    /// so a paused scene with the panel open settles.
+    fn scene_moving(&self) -> bool {
+        self.app
+            .world
+            .resource::<FrameNeed>()
+            .last_drawn_for_more_than(NeedReason::Overlay)
+    }
+
     /// Runs the panel when it is shown and something may have changed: edits
     /// go to the World, buttons become commands, the shapes go to the overlay
-    /// pass. Returns whether to quit.
+    /// pass (whose change needs a frame). Returns whether to quit.
     fn run_gui(&mut self) -> bool {
-        if !self.gui.visible || !(self.gui.dirty || self.app.world.resource::<FrameNeed>().needed) {
+        if !self.gui.visible || !(self.gui.dirty || self.scene_moving()) {
             return false;
         }
         self.gui.dirty = false;
         self.gui.stats.gpu = self.app.world.resource::<GpuTimings>().clone();
+        let config = &self.surface().state.config;
         self.gui.stats.surface = format!(
             "{}×{} {:?}, {:?}",
-            self.surface.config.width,
-            self.surface.config.height,
-            self.surface.config.format,
-            self.surface.config.present_mode
+            config.width, config.height, config.format, config.present_mode
         );
         let input = self.gui.state.take_egui_input(&self.window);
         let before = SceneControls::read(&mut self.app.world);
@@ -359,26 +369,18 @@ impl Running {
             self.gui.dirty = true;
         }
         let primitives = self.gui.ctx.tessellate(output.shapes, output.pixels_per_point);
-        {
-            // Written without change detection: marking the overlay changed
-            // would make the next update's change check ask for another frame,
-            // which would run the panel again, forever. The window asks for
-            // this one frame itself.
-            let mut overlay = self.app.world.resource_mut::<OverlayFrame>();
-            let overlay = overlay.bypass_change_detection();
-            overlay.visible = true;
-            overlay.primitives = primitives;
-            overlay.textures.append(output.textures_delta);
-            overlay.pixels_per_point = output.pixels_per_point;
-            self.app.world.resource_mut::<FrameNeed>().needed = true;
-        }
+        let mut overlay = self.app.world.resource_mut::<OverlayFrame>();
+        overlay.visible = true;
+        overlay.primitives = primitives;
+        overlay.textures.append(output.textures_delta);
+        overlay.pixels_per_point = output.pixels_per_point;
         commands.into_iter().any(|c| self.command(c))
     }
 
     /// One frame. Returns an error only for what ends the program (device
     /// lost), and `Ok(true)` when a panel button asked to quit. When nothing
-    /// visible changed (paused, say), nothing is acquired or rendered: the
-    /// last presented frame stays on screen.
+    /// visible changed (paused, say), the render schedule draws nothing and
+    /// acquires nothing: the last presented frame stays on screen.
     fn frame(&mut self) -> Result<bool, EngineError> {
         if self.lose_device_after == Some(self.frames) {
             self.ctx.lose_device();
@@ -397,40 +399,20 @@ impl Running {
         if self.run_gui() {
             return Ok(true);
         }
-        self.app.world.resource_mut::<CameraInput>().viewport_height = self.surface.config.height as f32;
-        if !self.app.world.resource::<FrameNeed>().needed {
-            self.skipped += 1;
-            return Ok(false);
-        }
-        if self.screenshot_pending && !self.surface.config.usage.contains(wgpu::TextureUsages::COPY_SRC) {
-            return self.screenshot_offscreen(started);
-        }
-        let frame = match self.surface.acquire(&self.ctx) {
-            Acquired::Frame(frame) => frame,
-            Acquired::Skip(reason) => {
-                log::debug!("frame skipped: {reason}");
-                self.ctx.take_errors("acquiring the window surface")?;
-                return Ok(false);
-            }
-        };
-        if self.surface.is_minimized() {
-            self.frames_while_minimized += 1;
-        }
-        let view = frame.texture.create_view(&wgpu::TextureViewDescriptor::default());
-        {
-            // A new surface texture each frame is not a change of the scene:
-            // only a new size counts as one.
-            let mut target = self.app.world.resource_mut::<FrameTarget>();
-            let (w, h) = (frame.texture.width(), frame.texture.height());
-            if (target.width, target.height) != (w, h) {
-                target.width = w;
-                target.height = h;
-            }
-        }
-        self.render_into(frame.texture.clone(), view);
+        let height = self.surface().state.config.height as f32;
+        self.app.world.resource_mut::<CameraInput>().viewport_height = height;
+        let before = (self.surface().presented, self.surface().offscreen);
+        self.app.render();
+        let after = (self.surface().presented, self.surface().offscreen);
         self.save_screenshot();
-        self.surface.present(&self.ctx, frame);
-        self.count_frame(started);
+        if after.0 > before.0 {
+            self.count_frame(started);
+        } else if after.1 == before.1 {
+            self.skipped += 1;
+        } else {
+            // Drawn offscreen for a screenshot; the next frame presents.
+            self.gui.stats.cpu_ms = started.elapsed().as_secs_f64() * 1e3;
+        }
         match self.ctx.take_errors(&format!("rendering window frame {}", self.frames)) {
             Err(EngineError::Gpu { doing, message }) => {
                 // A validation error is a bug to report, not a reason to close the window.
@@ -465,41 +447,6 @@ impl Running {
             self.fps_since = Instant::now();
             self.fps_frames = 0;
         }
-    }
-
-    /// Runs the render schedule into `texture` (a surface texture or an
-    /// offscreen one). Swapping the texture is not a change of the scene, so
-    /// it bypasses change detection; only a new size counts as one.
-    fn render_into(&mut self, texture: wgpu::Texture, view: wgpu::TextureView) {
-        let set = |app: &mut App, texture, view| {
-            let mut target = app.world.resource_mut::<FrameTarget>();
-            let target = target.bypass_change_detection();
-            target.texture = texture;
-            target.view = view;
-        };
-        set(&mut self.app, Some(texture), Some(view));
-        self.app.render();
-        set(&mut self.app, None, None);
-    }
-
-    /// A screenshot where the surface cannot be copied from (GL): this frame
-    /// is rendered, panel included, into an offscreen texture of the same
-    /// size and format and read back from there; the next frame presents.
-    fn screenshot_offscreen(&mut self, started: Instant) -> Result<bool, EngineError> {
-        let (width, height, format) = (
-            self.surface.config.width,
-            self.surface.config.height,
-            self.surface.config.format,
-        );
-        let offscreen = FrameTarget::offscreen(&self.ctx, width, height, format)?;
-        if let (Some(texture), Some(view)) = (offscreen.texture, offscreen.view) {
-            self.render_into(texture, view);
-        }
-        self.save_screenshot();
-        self.app.world.resource_mut::<FrameNeed>().needed = true;
-        self.gui.stats.cpu_ms = started.elapsed().as_secs_f64() * 1e3;
-        self.ctx.take_errors("rendering a screenshot")?;
-        Ok(false)
     }
 
     /// Writes the frame captured for F12, if any, and prints its path.
@@ -649,7 +596,10 @@ impl ApplicationHandler for WindowApp {
             return;
         }
         // While nothing changes, look again at 60 Hz instead of spinning.
-        let busy = running.app.world.resource::<FrameNeed>().needed || running.gui.dirty || running.screenshot_pending;
+        let busy = running.scene_moving()
+            || running.gui.dirty
+            || running.screenshot_pending
+            || running.surface().owes_a_frame();
         if busy && !running.minimized {
             event_loop.set_control_flow(ControlFlow::Poll);
         } else {

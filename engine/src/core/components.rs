@@ -360,6 +360,11 @@ impl Default for Ripple {
     }
 }
 
+/// What a pixel that no surface covers shows: linear RGB, opaque. A property
+/// of the scene (the ground truth shows it too), the original's black by default.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ClearColor(pub Vec3);
+
 /// How shadow maps are made and applied.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -2,7 +2,7 @@
 //! clip-space depth in [0, 1]) and a look-at that never degenerates.
 
 use glam::camera::rh::proj::directx;
-use glam::{Mat4, Vec3};
+use glam::{Mat4, Vec3, Vec4};
 
 use super::components::{Camera, ShadowBox};
 
@@ -69,6 +69,20 @@ pub fn light_clip_from_world(light_position: Vec3, shadow_box: &ShadowBox) -> Ma
         b.far,
     );
     proj * look_at(light_position, b.target, Vec3::Y)
+}
+
+/// Planes of the frustum of `clip_from_world` (depth 0..1), as `n·p + d ≥ 0`
+/// inside, normalised (Gribb & Hartmann's extraction from the matrix rows).
+pub fn frustum_planes(clip_from_world: Mat4) -> [Vec4; 6] {
+    let m = clip_from_world.transpose();
+    let (r0, r1, r2, r3) = (m.x_axis, m.y_axis, m.z_axis, m.w_axis);
+    [r3 + r0, r3 - r0, r3 + r1, r3 - r1, r2, r3 - r2].map(|p| p / p.truncate().length().max(1e-20))
+}
+
+/// Whether a sphere touches the frustum (conservative: a sphere near a
+/// corner may pass although it is outside).
+pub fn sphere_in_frustum(planes: &[Vec4; 6], centre: Vec3, radius: f32) -> bool {
+    planes.iter().all(|p| p.truncate().dot(centre) + p.w >= -radius)
 }
 
 #[cfg(test)]

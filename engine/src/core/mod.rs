@@ -2,8 +2,11 @@
 //! scene. Nothing here touches a device, so a test can tick a bare `World`
 //! with [`CorePlugin`] and assert on the motion.
 
+pub mod camera;
 pub mod camera_control;
+pub mod color;
 pub mod components;
+pub mod limits;
 pub mod math;
 pub mod mesh;
 pub mod motion;
@@ -11,7 +14,6 @@ pub mod noise;
 pub mod scene;
 pub mod scene_file;
 pub mod spawner;
-pub mod stress;
 pub mod time;
 pub mod trig;
 pub mod validate;
@@ -46,6 +48,7 @@ impl Plugin for CorePlugin {
         app.world.init_resource::<time::Time>();
         app.world.init_resource::<components::Ripple>();
         app.world.init_resource::<components::ShadowSettings>();
+        app.world.init_resource::<components::ClearColor>();
         app.edit_schedule(Update, |s| {
             s.configure_sets((MotionSet::Time, MotionSet::Motion, MotionSet::Propagate).chain());
         });

@@ -26,10 +26,9 @@ use crate::error::SceneError;
 pub const MAX_SPHERES: usize = 100_000;
 /// Most planes a scene file may hold.
 pub const MAX_PLANES: usize = 1_024;
-/// Most lights a scene file may hold: as many as the engine shades.
-pub const MAX_LIGHTS: usize = crate::render::gpu_types::MAX_LIGHTS;
-/// Most lights of a scene file that may cast shadows: the shadow maps the engine has.
-pub const MAX_SHADOW_LIGHTS: usize = crate::render::gpu_types::MAX_SHADOW_LIGHTS;
+/// Most lights a scene file may hold, and most of them that may cast
+/// shadows: the limits of [`super::limits`].
+pub use super::limits::{MAX_LIGHTS, MAX_SHADOW_LIGHTS};
 /// Largest scene file read, bytes.
 pub const MAX_FILE_BYTES: u64 = 64 * 1024 * 1024;
 /// Deepest nesting the parser follows.

@@ -1,15 +1,19 @@
-//! Instanced draws: the frame's objects grouped by mesh (and, in the lit
-//! pass, by pipeline variant), one draw per group per pass. Each group's
-//! instances are a run of object slots in one instance-rate vertex buffer
-//! (`@location(2) slot`), rewritten only when the lists change.
+//! [`PrepareSet::Batches`](super::PrepareSet::Batches): instanced draws —
+//! the frame's objects grouped by mesh (and, in the lit pass, by pipeline
+//! variant), one draw per group per pass: the objects in view for the lit
+//! pass, the casters inside each shadow layer's box for that layer. Each
+//! group's instances are a run of object slots in one instance-rate vertex
+//! buffer (`@location(2) slot`), rewritten only when the lists change.
 
 use bevy_ecs::prelude::*;
 
 use super::context::GpuContext;
-use super::frame::FrameStats;
-use super::meshes::{INSTANCE_STRIDE, MeshCache, MeshKey};
-use super::prepare::DrawList;
-use super::{RenderSettings, SkipMode};
+use super::data::{RenderSettings, Work};
+use super::draw_list::{DrawList, MeshKey};
+use super::gpu_types::{GpuInstance, INSTANCE_STRIDE};
+use super::lights::PreparedLights;
+use super::meshes::MeshCache;
+use super::upload::DirtyUpload;
 
 /// One instanced draw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -32,33 +36,19 @@ pub struct Batches {
     /// Per shadow layer, its draws, ordered by mesh.
     pub shadow: Vec<Vec<Batch>>,
     /// Object slots of every batch, back to back.
-    pub instances: wgpu::Buffer,
-    capacity: u64,
-    uploaded: Vec<u32>,
-    scratch: Vec<u32>,
+    pub instances: DirtyUpload<GpuInstance>,
+    slots: Vec<GpuInstance>,
 }
 
 impl Batches {
     /// An empty set with a small instance buffer.
     pub fn new(ctx: &GpuContext) -> Self {
-        let capacity = 256;
         Self {
             lit: Vec::new(),
             shadow: Vec::new(),
-            instances: Self::allocate(ctx, capacity),
-            capacity,
-            uploaded: Vec::new(),
-            scratch: Vec::new(),
+            instances: DirtyUpload::new(ctx, "instance slots", wgpu::BufferUsages::VERTEX, 256),
+            slots: Vec::new(),
         }
-    }
-
-    fn allocate(ctx: &GpuContext, slots: u64) -> wgpu::Buffer {
-        ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("instance slots"),
-            size: slots * INSTANCE_STRIDE,
-            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
     }
 }
 
@@ -79,17 +69,19 @@ fn group(sorted: &[(MeshKey, bool, u32)], slots: &mut Vec<u32>, out: &mut Vec<Ba
 }
 
 /// Groups the draw list into batches for the lit pass (objects in view) and
-/// each shadow layer (casters in its box), and uploads the instance slots
-/// when they differ from the last upload.
+/// each shadow layer (casters inside its box; every caster when nothing is
+/// skipped), and uploads the instance slots when they differ from the last upload.
 pub fn prepare_batches(
     ctx: Res<GpuContext>,
     settings: Res<RenderSettings>,
     draws: Res<DrawList>,
+    lights: Res<PreparedLights>,
     mut batches: ResMut<Batches>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
     let batches = &mut *batches;
-    let mut slots = std::mem::take(&mut batches.scratch);
+    let forced = settings.skip.forced();
+    let mut slots = std::mem::take(&mut batches.slots);
     slots.clear();
     batches.lit.clear();
     let mut keys: Vec<(MeshKey, bool, u32)> = draws
@@ -100,48 +92,32 @@ pub fn prepare_batches(
         .collect();
     keys.sort_unstable_by_key(|&(mesh, ripple, slot)| (ripple, mesh, slot));
     group(&keys, &mut slots, &mut batches.lit);
-    let layers = draws.items.iter().fold(0u32, |acc, d| acc | d.shadow_layers);
-    let layer_count = (32 - layers.leading_zeros()) as usize;
-    batches.shadow.resize_with(layer_count, Vec::new);
-    for (layer, out) in batches.shadow.iter_mut().enumerate() {
+    batches.shadow.resize_with(lights.shadow_layers.len(), Vec::new);
+    for (layer, out) in lights.shadow_layers.iter().zip(batches.shadow.iter_mut()) {
         out.clear();
         keys.clear();
         keys.extend(
             draws
                 .items
                 .iter()
-                .filter(|d| d.shadow_layers & (1 << layer) != 0)
+                .filter(|d| d.casts_shadow && (forced || layer.holds(d)))
                 .map(|d| (d.mesh, false, d.slot)),
         );
         keys.sort_unstable_by_key(|&(mesh, _, slot)| (mesh, slot));
         group(&keys, &mut slots, out);
     }
-    let force = settings.skip == SkipMode::Never;
-    if force || slots != batches.uploaded {
-        let needed = slots.len() as u64;
-        if needed > batches.capacity {
-            batches.capacity = needed.next_power_of_two();
-            batches.instances = Batches::allocate(&ctx, batches.capacity);
-            stats.resources_created += 1;
-        }
-        if !slots.is_empty() {
-            ctx.queue
-                .write_buffer(&batches.instances, 0, bytemuck::cast_slice(&slots));
-            stats.bytes_uploaded += needed * INSTANCE_STRIDE;
-        }
-        std::mem::swap(&mut batches.uploaded, &mut slots);
-    }
-    batches.scratch = slots;
+    batches.instances.write(&ctx, &slots, forced).send(&mut work);
+    batches.slots = slots;
 }
 
 /// Records `batch` as one instanced draw into `pass` (the pipeline and bind
-/// groups already set).
+/// groups already set), counted into `work`.
 pub fn draw_batch(
     pass: &mut wgpu::RenderPass<'_>,
     batch: &Batch,
     instances: &wgpu::Buffer,
     meshes: &MeshCache,
-    stats: &mut FrameStats,
+    work: &mut Work,
 ) {
     let Some(mesh) = meshes.get(&batch.mesh) else {
         return;
@@ -152,9 +128,9 @@ pub fn draw_batch(
     pass.set_vertex_buffer(1, instances.slice(start..end));
     pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
     pass.draw_indexed(0..mesh.index_count, 0, 0..batch.count);
-    stats.draws += 1;
-    stats.instances += batch.count;
-    stats.triangles += u64::from(mesh.index_count / 3) * u64::from(batch.count);
+    work.draws += 1;
+    work.instances += batch.count;
+    work.triangles += u64::from(mesh.index_count / 3) * u64::from(batch.count);
 }
 
 #[cfg(test)]

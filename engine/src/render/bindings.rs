@@ -1,7 +1,8 @@
 //! Bind group indices and bindings, declared once. The layouts are built from
-//! these constants, and [`TABLE`] lists them by WGSL variable name so that
-//! `tests/shaders.rs` can check every `@group/@binding` in the shaders against
-//! them: a binding can't drift between Rust and WGSL unnoticed.
+//! these constants, and [`TABLE`] lists them by WGSL variable (and the
+//! library file that declares it) so that `tests/shaders.rs` can check every
+//! `@group/@binding` of the composed shaders against them: a binding can't
+//! drift between Rust and WGSL unnoticed.
 
 /// Group indices.
 pub mod group {
@@ -43,14 +44,55 @@ pub mod compute {
     pub const RESULT: u32 = 0;
 }
 
-/// (shader module, WGSL variable, group, binding) for every resource variable.
-pub const TABLE: &[(&str, &str, u32, u32)] = &[
-    ("lit", "view", group::VIEW, lit_view::VIEW),
-    ("lit", "lights", group::VIEW, lit_view::LIGHTS),
-    ("lit", "shadow_maps", group::VIEW, lit_view::SHADOW_MAPS),
-    ("lit", "shadow_sampler", group::VIEW, lit_view::SHADOW_SAMPLER),
-    ("lit", "objects", group::OBJECT, object::OBJECTS),
-    ("shadow", "shadow_view", group::VIEW, shadow_view::SHADOW_VIEW),
-    ("shadow", "objects", group::OBJECT, object::OBJECTS),
-    ("compute", "result", group::COMPUTE, compute::RESULT),
+/// One resource variable of a shader module.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Binding {
+    /// The shader module (`shaders::ShaderEntry::name`) that binds it.
+    pub module: &'static str,
+    /// The library file that declares it (its import path), or `None` when
+    /// the entry file itself does.
+    pub declared_in: Option<&'static str>,
+    /// The WGSL variable.
+    pub name: &'static str,
+    /// `@group`.
+    pub group: u32,
+    /// `@binding`.
+    pub binding: u32,
+}
+
+const fn entry(
+    module: &'static str,
+    declared_in: Option<&'static str>,
+    name: &'static str,
+    group: u32,
+    binding: u32,
+) -> Binding {
+    Binding {
+        module,
+        declared_in,
+        name,
+        group,
+        binding,
+    }
+}
+
+const LIGHTS_WGSL: Option<&str> = Some("engine::lights");
+const OBJECT_WGSL: Option<&str> = Some("engine::object");
+
+/// Every resource variable of every module.
+pub const TABLE: &[Binding] = &[
+    entry("lit", LIGHTS_WGSL, "view", group::VIEW, lit_view::VIEW),
+    entry("lit", LIGHTS_WGSL, "lights", group::VIEW, lit_view::LIGHTS),
+    entry("lit", LIGHTS_WGSL, "shadow_maps", group::VIEW, lit_view::SHADOW_MAPS),
+    entry(
+        "lit",
+        LIGHTS_WGSL,
+        "shadow_sampler",
+        group::VIEW,
+        lit_view::SHADOW_SAMPLER,
+    ),
+    entry("lit", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
+    entry("shadow", None, "shadow_view", group::VIEW, shadow_view::SHADOW_VIEW),
+    entry("shadow", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
+    entry("compute", None, "result", group::COMPUTE, compute::RESULT),
 ];

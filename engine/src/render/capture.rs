@@ -1,15 +1,34 @@
 //! Reading a frame back to the CPU, only when asked ([`CaptureRequest`]): the
 //! copy is recorded before submit, and [`finish_capture`] is the one place a
-//! frame waits for the GPU, because its caller wants the pixels now.
+//! frame waits for the GPU, because its caller wants the pixels now. A
+//! capture of an unchanged frame hands back the pixels of the last drawn
+//! frame when it was captured, and needs a frame drawn when it was not.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 use bevy_ecs::prelude::*;
 
-use super::changes::FrameNeed;
 use super::context::GpuContext;
-use super::frame::{FrameEncoder, FrameStats, FrameTarget};
+use super::data::{FrameEncoder, FrameNeed, FrameTarget, NeedReason, Work};
+use super::schedule::RenderSet;
+use crate::app::{App, Plugin, Render};
+use crate::core::color::linear_to_srgb;
+
+/// Adds captures: the request, the copy before submit, the readback after it.
+pub struct CapturePlugin;
+
+impl Plugin for CapturePlugin {
+    fn build(&self, app: &mut App) {
+        app.world.init_resource::<CaptureRequest>();
+        app.world.init_resource::<CapturedFrame>();
+        app.world.init_resource::<CaptureInFlight>();
+        app.world.init_resource::<LastCapture>();
+        app.add_systems(Render, need_capture.in_set(RenderSet::Need));
+        app.add_systems(Render, encode_capture.in_set(RenderSet::Copy));
+        app.add_systems(Render, finish_capture.in_set(RenderSet::Readback));
+    }
+}
 
 /// Set to ask for the next rendered frame's pixels.
 #[derive(Resource, Debug, Default)]
@@ -57,16 +76,6 @@ impl Capture {
     }
 }
 
-/// The sRGB transfer function, clamped to [0, 1].
-pub fn linear_to_srgb(c: f32) -> f32 {
-    let c = if c.is_nan() { 0.0 } else { c.clamp(0.0, 1.0) };
-    if c <= 0.003_130_8 {
-        c * 12.92
-    } else {
-        1.055 * c.powf(1.0 / 2.4) - 0.055
-    }
-}
-
 /// The last captured frame.
 #[derive(Resource, Debug, Default)]
 pub struct CapturedFrame(pub Option<Capture>);
@@ -92,21 +101,39 @@ fn bytes_per_pixel(format: wgpu::TextureFormat) -> Option<u32> {
     }
 }
 
+/// Pixels asked for and none kept from the last drawn frame: draw it again.
+pub fn need_capture(request: Res<CaptureRequest>, last: Res<LastCapture>, mut need: ResMut<FrameNeed>) {
+    if request.0 && last.0.is_none() {
+        need.draw(NeedReason::Capture);
+    }
+}
+
+/// The capture's state across frames.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct Captures<'w> {
+    request: ResMut<'w, CaptureRequest>,
+    in_flight: ResMut<'w, CaptureInFlight>,
+    last: ResMut<'w, LastCapture>,
+    captured: ResMut<'w, CapturedFrame>,
+}
+
 /// Records a copy of the output texture into a readback buffer, if asked;
 /// for an unchanged frame, hands back the last capture instead.
-#[allow(clippy::too_many_arguments)]
 pub fn encode_capture(
     ctx: Res<GpuContext>,
     need: Res<FrameNeed>,
-    mut request: ResMut<CaptureRequest>,
     target: Res<FrameTarget>,
     mut encoder: ResMut<FrameEncoder>,
-    mut in_flight: ResMut<CaptureInFlight>,
-    mut last: ResMut<LastCapture>,
-    mut captured: ResMut<CapturedFrame>,
-    mut stats: ResMut<FrameStats>,
+    captures: Captures,
+    mut work: MessageWriter<Work>,
 ) {
-    if !need.needed {
+    let Captures {
+        mut request,
+        mut in_flight,
+        mut last,
+        mut captured,
+    } = captures;
+    if !need.drawing() {
         if request.0 && last.0.is_some() {
             request.0 = false;
             captured.0 = last.0.clone();
@@ -135,7 +162,6 @@ pub fn encode_capture(
         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
-    stats.resources_created += 1;
     encoder.copy_texture_to_buffer(
         texture.as_image_copy(),
         wgpu::TexelCopyBufferInfo {
@@ -152,8 +178,12 @@ pub fn encode_capture(
             depth_or_array_layers: 1,
         },
     );
-    stats.readbacks_recorded += 1;
     in_flight.buffer = Some((buffer, w, h, padded, target.format));
+    work.write(Work {
+        resources_created: 1,
+        readbacks_recorded: 1,
+        ..Work::default()
+    });
 }
 
 fn f16_to_f32(bits: u16) -> f32 {
@@ -174,18 +204,23 @@ pub fn finish_capture(
     mut in_flight: ResMut<CaptureInFlight>,
     mut captured: ResMut<CapturedFrame>,
     mut last: ResMut<LastCapture>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
     let Some((buffer, w, h, padded, format)) = in_flight.buffer.take() else {
         return;
     };
+
     let flag = Arc::new(AtomicU8::new(0));
     let done = flag.clone();
     buffer.map_async(wgpu::MapMode::Read, .., move |r| {
         done.store(if r.is_ok() { 1 } else { 2 }, Ordering::Release);
     });
-    stats.gpu_waits += 1;
-    if let Err(e) = ctx.device.poll(wgpu::PollType::wait_indefinitely()) {
+    let waited = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+    work.write(Work {
+        gpu_waits: 1,
+        ..Work::default()
+    });
+    if let Err(e) = waited {
         log::error!("waiting for the capture failed: {e}");
         return;
     }
@@ -238,7 +273,10 @@ pub fn finish_capture(
     };
     drop(view);
     buffer.unmap();
-    stats.readbacks += 1;
+    work.write(Work {
+        readbacks: 1,
+        ..Work::default()
+    });
     let capture = Capture {
         width: w,
         height: h,

@@ -13,11 +13,12 @@ use std::sync::atomic::{AtomicU8, Ordering};
 use bevy_ecs::prelude::*;
 
 use super::bindings;
+use super::capture::finish_capture;
 use super::context::GpuContext;
-use super::frame::{FrameEncoder, FrameStats};
+use super::data::{FrameEncoder, FrameNeed, RenderSettings, Work};
+use super::schedule::RenderSet;
 use super::shaders;
 use super::timing::GpuTimer;
-use super::{RenderSet, RenderSettings, SkipMode};
 use crate::app::{App, Plugin, Render};
 
 /// Threads per workgroup (`@workgroup_size` in `compute.wgsl`).
@@ -37,13 +38,12 @@ impl Plugin for ComputePlugin {
         }
         app.insert_resource(ComputeJob::new(&ctx, SEED_LEN));
         app.world.init_resource::<ComputeResult>();
+        app.add_systems(Render, need_compute.in_set(RenderSet::Need));
         app.add_systems(Render, dispatch_compute.in_set(RenderSet::Compute));
         // Both map after the same submit; the capture (if any) is collected first.
         app.add_systems(
             Render,
-            collect_compute
-                .in_set(RenderSet::Readback)
-                .after(super::capture::finish_capture),
+            collect_compute.in_set(RenderSet::Readback).after(finish_capture),
         );
     }
 }
@@ -100,7 +100,11 @@ impl ComputeResult {
 }
 
 impl ComputeJob {
-    fn new(ctx: &GpuContext, len: u32) -> Self {
+    /// The job over `len` elements (at least one), to run at the next frame.
+    /// The engine's is the seed's [`SEED_LEN`]; inserting another as the
+    /// resource replaces it.
+    pub fn new(ctx: &GpuContext, len: u32) -> Self {
+        let len = len.max(1);
         let bytes = u64::from(len) * 4;
         let storage = ctx.device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("compute result"),
@@ -191,7 +195,8 @@ impl ComputeJob {
     }
 
     /// Takes the values if the mapping finished; `wait` blocks until it does.
-    fn take(&mut self, ctx: &GpuContext, wait: bool, stats: &mut FrameStats) -> Option<Vec<u32>> {
+    /// Counts the wait and the readback into `work`.
+    fn take(&mut self, ctx: &GpuContext, wait: bool, work: &mut Work) -> Option<Vec<u32>> {
         if self.state == JobState::Recorded {
             self.start_mapping();
         }
@@ -199,7 +204,7 @@ impl ComputeJob {
             return None;
         }
         let poll = if wait {
-            stats.gpu_waits += 1;
+            work.gpu_waits += 1;
             wgpu::PollType::wait_indefinitely()
         } else {
             wgpu::PollType::Poll
@@ -217,7 +222,7 @@ impl ComputeJob {
                     .ok();
                 self.readback.unmap();
                 self.state = JobState::Idle;
-                stats.readbacks += 1;
+                work.readbacks += 1;
                 values
             }
             FAILED => {
@@ -232,27 +237,36 @@ impl ComputeJob {
 
     /// Blocks until an in-flight result is read back, storing it in `result`.
     /// The one place the CPU waits for the compute job, and only when asked.
-    pub fn wait(&mut self, ctx: &GpuContext, result: &mut ComputeResult, stats: &mut FrameStats) {
-        if let Some(values) = self.take(ctx, true, stats) {
+    /// Returns the work (the wait, the readback) for the caller to count.
+    pub fn wait(&mut self, ctx: &GpuContext, result: &mut ComputeResult) -> Work {
+        let mut work = Work::default();
+        if let Some(values) = self.take(ctx, true, &mut work) {
             result.values = Some(values);
             result.generation += 1;
         }
+        work
     }
 }
 
-/// Dispatches the job if requested (every frame in [`SkipMode::Never`]) and
-/// nothing is in flight, and records the copy to the readback buffer.
+/// A requested run (every frame when nothing is skipped) needs the frame to record.
+pub fn need_compute(settings: Res<RenderSettings>, mut job: ResMut<ComputeJob>, mut need: ResMut<FrameNeed>) {
+    if settings.skip.forced() {
+        job.dirty = true;
+    }
+    if job.wants_dispatch() {
+        need.record();
+    }
+}
+
+/// Dispatches the job if requested (every frame when nothing is skipped)
+/// and nothing is in flight, and records the copy to the readback buffer.
 pub fn dispatch_compute(
-    settings: Res<RenderSettings>,
     mut job: ResMut<ComputeJob>,
     mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
-    if settings.skip == SkipMode::Never {
-        job.dirty = true;
-    }
-    if !job.dirty || job.state != JobState::Idle {
+    if !job.wants_dispatch() {
         return;
     }
     let Some(encoder) = encoder.get() else {
@@ -268,25 +282,29 @@ pub fn dispatch_compute(
         pass.dispatch_workgroups(job.workgroups(), 1, 1);
     }
     encoder.copy_buffer_to_buffer(&job.storage, 0, &job.readback, 0, u64::from(job.len) * 4);
-    stats.passes += 1;
-    stats.dispatches += 1;
-    stats.readbacks_recorded += 1;
+    work.write(Work {
+        passes: 1,
+        dispatches: 1,
+        readbacks_recorded: 1,
+        ..Work::default()
+    });
     job.dirty = false;
     job.state = JobState::Recorded;
 }
 
 /// After submit: starts mapping a fresh result and collects it when done,
-/// without blocking (in [`SkipMode::Never`] it waits, as the original did).
+/// without blocking (when nothing is skipped it waits, as the original did).
 pub fn collect_compute(
     ctx: Res<GpuContext>,
     settings: Res<RenderSettings>,
     mut job: ResMut<ComputeJob>,
     mut result: ResMut<ComputeResult>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
-    let wait = settings.skip == SkipMode::Never;
-    if let Some(values) = job.take(&ctx, wait, &mut stats) {
+    let mut done = Work::default();
+    if let Some(values) = job.take(&ctx, settings.skip.forced(), &mut done) {
         result.values = Some(values);
         result.generation += 1;
     }
+    done.send(&mut work);
 }

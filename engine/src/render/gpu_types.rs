@@ -1,24 +1,24 @@
 //! Rust twins of the WGSL structs, one per struct, with the same field names
-//! and explicit padding. `tests/shaders.rs` checks each size against naga's
-//! layout of the WGSL struct.
+//! in the same order and explicit padding, and the vertex layout the mesh
+//! pipelines read, derived from [`GpuVertex`] itself. `tests/shaders.rs`
+//! checks every field's offset and type against naga's layout of the WGSL
+//! struct, so a field swapped or retyped on one side fails a test.
+
+use std::mem::{offset_of, size_of};
 
 use bytemuck::{Pod, Zeroable};
 use glam::{Mat4, Vec4};
 
-/// Most lights the lit pass shades (`MAX_LIGHTS` in `lights.wgsl`): the size
-/// of the lights buffer. Scene files with more are refused; a world
-/// with more shades the first by entity index (spawn order) and reports the rest.
-pub const MAX_LIGHTS: usize = 16;
-/// Most lights with a shadow map: layers of the shadow-map array. Casting
-/// lights beyond it are refused in scene files and reported once at run time.
-pub const MAX_SHADOW_LIGHTS: usize = 8;
+/// The scene's limits size the lights buffer and the shadow-map array.
+pub use crate::core::limits::{MAX_LIGHTS, MAX_SHADOW_LIGHTS};
+
 /// Stride between dynamic-offset uniforms; 256 is every adapter's maximum
 /// `min_uniform_buffer_offset_alignment`.
 pub const UNIFORM_STRIDE: u64 = 256;
 
 /// `Object` in `object.wgsl`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuObject {
     /// Local to world.
     pub world_from_local: Mat4,
@@ -31,22 +31,74 @@ pub struct GpuObject {
     /// Metallic factor.
     pub metallic: f32,
     /// Padding.
-    pub _pad0: f32,
+    pub pad_a: f32,
     /// Padding.
-    pub _pad1: f32,
+    pub pad_b: f32,
 }
+
+/// `VertexIn` in `object.wgsl` (its per-vertex part): what a mesh's vertex
+/// buffer holds, interleaved.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuVertex {
+    /// Local position.
+    pub position: [f32; 3],
+    /// Local unit normal.
+    pub normal: [f32; 3],
+}
+
+/// `@location`s of [`GpuVertex`], with their offsets taken from the struct.
+pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 2] = [
+    wgpu::VertexAttribute {
+        format: wgpu::VertexFormat::Float32x3,
+        offset: offset_of!(GpuVertex, position) as u64,
+        shader_location: 0,
+    },
+    wgpu::VertexAttribute {
+        format: wgpu::VertexFormat::Float32x3,
+        offset: offset_of!(GpuVertex, normal) as u64,
+        shader_location: 1,
+    },
+];
+
+/// Bytes per vertex: the size of [`GpuVertex`].
+pub const VERTEX_STRIDE: u64 = size_of::<GpuVertex>() as u64;
+
+/// The instance-rate input of `VertexIn`: the object's slot in `objects`.
+pub type GpuInstance = u32;
+
+/// `@location(2) slot`, per instance.
+pub const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 1] = [wgpu::VertexAttribute {
+    format: wgpu::VertexFormat::Uint32,
+    offset: 0,
+    shader_location: 2,
+}];
+
+/// Bytes per instance: the size of [`GpuInstance`].
+pub const INSTANCE_STRIDE: u64 = size_of::<GpuInstance>() as u64;
 
 /// `ShadowView` in `shadow.wgsl`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuShadowView {
     /// The light's orthographic clip-from-world.
     pub clip_from_world: Mat4,
 }
 
+/// One [`GpuShadowView`] at its [`UNIFORM_STRIDE`] slot of the shadow views
+/// buffer, which the shadow pass binds at a dynamic offset per light.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuShadowViewSlot {
+    /// The view.
+    pub view: GpuShadowView,
+    /// Up to the stride.
+    pub _pad: [Vec4; 12],
+}
+
 /// `View` in `lights.wgsl`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuView {
     /// Camera clip-from-world.
     pub clip_from_world: Mat4,
@@ -60,19 +112,19 @@ pub struct GpuView {
     pub ripple_phase: f32,
     /// Noise lattice scale.
     pub noise_scale: f32,
-    /// Lights in use.
+    /// Lights in use (entries of [`GpuLights`] past it are ignored).
     pub light_count: u32,
     /// Direct light kept in shadow.
     pub shadow_factor: f32,
     /// Padding.
-    pub _pad0: u32,
+    pub pad_a: u32,
     /// Padding.
-    pub _pad1: u32,
+    pub pad_b: u32,
 }
 
 /// `Light` in `lights.wgsl`.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Pod, Zeroable)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuLight {
     /// Shadow map clip-from-world.
     pub clip_from_world: Mat4,
@@ -86,13 +138,18 @@ pub struct GpuLight {
     /// was needed (only the outside-the-box rule applies).
     pub shadow_layer: i32,
     /// Padding.
-    pub _pad0: u32,
+    pub pad_a: u32,
     /// Padding.
-    pub _pad1: u32,
+    pub pad_b: u32,
     /// Padding.
-    pub _pad2: u32,
+    pub pad_c: u32,
 }
 
-/// `Lights` in `lights.wgsl`: every light in one buffer (a uniform binding);
-/// entries past `GpuView::light_count` are ignored.
-pub type GpuLights = [GpuLight; MAX_LIGHTS];
+/// `Lights` in `lights.wgsl`: every light in one uniform buffer; entries past
+/// [`GpuView::light_count`] are ignored.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuLights {
+    /// The lights, [`MAX_LIGHTS`] of them.
+    pub items: [GpuLight; MAX_LIGHTS],
+}

@@ -10,18 +10,19 @@ use bevy_ecs::prelude::*;
 
 use super::batches::{Batches, draw_batch};
 use super::bindings;
-use super::changes::frame_needed;
 use super::context::GpuContext;
-use super::frame::{FrameEncoder, FrameStats, FrameTarget};
+use super::data::{FrameEncoder, FrameTarget, RenderSettings, Work};
+use super::draw_list::DrawList;
+use super::lights::PreparedLights;
 use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
 use super::objects::ObjectBuffer;
-use super::prepare::{DrawList, PreparedLights, ViewUniforms};
+use super::schedule::{PrepareSet, RenderSet, frame_drawn};
 use super::shaders;
-use super::shadow::{ShadowMaps, prepare_shadow_maps};
+use super::shadow::ShadowMaps;
 use super::timing::GpuTimer;
-use super::{RenderSet, RenderSettings};
+use super::view::{PreparedView, ViewUniform};
 use crate::app::{App, Plugin, Render};
-use crate::core::components::{NoiseKind, Ripple, ShadowFilter, ShadowSettings};
+use crate::core::components::{ClearColor, NoiseKind, Ripple, ShadowFilter, ShadowSettings};
 
 /// Depth format of the lit pass.
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
@@ -38,12 +39,12 @@ impl Plugin for LitPlugin {
             .insert_resource(LitBindGroup::default());
         app.add_systems(
             Render,
-            prepare_lit
-                .in_set(RenderSet::Prepare)
-                .after(prepare_shadow_maps)
-                .run_if(frame_needed),
+            (prepare_lit_targets, prepare_lit_pipelines)
+                .chain()
+                .in_set(PrepareSet::Targets),
         );
-        app.add_systems(Render, lit_pass.in_set(RenderSet::Lit).run_if(frame_needed));
+        app.add_systems(Render, prepare_lit_bind_group.in_set(PrepareSet::BindGroups));
+        app.add_systems(Render, lit_pass.in_set(RenderSet::Lit).run_if(frame_drawn));
     }
 }
 
@@ -212,11 +213,13 @@ pub struct LitTargets {
     pub samples: u32,
 }
 
-/// The lit pass's group 0 bind group, rebuilt when the shadow maps are recreated.
+/// The lit pass's group 0 bind group, rebuilt when a buffer or texture under
+/// it is replaced (the shadow maps resized, say).
 #[derive(Resource, Default)]
 pub struct LitBindGroup {
     group: Option<wgpu::BindGroup>,
-    generation: Option<u64>,
+    /// Generations of the shadow maps, the view and the lights buffers it was built over.
+    built_over: Option<(u64, u64, u64)>,
 }
 
 /// The most samples ≤ `requested` that the adapter supports for both targets.
@@ -228,21 +231,13 @@ pub fn effective_samples(ctx: &GpuContext, format: wgpu::TextureFormat, requeste
         .unwrap_or(1)
 }
 
-/// Resizes targets, creates pipelines this frame needs, rebuilds the bind group.
-#[allow(clippy::too_many_arguments)]
-pub fn prepare_lit(
+/// Sizes the multisampled colour and depth targets to the frame's output.
+pub fn prepare_lit_targets(
     ctx: Res<GpuContext>,
     target: Res<FrameTarget>,
     settings: Res<RenderSettings>,
-    ripple: Res<Ripple>,
-    shadow_settings: Res<ShadowSettings>,
-    draws: Res<DrawList>,
-    uniforms: Res<ViewUniforms>,
-    maps: Res<ShadowMaps>,
-    mut pipelines: ResMut<LitPipelines>,
     mut targets: ResMut<LitTargets>,
-    mut bind_group: ResMut<LitBindGroup>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
     if target.width == 0 || target.height == 0 {
         return;
@@ -256,98 +251,161 @@ pub fn prepare_lit(
         );
     }
     let size = (target.width, target.height);
-    if targets.size != size || targets.samples != samples || targets.format != Some(target.format) {
-        let make = |label, format, usage| {
-            ctx.device
-                .create_texture(&wgpu::TextureDescriptor {
-                    label: Some(label),
-                    size: wgpu::Extent3d {
-                        width: size.0,
-                        height: size.1,
-                        depth_or_array_layers: 1,
-                    },
-                    mip_level_count: 1,
-                    sample_count: samples,
-                    dimension: wgpu::TextureDimension::D2,
-                    format,
-                    usage,
-                    view_formats: &[],
-                })
-                .create_view(&wgpu::TextureViewDescriptor::default())
-        };
-        targets.color = (samples > 1).then(|| {
-            make(
-                "lit colour (MSAA)",
-                target.format,
-                wgpu::TextureUsages::RENDER_ATTACHMENT,
-            )
-        });
-        targets.depth = Some(make("lit depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT));
-        targets.size = size;
-        targets.samples = samples;
-        targets.format = Some(target.format);
-        stats.resources_created += 1 + u32::from(samples > 1);
+    if targets.size == size && targets.samples == samples && targets.format == Some(target.format) {
+        return;
     }
-    for ripple_variant in [false, true] {
-        if draws.items.iter().any(|d| d.in_view && d.ripple == ripple_variant) {
-            let key = LitKey {
-                format: target.format,
-                samples,
-                ripple: ripple_variant,
-                noise: ripple.noise,
-                shadow_filter: shadow_settings.filter,
-            };
-            if pipelines.ensure(&ctx, key) {
-                stats.pipelines_created += 1;
-            }
+    let make = |label, format, usage| {
+        ctx.device
+            .create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size: wgpu::Extent3d {
+                    width: size.0,
+                    height: size.1,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+            .create_view(&wgpu::TextureViewDescriptor::default())
+    };
+    targets.color = (samples > 1).then(|| {
+        make(
+            "lit colour (MSAA)",
+            target.format,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        )
+    });
+    targets.depth = Some(make("lit depth", DEPTH_FORMAT, wgpu::TextureUsages::RENDER_ATTACHMENT));
+    targets.size = size;
+    targets.samples = samples;
+    targets.format = Some(target.format);
+    Work::created(1 + u32::from(samples > 1)).send(&mut work);
+}
+
+/// What a lit pipeline is chosen by this frame: the target, the samples in
+/// use, the ripple's noise and the shadow filter.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct LitKeys<'w> {
+    target: Res<'w, FrameTarget>,
+    targets: Res<'w, LitTargets>,
+    ripple: Res<'w, Ripple>,
+    shadow: Res<'w, ShadowSettings>,
+}
+
+impl LitKeys<'_> {
+    /// The pipeline of `variant` (ripple or not).
+    fn key(&self, variant: bool) -> LitKey {
+        LitKey {
+            format: self.target.format,
+            samples: self.targets.samples,
+            ripple: variant,
+            noise: self.ripple.noise,
+            shadow_filter: self.shadow.filter,
         }
     }
-    if bind_group.generation != Some(maps.generation) {
-        bind_group.group = Some(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("lit view"),
-            layout: &pipelines.view_layout,
-            entries: &[
-                wgpu::BindGroupEntry {
-                    binding: bindings::lit_view::VIEW,
-                    resource: uniforms.view.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: bindings::lit_view::LIGHTS,
-                    resource: uniforms.lights.as_entire_binding(),
-                },
-                wgpu::BindGroupEntry {
-                    binding: bindings::lit_view::SHADOW_MAPS,
-                    resource: wgpu::BindingResource::TextureView(&maps.array_view),
-                },
-                wgpu::BindGroupEntry {
-                    binding: bindings::lit_view::SHADOW_SAMPLER,
-                    resource: wgpu::BindingResource::Sampler(&maps.sampler),
-                },
-            ],
-        }));
-        bind_group.generation = Some(maps.generation);
+}
+
+/// Creates the pipelines this frame's draw list needs, once each.
+pub fn prepare_lit_pipelines(
+    ctx: Res<GpuContext>,
+    keys: LitKeys,
+    draws: Res<DrawList>,
+    mut pipelines: ResMut<LitPipelines>,
+    mut work: MessageWriter<Work>,
+) {
+    let mut done = Work::default();
+    for variant in [false, true] {
+        if draws.items.iter().any(|d| d.in_view && d.ripple == variant) {
+            done.pipelines_created += u32::from(pipelines.ensure(&ctx, keys.key(variant)));
+        }
     }
+    done.send(&mut work);
+}
+
+/// The buffers and textures the lit pass's group 0 binds.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct LitBindings<'w> {
+    view: Res<'w, ViewUniform>,
+    lights: Res<'w, PreparedLights>,
+    maps: Res<'w, ShadowMaps>,
+}
+
+/// (Re)builds the group 0 bind group when what it binds was replaced.
+pub fn prepare_lit_bind_group(
+    ctx: Res<GpuContext>,
+    bindings: LitBindings,
+    pipelines: Res<LitPipelines>,
+    mut bind_group: ResMut<LitBindGroup>,
+) {
+    let LitBindings { view, lights, maps } = bindings;
+    let over = (maps.generation, view.0.generation(), lights.uniform.generation());
+    if bind_group.built_over == Some(over) {
+        return;
+    }
+    bind_group.group = Some(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("lit view"),
+        layout: &pipelines.view_layout,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: bindings::lit_view::VIEW,
+                resource: view.0.buffer().as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: bindings::lit_view::LIGHTS,
+                resource: lights.uniform.buffer().as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: bindings::lit_view::SHADOW_MAPS,
+                resource: wgpu::BindingResource::TextureView(&maps.array_view),
+            },
+            wgpu::BindGroupEntry {
+                binding: bindings::lit_view::SHADOW_SAMPLER,
+                resource: wgpu::BindingResource::Sampler(&maps.sampler),
+            },
+        ],
+    }));
+    bind_group.built_over = Some(over);
+}
+
+/// What the lit pass renders into and with.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct LitState<'w> {
+    keys: LitKeys<'w>,
+    clear: Res<'w, ClearColor>,
+    view: Res<'w, PreparedView>,
+    pipelines: Res<'w, LitPipelines>,
+    bind_group: Res<'w, LitBindGroup>,
+}
+
+/// What the lit pass draws.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct LitDraws<'w> {
+    batches: Res<'w, Batches>,
+    meshes: Res<'w, MeshCache>,
+    objects: Res<'w, ObjectBuffer>,
 }
 
 /// Records the lit pass: clear, one instanced draw per (variant, mesh) of
 /// the objects in view, resolve into the output.
-#[allow(clippy::too_many_arguments)]
 pub fn lit_pass(
-    target: Res<FrameTarget>,
-    settings: Res<RenderSettings>,
-    ripple: Res<Ripple>,
-    shadow_settings: Res<ShadowSettings>,
-    prepared: Res<PreparedLights>,
-    pipelines: Res<LitPipelines>,
-    targets: Res<LitTargets>,
-    bind_group: Res<LitBindGroup>,
-    batches: Res<Batches>,
-    meshes: Res<MeshCache>,
-    objects: Res<ObjectBuffer>,
+    state: LitState,
+    draws: LitDraws,
     mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
+    let LitState {
+        keys,
+        clear,
+        view,
+        pipelines,
+        bind_group,
+    } = state;
+    let (target, targets) = (&keys.target, &keys.targets);
     let (Some(encoder), Some(output), Some(depth), Some(group)) = (
         encoder.get(),
         target.view.as_ref(),
@@ -356,15 +414,16 @@ pub fn lit_pass(
     ) else {
         return;
     };
-    let (view, resolve_target) = match &targets.color {
+    let (color, resolve_target) = match &targets.color {
         Some(msaa) => (msaa, Some(output)),
         None => (output, None),
     };
-    let [r, g, b, a] = settings.clear_color;
+    let [r, g, b] = clear.0.as_dvec3().to_array();
+    let a = 1.0;
     let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
         label: Some("lit pass"),
         color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-            view,
+            view: color,
             depth_slice: None,
             resolve_target,
             ops: wgpu::Operations {
@@ -389,32 +448,37 @@ pub fn lit_pass(
         occlusion_query_set: None,
         multiview_mask: None,
     });
-    stats.passes += 1;
-    stats.lit_passes += 1;
-    if !prepared.has_camera {
+    let mut done = Work {
+        passes: 1,
+        lit_passes: 1,
+        ..Work::default()
+    };
+    if view.camera.is_none() {
+        done.send(&mut work);
         return;
     }
     pass.set_bind_group(bindings::group::VIEW, group, &[]);
-    pass.set_bind_group(bindings::group::OBJECT, &objects.bind_group, &[]);
-    for ripple_variant in [false, true] {
-        let key = LitKey {
-            format: target.format,
-            samples: targets.samples,
-            ripple: ripple_variant,
-            noise: ripple.noise,
-            shadow_filter: shadow_settings.filter,
-        };
-        let Some(pipeline) = pipelines.get(&key) else {
+    pass.set_bind_group(bindings::group::OBJECT, &draws.objects.bind_group, &[]);
+    for variant in [false, true] {
+        let Some(pipeline) = pipelines.get(&keys.key(variant)) else {
             continue;
         };
         pass.set_pipeline(pipeline);
-        for batch in batches.lit.iter().filter(|b| b.ripple == ripple_variant) {
-            draw_batch(&mut pass, batch, &batches.instances, &meshes, &mut stats);
-            if ripple_variant {
-                stats.ripple_draws += batch.count;
+        for batch in draws.batches.lit.iter().filter(|b| b.ripple == variant) {
+            draw_batch(
+                &mut pass,
+                batch,
+                draws.batches.instances.buffer(),
+                &draws.meshes,
+                &mut done,
+            );
+            if variant {
+                done.ripple_draws += batch.count;
             } else {
-                stats.plain_draws += batch.count;
+                done.plain_draws += batch.count;
             }
         }
     }
+    drop(pass);
+    done.send(&mut work);
 }

@@ -12,7 +12,27 @@
 use bevy_ecs::prelude::*;
 use serde::{Deserialize, Serialize};
 
+use super::data::{FrameNeed, NeedReason};
+use super::schedule::RenderSet;
+use crate::app::{App, Plugin, Render};
 use crate::core::components::{Camera, Sphere};
+
+/// Adds level of detail: its settings, and the need for a frame when they change.
+pub struct LodPlugin;
+
+impl Plugin for LodPlugin {
+    fn build(&self, app: &mut App) {
+        app.world.init_resource::<LodSettings>();
+        app.add_systems(Render, need_lod.in_set(RenderSet::Need));
+    }
+}
+
+/// Changed settings draw the frame again (the bands of every sphere may change).
+pub fn need_lod(lod: Res<LodSettings>, mut need: ResMut<FrameNeed>) {
+    if lod.is_changed() {
+        need.draw(NeedReason::Settings);
+    }
+}
 
 /// The band counts LOD chooses from, coarse to fine (each about √2 times
 /// the last, so the error drops by about half per step).

@@ -1,35 +1,63 @@
 //! GPU meshes, built once per distinct shape and shared: every sphere of the
 //! same bands (any radius: the mesh is the unit sphere, scaled by the
 //! object's matrix) uses one vertex and index buffer, and so do equal planes.
-//! A mesh no frame has drawn for a while is freed.
+//! A mesh no frame has drawn for a while is freed. [`prepare_meshes`] builds
+//! the meshes of this frame's draw list that are not built yet
+//! ([`PrepareSet::Objects`](super::PrepareSet::Objects), after the draw list).
 
 use std::collections::HashMap;
 
 use bevy_ecs::prelude::*;
-use wgpu::util::DeviceExt;
+use glam::Vec2;
 
 use super::context::GpuContext;
-use crate::core::mesh::MeshData;
+use super::data::{FrameCount, Work};
+use super::draw_list::{DrawList, MeshKey};
+use super::gpu_types::{GpuVertex, INSTANCE_ATTRIBUTES, INSTANCE_STRIDE, VERTEX_ATTRIBUTES, VERTEX_STRIDE};
+use super::upload;
+use crate::core::components::{Plane, Sphere};
+use crate::core::mesh::{self, MeshData};
 use crate::error::SceneError;
 
-/// Identifies a mesh by the parameters it is built from. Ordered, so draws
-/// can be grouped by mesh.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum MeshKey {
-    /// A UV sphere of radius 1.
-    Sphere {
-        /// Latitude bands.
-        lat: u32,
-        /// Longitude bands.
-        lon: u32,
-    },
-    /// A plane.
-    Plane {
-        /// `half_extent.x.to_bits()`.
-        x_bits: u32,
-        /// `half_extent.y.to_bits()`.
-        z_bits: u32,
-    },
+impl MeshKey {
+    /// The mesh this key names.
+    pub fn build(&self) -> Result<MeshData, SceneError> {
+        match *self {
+            MeshKey::Sphere { lat, lon } => mesh::sphere_mesh(&Sphere::new(1.0, lat, lon)?),
+            MeshKey::Plane { x_bits, z_bits } => mesh::plane_mesh(&Plane {
+                half_extent: Vec2::new(f32::from_bits(x_bits), f32::from_bits(z_bits)),
+            }),
+        }
+    }
+}
+
+/// Builds the meshes the draw list names and frees those no frame has drawn for a while.
+pub fn prepare_meshes(
+    ctx: Res<GpuContext>,
+    frame: Res<FrameCount>,
+    draws: Res<DrawList>,
+    mut meshes: ResMut<MeshCache>,
+    mut work: MessageWriter<Work>,
+) {
+    let mut done = Work::default();
+    let mut failed: Option<MeshKey> = None;
+    let mut previous = None;
+    for item in &draws.items {
+        // Neighbours often share a mesh: it is marked used once.
+        if previous.replace(item.mesh) == Some(item.mesh) {
+            continue;
+        }
+        match meshes.ensure(&ctx, item.mesh, frame.0) {
+            Ok(w) => done += w,
+            Err(e) if failed != Some(item.mesh) => {
+                failed = Some(item.mesh);
+                log::error!("the mesh {:?} cannot be built: {e}", item.mesh);
+            }
+            Err(_) => {}
+        }
+    }
+    meshes.evict_unused(frame.0);
+    done.send(&mut work);
 }
 
 /// Whether `key` is a sphere of the LOD ladder (same bands both ways).
@@ -51,18 +79,6 @@ pub struct GpuMesh {
 
 /// Frames a mesh may go unused before it is freed.
 pub const MESH_GRACE_FRAMES: u64 = 120;
-
-/// Bytes per vertex: position and normal, three f32 each.
-pub const VERTEX_STRIDE: u64 = 24;
-
-/// Vertex attributes: `@location(0) position`, `@location(1) normal`.
-pub const VERTEX_ATTRIBUTES: [wgpu::VertexAttribute; 2] = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3];
-
-/// Instance attribute: `@location(2) slot`, the object's index in the objects storage buffer.
-pub const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 1] = wgpu::vertex_attr_array![2 => Uint32];
-
-/// Bytes per instance: one `u32` slot.
-pub const INSTANCE_STRIDE: u64 = 4;
 
 /// The vertex buffers every mesh pipeline reads: the mesh's interleaved
 /// vertices (slot 0) and the draw's instance slots (slot 1).
@@ -123,36 +139,22 @@ impl MeshCache {
     }
 
     /// Builds and uploads the mesh for `key` unless present, and marks it used
-    /// in `frame`; returns the bytes uploaded.
-    pub fn ensure(
-        &mut self,
-        ctx: &GpuContext,
-        key: MeshKey,
-        frame: u64,
-        build: impl FnOnce() -> Result<MeshData, SceneError>,
-    ) -> Result<u64, SceneError> {
+    /// in `frame`; returns the work of building it (none when it was there).
+    pub fn ensure(&mut self, ctx: &GpuContext, key: MeshKey, frame: u64) -> Result<Work, SceneError> {
         if let Some(mesh) = self.meshes.get_mut(&key) {
             mesh.last_used = frame;
-            return Ok(0);
+            return Ok(Work::default());
         }
-        let data = build()?;
-        let interleaved: Vec<[f32; 6]> = data
+        let data = key.build()?;
+        let interleaved: Vec<GpuVertex> = data
             .positions
             .iter()
             .zip(&data.normals)
-            .map(|(p, n)| [p[0], p[1], p[2], n[0], n[1], n[2]])
+            .map(|(&position, &normal)| GpuVertex { position, normal })
             .collect();
-        let vertices = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("mesh vertices"),
-            contents: bytemuck::cast_slice(&interleaved),
-            usage: wgpu::BufferUsages::VERTEX,
-        });
-        let indices = ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("mesh indices"),
-            contents: bytemuck::cast_slice(&data.indices),
-            usage: wgpu::BufferUsages::INDEX,
-        });
-        let bytes = vertices.size() + indices.size();
+        let (vertices, mut work) = upload::buffer_with(ctx, "mesh vertices", wgpu::BufferUsages::VERTEX, &interleaved);
+        let (indices, index_work) = upload::buffer_with(ctx, "mesh indices", wgpu::BufferUsages::INDEX, &data.indices);
+        work += index_work;
         self.meshes.insert(
             key,
             GpuMesh {
@@ -162,7 +164,7 @@ impl MeshCache {
                 last_used: frame,
             },
         );
-        Ok(bytes)
+        Ok(work)
     }
 
     /// Frees meshes no frame has drawn for [`MESH_GRACE_FRAMES`], so shapes

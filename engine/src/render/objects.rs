@@ -1,17 +1,168 @@
-//! Every drawn object's [`GpuObject`] in one storage buffer (group 1 of the
-//! shadow and lit pipelines), at a slot that stays the object's for as long
-//! as it is drawn. Only the objects that changed are written, as few
-//! `write_buffer` calls as there are runs of adjacent changed slots; slots of
-//! despawned objects are reused. A CPU mirror keeps the buffer rebuildable
-//! when it grows.
+//! [`PrepareSet::Objects`](super::PrepareSet::Objects): the frame's
+//! [`DrawList`] — every valid sphere and plane with its mesh (level of detail
+//! chosen), its bounds and whether it is in view — and every drawn object's
+//! [`GpuObject`] in one storage buffer (group 1 of the shadow and lit
+//! pipelines), at a slot that stays the object's for as long as it is drawn.
+//!
+//! Only the objects that changed are written, as few writes as there are runs
+//! of adjacent changed slots; slots of despawned objects are reused. A CPU
+//! mirror keeps the buffer rebuildable when it grows.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 use bevy_ecs::prelude::*;
+use glam::{Mat4, Vec3};
 
 use super::bindings;
 use super::context::GpuContext;
+use super::data::{FrameCount, RenderSettings, Work};
+use super::draw_list::{DrawItem, DrawList, MeshKey};
 use super::gpu_types::GpuObject;
+use super::lod::{self, LodSettings};
+use super::upload;
+use super::view::PreparedView;
+use crate::core::components::*;
+use crate::core::math::sphere_in_frustum;
+
+fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
+    GpuObject {
+        world_from_local,
+        normal_from_local: world_from_local.inverse().transpose(),
+        base_color: material.base_color.extend(1.0),
+        roughness: material.roughness,
+        metallic: material.metallic,
+        pad_a: 0.0,
+        pad_b: 0.0,
+    }
+}
+
+/// Largest scale of the upper 3 × 3 of `m`: what a local length becomes at most.
+fn max_scale(m: &Mat4) -> f32 {
+    m.x_axis
+        .truncate()
+        .length()
+        .max(m.y_axis.truncate().length())
+        .max(m.z_axis.truncate().length())
+}
+
+/// What `prepare_objects` reads of a drawable shape `S`, with change ticks.
+type Drawable<S> = (
+    Entity,
+    Ref<'static, S>,
+    Ref<'static, Material>,
+    Ref<'static, GlobalTransform>,
+    Has<ShadowCaster>,
+);
+
+/// What the draw list is built from, besides the shapes.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct ObjectInputs<'w> {
+    ctx: Res<'w, GpuContext>,
+    frame: Res<'w, FrameCount>,
+    ripple: Res<'w, Ripple>,
+    settings: Res<'w, RenderSettings>,
+    lod: Res<'w, LodSettings>,
+    view: Res<'w, PreparedView>,
+}
+
+/// One drawable's part of the frame, before it gets a slot.
+struct Candidate<'a> {
+    entity: Entity,
+    mesh: MeshKey,
+    world_from_local: Mat4,
+    material: &'a Ref<'a, Material>,
+    changed: bool,
+    caster: bool,
+    radius: f32,
+}
+
+/// Builds the draw list (frustum culling against the camera, LOD bands for
+/// spheres) and stores every object in [`ObjectBuffer`], uploading only
+/// those that changed (all of them when nothing is skipped). Invalid entities
+/// are skipped and reported once.
+pub fn prepare_objects(
+    inputs: ObjectInputs,
+    spheres: Query<Drawable<Sphere>>,
+    planes: Query<Drawable<Plane>>,
+    mut objects: ResMut<ObjectBuffer>,
+    mut draws: ResMut<DrawList>,
+    mut reported: Local<HashSet<Entity>>,
+    mut work: MessageWriter<Work>,
+) {
+    let ripple_on = inputs.ripple.amplitude != 0.0;
+    let cull = !inputs.settings.skip.forced();
+    let view = &inputs.view;
+    let camera = view.camera.map(|(_, c)| c);
+    let frame = inputs.frame.0;
+    draws.items.clear();
+    let mut add = |c: Candidate, objects: &mut ObjectBuffer| {
+        let centre = c.world_from_local.w_axis.truncate();
+        let in_view = !cull || camera.is_none() || sphere_in_frustum(&view.frustum, centre, c.radius);
+        let changed = c.changed || c.material.is_changed();
+        let slot = objects.claim(c.entity, frame, || gpu_object(c.world_from_local, c.material), changed);
+        draws.items.push(DrawItem {
+            mesh: c.mesh,
+            slot,
+            ripple: c.material.ripple && ripple_on,
+            casts_shadow: c.caster,
+            in_view,
+            centre,
+            radius: c.radius,
+            entity: c.entity,
+        });
+    };
+    let mut report = |entity: Entity, error: &dyn std::fmt::Display| {
+        if reported.insert(entity) {
+            log::error!("entity {entity} is not drawn: {error}");
+        }
+    };
+    for (entity, sphere, material, global, caster) in &spheres {
+        if let Err(e) = material.validate().and_then(|()| sphere.validate()) {
+            report(entity, &e);
+            continue;
+        }
+        let radius = sphere.radius * max_scale(&global.world_from_local);
+        let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
+        let (lat, lon) = lod::bands_for(&sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
+        add(
+            Candidate {
+                entity,
+                mesh: MeshKey::Sphere { lat, lon },
+                world_from_local: global.world_from_local * Mat4::from_scale(Vec3::splat(sphere.radius)),
+                material: &material,
+                changed: sphere.is_changed() || global.is_changed(),
+                caster,
+                radius,
+            },
+            &mut objects,
+        );
+    }
+    for (entity, plane, material, global, caster) in &planes {
+        if let Err(e) = material.validate().and_then(|()| plane.validate()) {
+            report(entity, &e);
+            continue;
+        }
+        add(
+            Candidate {
+                entity,
+                mesh: MeshKey::Plane {
+                    x_bits: plane.half_extent.x.to_bits(),
+                    z_bits: plane.half_extent.y.to_bits(),
+                },
+                world_from_local: global.world_from_local,
+                material: &material,
+                changed: plane.is_changed() || global.is_changed(),
+                caster,
+                radius: plane.half_extent.length() * max_scale(&global.world_from_local),
+            },
+            &mut objects,
+        );
+    }
+    draws.items.sort_unstable_by_key(|d| d.entity);
+    let mut done = objects.finish_frame(&inputs.ctx, frame, !cull);
+    done.culled = draws.items.iter().filter(|d| !d.in_view).count() as u32;
+    done.send(&mut work);
+}
 
 /// Slots the buffer starts with.
 const INITIAL_CAPACITY: u32 = 64;
@@ -120,8 +271,7 @@ impl ObjectBuffer {
 
     /// Frees the slots not claimed in `frame`, grows the buffer if needed,
     /// and uploads the changed slots (all of them with `upload_all`).
-    /// Returns (bytes uploaded, buffers created).
-    pub fn finish_frame(&mut self, ctx: &GpuContext, frame: u64, upload_all: bool) -> (u64, u32) {
+    pub fn finish_frame(&mut self, ctx: &GpuContext, frame: u64, upload_all: bool) -> Work {
         let claimed = &self.claimed;
         let free = &mut self.free;
         self.slots.retain(|_, slot| {
@@ -131,7 +281,7 @@ impl ObjectBuffer {
             }
             keep
         });
-        let mut created = 0;
+        let mut work = Work::default();
         let mut upload_all = upload_all;
         let needed = self.mirror.len() as u32;
         if needed > self.capacity {
@@ -140,17 +290,12 @@ impl ObjectBuffer {
             self.buffer = buffer;
             self.bind_group = bind_group;
             self.capacity = capacity;
-            created = 1;
+            work.resources_created += 1;
             upload_all = true;
         }
         let size = std::mem::size_of::<GpuObject>() as u64;
-        let mut bytes = 0;
         if upload_all {
-            if !self.mirror.is_empty() {
-                ctx.queue
-                    .write_buffer(&self.buffer, 0, bytemuck::cast_slice(&self.mirror));
-                bytes = self.mirror.len() as u64 * size;
-            }
+            work += upload::write_range(ctx, &self.buffer, 0, &self.mirror);
         } else {
             self.dirty.sort_unstable();
             self.dirty.dedup();
@@ -163,13 +308,11 @@ impl ObjectBuffer {
                     i += 1;
                 }
                 let run = &self.mirror[start as usize..end as usize];
-                ctx.queue
-                    .write_buffer(&self.buffer, u64::from(start) * size, bytemuck::cast_slice(run));
-                bytes += run.len() as u64 * size;
+                work += upload::write_range(ctx, &self.buffer, u64::from(start) * size, run);
                 i += 1;
             }
         }
         self.dirty.clear();
-        (bytes, created)
+        work
     }
 }

@@ -1,15 +1,14 @@
 //! An egui overlay drawn over the lit frame in the same encoder and the same
 //! submission ([`RenderSet::Overlay`]), so a screenshot of the frame has it
 //! too. Whoever runs egui (the window) stores its tessellated output in
-//! [`OverlayFrame`]; changing it marks the frame needed, keeping it unchanged
-//! lets an idle, paused scene skip frames with the panel open.
+//! [`OverlayFrame`]; a changed overlay needs a frame ([`need_overlay`]), an
+//! unchanged one lets an idle, paused scene skip frames with the panel open.
 
 use bevy_ecs::prelude::*;
 
-use super::RenderSet;
-use super::changes::frame_needed;
 use super::context::GpuContext;
-use super::frame::{FrameEncoder, FrameStats, FrameTarget};
+use super::data::{FrameEncoder, FrameNeed, FrameTarget, NeedReason, Work};
+use super::schedule::{RenderSet, frame_drawn};
 use super::timing::GpuTimer;
 use crate::app::{App, Plugin, Render};
 
@@ -40,20 +39,26 @@ impl Plugin for OverlayPlugin {
     fn build(&self, app: &mut App) {
         app.world.init_resource::<OverlayFrame>();
         app.world.init_resource::<OverlayRenderer>();
-        app.add_systems(Render, overlay_pass.in_set(RenderSet::Overlay).run_if(frame_needed));
+        app.add_systems(Render, need_overlay.in_set(RenderSet::Need));
+        app.add_systems(Render, overlay_pass.in_set(RenderSet::Overlay).run_if(frame_drawn));
+    }
+}
+
+/// New shapes (or textures) need the frame drawn.
+pub fn need_overlay(overlay: Res<OverlayFrame>, mut need: ResMut<FrameNeed>) {
+    if overlay.is_changed() {
+        need.draw(NeedReason::Overlay);
     }
 }
 
 /// Uploads egui's textures and buffers and draws it over the resolved output.
-#[allow(clippy::too_many_arguments)]
 pub fn overlay_pass(
-    ctx: Res<GpuContext>,
-    target: Res<FrameTarget>,
+    (ctx, target): (Res<GpuContext>, Res<FrameTarget>),
     mut overlay: ResMut<OverlayFrame>,
     mut renderer: ResMut<OverlayRenderer>,
     mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
     let (Some(encoder), Some(output)) = (encoder.get(), target.view.as_ref()) else {
         return;
@@ -67,7 +72,10 @@ pub fn overlay_pass(
             egui_wgpu::Renderer::new(&ctx.device, target.format, options),
             target.format,
         ));
-        stats.pipelines_created += 1;
+        work.write(Work {
+            pipelines_created: 1,
+            ..Work::default()
+        });
     }
     let Some((egui_renderer, _)) = renderer.renderer.as_mut() else {
         return;
@@ -105,8 +113,11 @@ pub fn overlay_pass(
             multiview_mask: None,
         });
         egui_renderer.render(&mut pass.forget_lifetime(), &overlay.primitives, &screen);
-        stats.passes += 1;
-        stats.draws += overlay.primitives.len() as u32;
+        work.write(Work {
+            passes: 1,
+            draws: overlay.primitives.len() as u32,
+            ..Work::default()
+        });
     }
     for id in &textures.free {
         egui_renderer.free_texture(id);

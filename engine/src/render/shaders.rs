@@ -1,13 +1,25 @@
-//! The WGSL sources, embedded at compile time from `shaders/` and composed
-//! into modules (WGSL has no includes: a module is its files in order).
-//! `tests/shaders.rs` validates every module with naga and checks the Rust
-//! twins and binding table against them, so a broken shader fails `cargo test`.
+//! The WGSL sources, embedded at compile time from `shaders/`, and composed
+//! with naga_oil: a library file declares its path
+//! (`#define_import_path engine::lights`), a file names what it uses of
+//! another (`#import engine::lights::{view, shadow_visibility}`), and an
+//! entry file (one per pipeline module) is composed with what it imports.
+//! Each file reads on its own, and an error names the file and the line.
+//!
+//! `tests/shaders.rs` composes and validates every entry, checks that every
+//! file is used, and checks the Rust twins and binding table against the
+//! composed modules, so a broken shader fails `cargo test`.
+
+use std::borrow::Cow;
+
+use naga_oil::compose::{
+    ComposableModuleDescriptor, Composer, ComposerError, NagaModuleDescriptor, ShaderLanguage, ShaderType,
+};
 
 /// One file of `shaders/`.
 #[derive(Debug, Clone, Copy)]
 pub struct ShaderFile {
-    /// File name under `shaders/`.
-    pub name: &'static str,
+    /// Path, for messages: `shaders/<name>`.
+    pub path: &'static str,
     /// Its text.
     pub source: &'static str,
 }
@@ -15,69 +27,116 @@ pub struct ShaderFile {
 macro_rules! shader_file {
     ($name:literal) => {
         ShaderFile {
-            name: $name,
+            path: concat!("shaders/", $name),
             source: include_str!(concat!("../../../shaders/", $name)),
         }
     };
 }
 
-/// Per-object struct and vertex input.
-pub const OBJECT: ShaderFile = shader_file!("object.wgsl");
-/// The shadow pass's vertex shader.
-pub const SHADOW: ShaderFile = shader_file!("shadow.wgsl");
-/// View, lights, shadow maps and the shadow rule.
-pub const LIGHTS: ShaderFile = shader_file!("lights.wgsl");
-/// Ripple noise.
-pub const NOISE: ShaderFile = shader_file!("noise.wgsl");
-/// Cook-Torrance BRDF.
-pub const BRDF: ShaderFile = shader_file!("brdf.wgsl");
-/// The lit pass.
-pub const LIT: ShaderFile = shader_file!("lit.wgsl");
-/// The compute job.
-pub const COMPUTE: ShaderFile = shader_file!("compute.wgsl");
+/// The library: files other files import, each with its import path, in an
+/// order where every file comes after the files it imports.
+pub const LIBRARY: &[(&str, ShaderFile)] = &[
+    ("engine::object", shader_file!("object.wgsl")),
+    ("engine::lights", shader_file!("lights.wgsl")),
+    ("engine::noise", shader_file!("noise.wgsl")),
+    ("engine::brdf", shader_file!("brdf.wgsl")),
+];
 
-/// Every file, so a test can check that each one belongs to a module.
-pub const ALL_FILES: &[ShaderFile] = &[OBJECT, SHADOW, LIGHTS, NOISE, BRDF, LIT, COMPUTE];
-
-/// A shader module: a name and the files it is made of.
+/// A pipeline's shader module: a label and its entry file.
 #[derive(Debug, Clone, Copy)]
-pub struct ShaderModuleDesc {
+pub struct ShaderEntry {
     /// Label, also used by the binding table.
     pub name: &'static str,
-    /// Files, concatenated in order.
-    pub files: &'static [ShaderFile],
-}
-
-impl ShaderModuleDesc {
-    /// The composed WGSL source.
-    pub fn source(&self) -> String {
-        self.files.iter().map(|f| f.source).collect::<Vec<_>>().join("\n")
-    }
-
-    /// Compiles it on `device`.
-    pub fn create(&self, device: &wgpu::Device) -> wgpu::ShaderModule {
-        device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(self.name),
-            source: wgpu::ShaderSource::Wgsl(self.source().into()),
-        })
-    }
+    /// The file with the entry points.
+    pub file: ShaderFile,
 }
 
 /// The shadow pass module (`vs_shadow`).
-pub const SHADOW_MODULE: ShaderModuleDesc = ShaderModuleDesc {
+pub const SHADOW_MODULE: ShaderEntry = ShaderEntry {
     name: "shadow",
-    files: &[OBJECT, SHADOW],
+    file: shader_file!("shadow.wgsl"),
 };
 /// The lit pass module (`vs_lit`, `fs_lit`).
-pub const LIT_MODULE: ShaderModuleDesc = ShaderModuleDesc {
+pub const LIT_MODULE: ShaderEntry = ShaderEntry {
     name: "lit",
-    files: &[OBJECT, LIGHTS, NOISE, BRDF, LIT],
+    file: shader_file!("lit.wgsl"),
 };
 /// The compute module (`double_index`).
-pub const COMPUTE_MODULE: ShaderModuleDesc = ShaderModuleDesc {
+pub const COMPUTE_MODULE: ShaderEntry = ShaderEntry {
     name: "compute",
-    files: &[COMPUTE],
+    file: shader_file!("compute.wgsl"),
 };
 
 /// Every module.
-pub const MODULES: &[ShaderModuleDesc] = &[SHADOW_MODULE, LIT_MODULE, COMPUTE_MODULE];
+pub const MODULES: &[ShaderEntry] = &[SHADOW_MODULE, LIT_MODULE, COMPUTE_MODULE];
+
+/// A shader that does not compose, with naga_oil's report (file, line, what is wrong).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("shader module `{module}` does not compose:\n{report}")]
+pub struct ShaderError {
+    /// The module.
+    pub module: &'static str,
+    /// The report, with the file and line at fault.
+    pub report: String,
+}
+
+/// The name naga gives `item` of library module `path` in a composed module
+/// (an entry's own items keep their names: pass `None`).
+pub fn composed_name(path: Option<&str>, item: &str) -> String {
+    Composer::decorated_name(path, item)
+}
+
+/// Composes the WGSL `source` (read from `path`, for messages) with the
+/// library it imports, and validates it: what [`ShaderEntry::compose`] does
+/// for the engine's entries, open to other entries (a test's probe kernel).
+pub fn compose(module: &'static str, path: &str, source: &str) -> Result<naga::Module, ShaderError> {
+    let mut composer = Composer::default();
+    let fail = |composer: &Composer, e: ComposerError| ShaderError {
+        module,
+        report: e.emit_to_string(composer),
+    };
+    for (import_path, file) in LIBRARY {
+        let added = composer.add_composable_module(ComposableModuleDescriptor {
+            source: file.source,
+            file_path: file.path,
+            language: ShaderLanguage::Wgsl,
+            as_name: Some((*import_path).to_owned()),
+            ..Default::default()
+        });
+        if let Err(e) = added {
+            return Err(fail(&composer, e));
+        }
+    }
+    let composed = composer.make_naga_module(NagaModuleDescriptor {
+        source,
+        file_path: path,
+        shader_type: ShaderType::Wgsl,
+        ..Default::default()
+    });
+    composed.map_err(|e| fail(&composer, e))
+}
+
+impl ShaderEntry {
+    /// Composes the entry with the library and validates it.
+    pub fn compose(&self) -> Result<naga::Module, ShaderError> {
+        compose(self.name, self.file.path, self.file.source)
+    }
+
+    /// Compiles it on `device`. A module that does not compose is a bug the
+    /// shader test catches; should one reach here anyway, it is logged and
+    /// handed to wgpu as it is, whose validation error then reaches the
+    /// caller through the device's error log (see `GpuContext::take_errors`).
+    pub fn create(&self, device: &wgpu::Device) -> wgpu::ShaderModule {
+        let source = match self.compose() {
+            Ok(module) => wgpu::ShaderSource::Naga(Cow::Owned(module)),
+            Err(e) => {
+                log::error!("{e}");
+                wgpu::ShaderSource::Wgsl(Cow::Borrowed(self.file.source))
+            }
+        };
+        device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(self.name),
+            source,
+        })
+    }
+}

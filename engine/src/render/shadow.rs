@@ -8,19 +8,20 @@
 //! first barrier cannot happen here.
 
 use bevy_ecs::prelude::*;
+use bytemuck::Zeroable;
 
-use super::batches::{Batches, draw_batch, prepare_batches};
+use super::batches::{Batches, draw_batch};
 use super::bindings;
-use super::changes::frame_needed;
 use super::context::GpuContext;
-use super::frame::{FrameEncoder, FrameStats};
-use super::gpu_types::{GpuShadowView, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
+use super::data::{FrameEncoder, RenderSettings, Work};
+use super::gpu_types::{GpuShadowView, GpuShadowViewSlot, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
+use super::lights::PreparedLights;
 use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
 use super::objects::ObjectBuffer;
-use super::prepare::PreparedLights;
+use super::schedule::{PrepareSet, RenderSet, frame_drawn};
 use super::shaders;
 use super::timing::GpuTimer;
-use super::{RenderSet, RenderSettings, SkipMode};
+use super::upload::DirtyUpload;
 use crate::app::{App, Plugin, Render};
 use crate::core::components::ShadowSettings;
 
@@ -36,14 +37,8 @@ impl Plugin for ShadowPlugin {
         let maps = ShadowMaps::new(&ctx);
         let pipeline = ShadowPipeline::new(&ctx, &app.world.resource::<ObjectBuffer>().layout, &maps.view_layout);
         app.insert_resource(maps).insert_resource(pipeline);
-        app.add_systems(
-            Render,
-            prepare_shadow_maps
-                .in_set(RenderSet::Prepare)
-                .after(prepare_batches)
-                .run_if(frame_needed),
-        );
-        app.add_systems(Render, shadow_pass.in_set(RenderSet::Shadow).run_if(frame_needed));
+        app.add_systems(Render, prepare_shadow_maps.in_set(PrepareSet::Targets));
+        app.add_systems(Render, shadow_pass.in_set(RenderSet::Shadow).run_if(frame_drawn));
     }
 }
 
@@ -67,11 +62,9 @@ pub struct ShadowMaps {
     /// Layout of the shadow pass's group 0.
     pub view_layout: wgpu::BindGroupLayout,
     /// One `GpuShadowView` per layer, at `UNIFORM_STRIDE`.
-    pub view_buffer: wgpu::Buffer,
-    /// Bind group over `view_buffer`.
+    pub views: DirtyUpload<GpuShadowViewSlot>,
+    /// Bind group over `views` (which never grows: it has a slot per possible layer).
     pub view_bind_group: wgpu::BindGroup,
-    /// The matrices in `view_buffer`, so unchanged ones are not uploaded again.
-    uploaded: Vec<glam::Mat4>,
 }
 
 impl ShadowMaps {
@@ -89,19 +82,20 @@ impl ShadowMaps {
                 count: None,
             }],
         });
-        let view_buffer = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("shadow views"),
-            size: MAX_SHADOW_LIGHTS as u64 * UNIFORM_STRIDE,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
+        debug_assert_eq!(std::mem::size_of::<GpuShadowViewSlot>() as u64, UNIFORM_STRIDE);
+        let views = DirtyUpload::new(
+            ctx,
+            "shadow views",
+            wgpu::BufferUsages::UNIFORM,
+            MAX_SHADOW_LIGHTS as u64,
+        );
         let view_bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("shadow views"),
             layout: &view_layout,
             entries: &[wgpu::BindGroupEntry {
                 binding: bindings::shadow_view::SHADOW_VIEW,
                 resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: &view_buffer,
+                    buffer: views.buffer(),
                     offset: 0,
                     size: wgpu::BufferSize::new(std::mem::size_of::<GpuShadowView>() as u64),
                 }),
@@ -127,9 +121,8 @@ impl ShadowMaps {
             sampler,
             generation: 0,
             view_layout,
-            view_buffer,
+            views,
             view_bind_group,
-            uploaded: Vec::new(),
         }
     }
 
@@ -233,18 +226,19 @@ impl ShadowPipeline {
     }
 }
 
-/// Sizes the map array for this frame's casting lights and uploads their views;
-/// rebuilds the pipeline if the bias changed.
+/// Sizes the map array for this frame's shadow layers and uploads their
+/// views; rebuilds the pipeline if the bias changed.
 pub fn prepare_shadow_maps(
     ctx: Res<GpuContext>,
     settings: Res<ShadowSettings>,
     render: Res<RenderSettings>,
-    prepared: Res<PreparedLights>,
+    lights: Res<PreparedLights>,
     mut maps: ResMut<ShadowMaps>,
     mut pipeline: ResMut<ShadowPipeline>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
-    let layers = prepared.shadow_layers.len() as u32;
+    let mut done = Work::default();
+    let layers = lights.shadow_layers.len() as u32;
     let size = if layers == 0 {
         1
     } else {
@@ -258,66 +252,78 @@ pub fn prepare_shadow_maps(
     let want_layers = layers.max(min_layers);
     if maps.size != size || maps.layer_views.len() as u32 != want_layers {
         let doing = format!("creating {want_layers} shadow maps of {size}²");
-        let (texture, array_view, layer_views) =
-            match ctx.allocating(&doing, || ShadowMaps::create_texture(&ctx, size, want_layers)) {
-                Ok(created) => created,
-                Err(e) => {
-                    // Keep the maps we have; the error reaches the caller at the end of the frame.
-                    ctx.report(&doing, &e);
-                    return;
-                }
-            };
-        maps.texture = texture;
-        maps.array_view = array_view;
-        maps.layer_views = layer_views;
-        maps.size = size;
-        maps.generation += 1;
-        stats.resources_created += 1;
+        match ctx.allocating(&doing, || ShadowMaps::create_texture(&ctx, size, want_layers)) {
+            Ok((texture, array_view, layer_views)) => {
+                maps.texture = texture;
+                maps.array_view = array_view;
+                maps.layer_views = layer_views;
+                maps.size = size;
+                maps.generation += 1;
+                done.resources_created += 1;
+            }
+            Err(e) => {
+                // Keep the maps we have; the error reaches the caller at the end of the frame.
+                ctx.report(&doing, &e);
+                done.send(&mut work);
+                return;
+            }
+        }
     }
     maps.active_layers = layers;
-    let force = render.skip == SkipMode::Never;
-    for (layer, clip) in prepared.shadow_layers.iter().enumerate() {
-        if !force && maps.uploaded.get(layer) == Some(clip) {
-            continue;
-        }
-        let view = GpuShadowView { clip_from_world: *clip };
-        ctx.queue.write_buffer(
-            &maps.view_buffer,
-            layer as u64 * UNIFORM_STRIDE,
-            bytemuck::bytes_of(&view),
-        );
-        stats.bytes_uploaded += std::mem::size_of::<GpuShadowView>() as u64;
-    }
-    maps.uploaded.clone_from(&prepared.shadow_layers);
+    let slots: Vec<GpuShadowViewSlot> = lights
+        .shadow_layers
+        .iter()
+        .map(|layer| GpuShadowViewSlot {
+            view: GpuShadowView {
+                clip_from_world: layer.clip_from_world,
+            },
+            ..GpuShadowViewSlot::zeroed()
+        })
+        .collect();
+    done += maps.views.write(&ctx, &slots, render.skip.forced());
     let bias = (settings.constant_bias, settings.slope_bias.to_bits());
     if pipeline.bias != bias {
         let rebuilt = ShadowPipeline::create(&ctx, &pipeline.layout, &pipeline.module, &settings);
         pipeline.pipeline = rebuilt;
         pipeline.bias = bias;
-        stats.pipelines_created += 1;
+        done.pipelines_created += 1;
     }
+    done.send(&mut work);
+}
+
+/// What the shadow pass draws from.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct ShadowDraws<'w> {
+    maps: Res<'w, ShadowMaps>,
+    pipeline: Res<'w, ShadowPipeline>,
+    batches: Res<'w, Batches>,
+    meshes: Res<'w, MeshCache>,
+    objects: Res<'w, ObjectBuffer>,
 }
 
 /// Records one depth pass per shadow layer, drawing the casters inside that
-/// light's box, one instanced draw per mesh. No layer (no casting light, or none with a caster and a
-/// receiver in its box): no pass.
-#[allow(clippy::too_many_arguments)]
+/// light's box, one instanced draw per mesh. No layer (no casting light, or
+/// none with a caster and a receiver in its box): no pass.
 pub fn shadow_pass(
-    maps: Res<ShadowMaps>,
-    pipeline: Res<ShadowPipeline>,
-    batches: Res<Batches>,
-    meshes: Res<MeshCache>,
-    objects: Res<ObjectBuffer>,
+    draws: ShadowDraws,
     mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
-    mut stats: ResMut<FrameStats>,
+    mut work: MessageWriter<Work>,
 ) {
+    let ShadowDraws {
+        maps,
+        pipeline,
+        batches,
+        meshes,
+        objects,
+    } = draws;
     let Some(encoder) = encoder.get() else {
         return;
     };
     if maps.active_layers == 0 {
         return;
     }
+    let mut done = Work::default();
     encoder.push_debug_group("shadow passes");
     for layer in 0..maps.active_layers {
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -335,8 +341,8 @@ pub fn shadow_pass(
             occlusion_query_set: None,
             multiview_mask: None,
         });
-        stats.passes += 1;
-        stats.shadow_passes += 1;
+        done.passes += 1;
+        done.shadow_passes += 1;
         pass.set_pipeline(&pipeline.pipeline);
         pass.set_bind_group(
             bindings::group::VIEW,
@@ -345,8 +351,9 @@ pub fn shadow_pass(
         );
         pass.set_bind_group(bindings::group::OBJECT, &objects.bind_group, &[]);
         for batch in batches.shadow.get(layer as usize).into_iter().flatten() {
-            draw_batch(&mut pass, batch, &batches.instances, &meshes, &mut stats);
+            draw_batch(&mut pass, batch, batches.instances.buffer(), &meshes, &mut done);
         }
     }
     encoder.pop_debug_group();
+    done.send(&mut work);
 }

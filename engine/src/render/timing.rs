@@ -10,8 +10,26 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 use bevy_ecs::prelude::*;
 
+use super::capture::encode_capture;
 use super::context::GpuContext;
-use super::frame::{FrameEncoder, FrameStats};
+use super::data::{FrameCount, FrameEncoder};
+use super::schedule::RenderSet;
+use crate::app::{App, Plugin, Render};
+
+/// Adds pass timing: slots taken in `Begin`, resolved after the passes,
+/// collected after submit.
+pub struct TimingPlugin;
+
+impl Plugin for TimingPlugin {
+    fn build(&self, app: &mut App) {
+        let ctx = app.world.resource::<GpuContext>().clone();
+        app.insert_resource(GpuTimer::new(&ctx));
+        app.world.init_resource::<GpuTimings>();
+        app.add_systems(Render, begin_timing.in_set(RenderSet::Begin));
+        app.add_systems(Render, resolve_timing.in_set(RenderSet::Copy).after(encode_capture));
+        app.add_systems(Render, collect_timing.in_set(RenderSet::Readback));
+    }
+}
 
 /// Passes one frame can time: the shadow maps, the lit pass, the overlay, the compute job.
 pub const MAX_TIMED_PASSES: usize = 16;
@@ -171,7 +189,7 @@ pub fn begin_timing(mut timer: ResMut<GpuTimer>) {
 }
 
 /// Submit, before the queue submission: resolve the frame's timestamps into its readback buffer.
-pub fn resolve_timing(mut timer: ResMut<GpuTimer>, mut encoder: ResMut<FrameEncoder>, stats: Res<FrameStats>) {
+pub fn resolve_timing(mut timer: ResMut<GpuTimer>, mut encoder: ResMut<FrameEncoder>, frame: Res<FrameCount>) {
     let timer = &mut *timer;
     let (Some(slot), Some((set, resolve)), Some(encoder)) =
         (timer.current.take(), timer.queries.as_ref(), encoder.get())
@@ -186,7 +204,7 @@ pub fn resolve_timing(mut timer: ResMut<GpuTimer>, mut encoder: ResMut<FrameEnco
     let readback = &mut timer.ring[slot];
     encoder.copy_buffer_to_buffer(resolve, 0, &readback.buffer, 0, u64::from(count) * 8);
     readback.labels = std::mem::take(&mut timer.labels);
-    readback.frame = stats.frame;
+    readback.frame = frame.0;
     readback.pending = true;
 }
 

@@ -1,6 +1,6 @@
 //! Run time against error: the quality knobs ([`Quality`]), a GPU frame of a
 //! scene with the masks the metrics need, its comparison with the
-//! [`crate::reference`] ground truth ([`compare`]), and the GPU time of a
+//! [`crate::lab::reference`] ground truth ([`compare`]), and the GPU time of a
 //! configuration ([`gpu_time`]).
 //!
 //! The masks come from extra renders of the same scene, not from the frame's
@@ -18,14 +18,13 @@ use crate::core::mesh::sphere_error_bound;
 use crate::core::motion::ColorCycle;
 use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
-use crate::reference::metrics::{self, Flip};
-use crate::reference::{ReferenceFrame, ReferenceScene};
+use crate::lab::reference::metrics::{self, Flip};
+use crate::lab::reference::{ReferenceFrame, ReferenceScene};
 use crate::render::RenderSettings;
 use crate::render::capture::CapturePixels;
 use crate::render::context::GpuContext;
+use crate::render::draw_list::{DrawList, MeshKey};
 use crate::render::lod::LodSettings;
-use crate::render::meshes::MeshKey;
-use crate::render::prepare::DrawList;
 
 /// The knobs the sweep turns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
@@ -212,7 +211,7 @@ fn gpu_frame(
             m.base_color = if sphere.is_some() { Vec3::ONE } else { Vec3::ZERO };
             m.ripple = false;
         }
-        w.resource_mut::<RenderSettings>().clear_color = [0.0, 0.0, 0.0, 1.0];
+        *w.resource_mut::<ClearColor>() = ClearColor(Vec3::ZERO);
     }
     let silhouette: Vec<bool> = linear(r.render_at(time)?.pixels)?.iter().map(|p| p[0] >= 0.5).collect();
 
@@ -340,7 +339,7 @@ pub enum TimeSource {
 }
 
 /// Mean GPU milliseconds per frame of `setup`'s animated scene at `quality`
-/// over `frames` frames (see [`crate::perf::measure`]), in the final sRGB
+/// over `frames` frames (see [`crate::lab::perf::measure`]), in the final sRGB
 /// output format; CPU wall time per frame where the adapter has no timestamps.
 pub fn gpu_time(
     ctx: &GpuContext,
@@ -353,7 +352,7 @@ pub fn gpu_time(
         setup(w);
         quality.apply(w);
     };
-    let cost = crate::perf::measure(ctx, size, quality.msaa, frames, &scene)?;
+    let cost = crate::lab::perf::measure(ctx, size, quality.msaa, frames, &scene)?;
     Ok(match cost.gpu_ms {
         Some(ms) => (ms, TimeSource::GpuTimestamps),
         None => (1e3 / cost.fps, TimeSource::CpuWall),

@@ -18,7 +18,9 @@ pub mod shade;
 use bevy_ecs::prelude::*;
 use glam::{DVec3, Vec3};
 
+use crate::core::camera::active_camera_in;
 use crate::core::components::*;
+use crate::core::limits::MAX_LIGHTS;
 use crate::core::math::usable_up;
 use crate::core::time::{Time, ripple_phase};
 use shade::{RippleParams, cook_torrance, ripple_normal};
@@ -144,11 +146,12 @@ enum Hit {
 }
 
 impl ReferenceScene {
-    /// The scene in `world` as the next render would draw it. Takes the first
-    /// camera and up to [`crate::render::gpu_types::MAX_LIGHTS`] lights in
-    /// entity order, like the renderer.
+    /// The scene in `world` as the next render would draw it: through the
+    /// renderer's camera ([`crate::core::camera::active_camera`]), with up to
+    /// [`MAX_LIGHTS`] lights in entity order, like the renderer. `None`
+    /// without a valid camera.
     pub fn from_world(world: &mut World) -> Option<Self> {
-        let camera = *world.query::<&Camera>().iter(world).next()?;
+        let (_, camera) = active_camera_in(world)?;
         let eye = camera.eye.as_dvec3();
         let forward = (camera.target - camera.eye).normalize().as_dvec3();
         let up = usable_up(camera.target - camera.eye, camera.up).as_dvec3();
@@ -190,7 +193,7 @@ impl ReferenceScene {
         lights.sort_by_key(|(e, _, _)| e.index_u32());
         let lights = lights
             .into_iter()
-            .take(crate::render::gpu_types::MAX_LIGHTS)
+            .take(MAX_LIGHTS)
             .map(|(_, l, p)| {
                 let b = l.shadow_box;
                 let shadow = l.casts_shadow.then(|| {
@@ -218,9 +221,8 @@ impl ReferenceScene {
         let ripple = *world.resource::<Ripple>();
         let t = world.resource::<Time>().seconds;
         let clear = world
-            .get_resource::<crate::render::RenderSettings>()
-            .map(|s| DVec3::new(s.clear_color[0], s.clear_color[1], s.clear_color[2]))
-            .unwrap_or(DVec3::ZERO);
+            .get_resource::<ClearColor>()
+            .map_or(DVec3::ZERO, |c| c.0.as_dvec3());
         Some(Self {
             eye,
             basis: [forward, right, up],

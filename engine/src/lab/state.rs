@@ -7,6 +7,7 @@ use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3};
 use serde::Serialize;
 
+use crate::core::camera::active_camera_in;
 use crate::core::components::*;
 use crate::core::math;
 use crate::core::motion::{ColorCycle, Orbit, Spin, Wander};
@@ -14,7 +15,7 @@ use crate::core::time::Time;
 use crate::render::RenderSettings;
 use crate::render::compute::ComputeResult;
 use crate::render::context::GpuContext;
-use crate::render::frame::FrameTarget;
+use crate::render::data::FrameTarget;
 use crate::render::lit::LitTargets;
 
 /// The camera and its matrices.
@@ -22,6 +23,8 @@ use crate::render::lit::LitTargets;
 pub struct CameraState {
     /// Name, if any.
     pub name: Option<String>,
+    /// Whether the frame is seen through it ([`crate::core::camera::active_camera`]).
+    pub active: bool,
     /// Parameters.
     pub camera: Camera,
     /// View matrix (column-major).
@@ -122,7 +125,7 @@ pub struct SceneState {
     pub adapter: Option<String>,
     /// Output target.
     pub target: Option<TargetState>,
-    /// Cameras (the first is used).
+    /// Cameras, in entity order (`active` marks the one used).
     pub cameras: Vec<CameraState>,
     /// Spheres.
     pub spheres: Vec<SphereState>,
@@ -146,6 +149,7 @@ impl SceneState {
             .map_or(800.0 / 600.0, |t| t.aspect());
         let name = |n: Option<&Name>| n.map(|n| n.as_str().to_owned());
 
+        let active = active_camera_in(world).map(|(e, _)| e);
         let mut cameras: Vec<(Entity, CameraState)> = world
             .query::<(Entity, &Camera, Option<&Name>)>()
             .iter(world)
@@ -154,6 +158,7 @@ impl SceneState {
                     e,
                     CameraState {
                         name: name(n),
+                        active: active == Some(e),
                         camera: *c,
                         view_from_world: math::view_from_world(c),
                         clip_from_world: math::camera_clip_from_world(c, aspect),
@@ -265,7 +270,7 @@ impl SceneState {
         });
 
         Self {
-            version: 1,
+            version: 2,
             time: world.get_resource::<Time>().copied().unwrap_or_default(),
             adapter: world.get_resource::<GpuContext>().map(|c| c.describe()),
             target,

@@ -5,10 +5,10 @@
 
 use glam::{DVec3, Vec3};
 
+use crate::core::color::linear_to_srgb;
 use crate::core::components::Sphere;
 use crate::core::mesh::sphere_mesh;
 use crate::error::SceneError;
-use crate::render::capture::linear_to_srgb;
 
 /// FLIP's mean and 99th percentile over a frame, and its per-pixel error map.
 #[derive(Debug, Clone)]

@@ -11,7 +11,7 @@ use bevy_ecs::prelude::*;
 use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::render::context::GpuContext;
-use crate::render::frame::{FrameStats, LastSubmission};
+use crate::render::data::{FrameStats, LastSubmission};
 use crate::render::timing::GpuTimings;
 
 /// Warm-up frames before timing (pipelines, caches, first uploads).

@@ -9,12 +9,12 @@
 
 use glam::{DQuat, DVec3};
 
-use super::CorePlugin;
-use super::components::{GlobalTransform, PointLight, Ripple, Transform};
-use super::motion::{ColorCycle, Orbit, Spin, Wander};
-use super::scene::{DefaultScene, spawn_default_scene};
-use super::time::{Clock, Time, ripple_phase};
 use crate::app::App;
+use crate::core::CorePlugin;
+use crate::core::components::{GlobalTransform, PointLight, Ripple, Transform};
+use crate::core::motion::{ColorCycle, Orbit, Spin, Wander};
+use crate::core::scene::{DefaultScene, spawn_default_scene};
+use crate::core::time::{Clock, Time, ripple_phase};
 
 /// How the world reached the time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -74,7 +74,7 @@ fn quat_angle(a: DQuat, b: DQuat) -> f64 {
 }
 
 fn wander_f64(w: &Wander, t: f64) -> DVec3 {
-    let s = |terms: &[super::motion::SineTerm]| {
+    let s = |terms: &[crate::core::motion::SineTerm]| {
         terms
             .iter()
             .map(|k| k.amplitude * (k.rate * t + k.phase).sin())
@@ -84,7 +84,7 @@ fn wander_f64(w: &Wander, t: f64) -> DVec3 {
 }
 
 fn wander_f32(w: &Wander, t: f32) -> DVec3 {
-    let s = |terms: &[super::motion::SineTerm]| {
+    let s = |terms: &[crate::core::motion::SineTerm]| {
         terms
             .iter()
             .map(|k| k.amplitude as f32 * (k.rate as f32 * t + k.phase as f32).sin())

@@ -1,0 +1,368 @@
+//! The frame's plain data, shared by every render module and owned by none:
+//! the settings, the target the frame renders into, the encoder the passes
+//! record into, the frame's need, and what the frame did ([`Work`]).
+//!
+//! Nothing here runs a system, and this module imports no other render
+//! module but the device ([`super::context`]): every feature depends on it,
+//! it depends on no feature. How the data moves through a frame is
+//! [`super::schedule`]'s business.
+
+use bevy_ecs::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::context::GpuContext;
+use crate::error::{EngineError, SceneError};
+
+/// Whether the engine skips work the frame doesn't need.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum SkipMode {
+    /// Skip unchanged frames, unchanged uploads, culled draws, unneeded shadow
+    /// maps and repeated dispatches; never wait for the GPU unless asked.
+    #[default]
+    WhenUnneeded,
+    /// Everything every frame, as the original did: every pass, every upload,
+    /// no culling, the dispatch and a CPU wait for its result. For comparison.
+    Never,
+}
+
+impl SkipMode {
+    /// Whether everything is done every frame.
+    pub fn forced(self) -> bool {
+        self == Self::Never
+    }
+}
+
+/// Frame-wide render settings.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RenderSettings {
+    /// Requested MSAA samples (1, 2, 4, 8); the adapter may give fewer.
+    pub msaa: u32,
+    /// Whether unneeded work is skipped.
+    pub skip: SkipMode,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        Self {
+            msaa: 4,
+            skip: SkipMode::WhenUnneeded,
+        }
+    }
+}
+
+/// The texture this frame's lit pass resolves into: an offscreen texture
+/// (headless) or the window's surface texture. Its size and format are part
+/// of the picture (a change of either is a change of the frame); the texture
+/// itself may be a new one every frame (a swapchain's) without being a change.
+#[derive(Resource)]
+pub struct FrameTarget {
+    /// The texture (needed for readback); `None` until one is set.
+    pub texture: Option<wgpu::Texture>,
+    /// Its view.
+    pub view: Option<wgpu::TextureView>,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Its format.
+    pub format: wgpu::TextureFormat,
+}
+
+impl FrameTarget {
+    /// A target of this size and format with no texture yet (a window's,
+    /// before its first frame is acquired).
+    pub fn unset(width: u32, height: u32, format: wgpu::TextureFormat) -> Self {
+        Self {
+            texture: None,
+            view: None,
+            width,
+            height,
+            format,
+        }
+    }
+
+    /// An offscreen target of `width × height`, readable back.
+    pub fn offscreen(
+        ctx: &GpuContext,
+        width: u32,
+        height: u32,
+        format: wgpu::TextureFormat,
+    ) -> Result<Self, EngineError> {
+        let max = u64::from(ctx.device.limits().max_texture_dimension_2d);
+        SceneError::count("target.width", u64::from(width), 1, max)?;
+        SceneError::count("target.height", u64::from(height), 1, max)?;
+        let texture = ctx.allocating(&format!("creating the {width}×{height} {format:?} target"), || {
+            ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some("offscreen target"),
+                size: wgpu::Extent3d {
+                    width,
+                    height,
+                    depth_or_array_layers: 1,
+                },
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+                view_formats: &[],
+            })
+        })?;
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        Ok(Self {
+            texture: Some(texture),
+            view: Some(view),
+            width,
+            height,
+            format,
+        })
+    }
+
+    /// Width over height (1 for an empty target).
+    pub fn aspect(&self) -> f32 {
+        if self.height == 0 {
+            1.0
+        } else {
+            self.width as f32 / self.height as f32
+        }
+    }
+
+    /// Whether `self` has the size and format of `other`.
+    pub fn same_shape(&self, width: u32, height: u32, format: wgpu::TextureFormat) -> bool {
+        (self.width, self.height, self.format) == (width, height, format)
+    }
+}
+
+/// The command encoder of the frame being recorded.
+#[derive(Resource, Default)]
+pub struct FrameEncoder(pub Option<wgpu::CommandEncoder>);
+
+impl FrameEncoder {
+    /// The encoder; `None` outside a frame, or in a frame that records nothing.
+    pub fn get(&mut self) -> Option<&mut wgpu::CommandEncoder> {
+        self.0.as_mut()
+    }
+}
+
+/// Frames the render schedule has run (drawn or not); the current one while it runs.
+#[derive(Resource, Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FrameCount(pub u64);
+
+/// Why a frame is drawn. Each feature says so itself, in
+/// [`super::RenderSet::Need`]; the reasons of the last drawn frame stay
+/// readable (a window uses them to tell a moving scene from a redraw of its
+/// own overlay).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum NeedReason {
+    /// No frame was drawn yet.
+    First,
+    /// A scene component or resource changed, or time moved the ripple.
+    Scene,
+    /// Render settings, the target's size or format, or level of detail changed.
+    Settings,
+    /// Pixels were asked for and none are kept from the last drawn frame.
+    Capture,
+    /// The overlay's shapes changed.
+    Overlay,
+    /// Everything is drawn every frame ([`SkipMode::Never`]).
+    Forced,
+    /// Asked for by a caller (a window owing a present, a user's system).
+    Requested,
+}
+
+impl NeedReason {
+    fn bit(self) -> u8 {
+        1 << self as u8
+    }
+}
+
+/// Whether this frame must draw, or at least record commands; and why.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FrameNeed {
+    draw: u8,
+    record: bool,
+    last_drawn: u8,
+}
+
+impl Default for FrameNeed {
+    fn default() -> Self {
+        Self {
+            draw: NeedReason::First.bit(),
+            record: false,
+            last_drawn: 0,
+        }
+    }
+}
+
+impl FrameNeed {
+    /// The picture must be drawn this frame, because of `why`.
+    pub fn draw(&mut self, why: NeedReason) {
+        self.draw |= why.bit();
+    }
+
+    /// Commands must be recorded and submitted this frame (a compute job),
+    /// whether or not the picture is drawn.
+    pub fn record(&mut self) {
+        self.record = true;
+    }
+
+    /// Whether the picture is drawn this frame.
+    pub fn drawing(&self) -> bool {
+        self.draw != 0
+    }
+
+    /// Whether this frame records commands (it draws, or something asked to record).
+    pub fn recording(&self) -> bool {
+        self.drawing() || self.record
+    }
+
+    /// Whether `why` is among the reasons this frame is drawn.
+    pub fn because(&self, why: NeedReason) -> bool {
+        self.draw & why.bit() != 0
+    }
+
+    /// Whether the last drawn frame was drawn for `why`.
+    pub fn last_drawn_because(&self, why: NeedReason) -> bool {
+        self.last_drawn & why.bit() != 0
+    }
+
+    /// Whether the last drawn frame was drawn for anything but `why`.
+    pub fn last_drawn_for_more_than(&self, why: NeedReason) -> bool {
+        self.last_drawn & !why.bit() != 0
+    }
+
+    /// The frame is over: nothing is needed until something says so.
+    pub fn finish(&mut self) {
+        if self.draw != 0 {
+            self.last_drawn = self.draw;
+        }
+        self.draw = 0;
+        self.record = false;
+    }
+}
+
+/// The index of the last frame's submission, for a caller that paces its
+/// frames (waits for the one before last, as a swapchain would); `None`
+/// when the frame submitted nothing.
+#[derive(Resource, Debug, Default)]
+pub struct LastSubmission(pub Option<wgpu::SubmissionIndex>);
+
+/// What a system did for the frame. Each system adds up its own and sends
+/// it as a message; `schedule::gather_stats` sums the frame's messages into
+/// [`FrameStats`]. No system writes another's counters.
+#[derive(Message, Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Work {
+    /// Render and compute passes recorded.
+    pub passes: u32,
+    /// Shadow passes among them.
+    pub shadow_passes: u32,
+    /// Lit passes among them.
+    pub lit_passes: u32,
+    /// Draw calls (each instanced draw counts once).
+    pub draws: u32,
+    /// Objects drawn, summed over passes (instances of the draws).
+    pub instances: u32,
+    /// Triangles submitted in draws (all passes, all instances).
+    pub triangles: u64,
+    /// Objects drawn in the lit pass with the ripple variant.
+    pub ripple_draws: u32,
+    /// Objects drawn in the lit pass with the ripple-free variant.
+    pub plain_draws: u32,
+    /// Objects outside the camera frustum, not drawn in the lit pass.
+    pub culled: u32,
+    /// Compute dispatches.
+    pub dispatches: u32,
+    /// Bytes written with `queue.write_buffer` or at buffer creation.
+    pub bytes_uploaded: u64,
+    /// Pipelines created.
+    pub pipelines_created: u32,
+    /// Buffers and textures created.
+    pub resources_created: u32,
+    /// Readbacks completed.
+    pub readbacks: u32,
+    /// Times the CPU waited for the GPU.
+    pub gpu_waits: u32,
+    /// Command buffers submitted.
+    pub submits: u32,
+    /// Readback copies recorded (pixels, compute results).
+    pub readbacks_recorded: u32,
+    /// Lights beyond [`crate::core::limits::MAX_LIGHTS`], not shaded (an error is logged).
+    pub lights_unshaded: u32,
+    /// Casting lights that needed a shadow map beyond
+    /// [`crate::core::limits::MAX_SHADOW_LIGHTS`] and got none (an error is logged).
+    pub shadows_unmapped: u32,
+}
+
+impl Work {
+    /// Whether nothing was counted.
+    pub fn is_empty(&self) -> bool {
+        *self == Self::default()
+    }
+
+    /// Work that is only `bytes` uploaded.
+    pub fn upload(bytes: u64) -> Self {
+        Self {
+            bytes_uploaded: bytes,
+            ..Self::default()
+        }
+    }
+
+    /// Work that is only `count` buffers or textures created.
+    pub fn created(count: u32) -> Self {
+        Self {
+            resources_created: count,
+            ..Self::default()
+        }
+    }
+
+    /// Sends `self` unless it is empty.
+    pub fn send(self, messages: &mut MessageWriter<Work>) {
+        if !self.is_empty() {
+            messages.write(self);
+        }
+    }
+}
+
+impl std::ops::AddAssign for Work {
+    fn add_assign(&mut self, o: Self) {
+        self.passes += o.passes;
+        self.shadow_passes += o.shadow_passes;
+        self.lit_passes += o.lit_passes;
+        self.draws += o.draws;
+        self.instances += o.instances;
+        self.triangles += o.triangles;
+        self.ripple_draws += o.ripple_draws;
+        self.plain_draws += o.plain_draws;
+        self.culled += o.culled;
+        self.dispatches += o.dispatches;
+        self.bytes_uploaded += o.bytes_uploaded;
+        self.pipelines_created += o.pipelines_created;
+        self.resources_created += o.resources_created;
+        self.readbacks += o.readbacks;
+        self.gpu_waits += o.gpu_waits;
+        self.submits += o.submits;
+        self.readbacks_recorded += o.readbacks_recorded;
+        self.lights_unshaded += o.lights_unshaded;
+        self.shadows_unmapped += o.shadows_unmapped;
+    }
+}
+
+/// What the last frame did: its number and the sum of its systems' [`Work`].
+/// Written once per frame, by `schedule::gather_stats`, and by nothing else.
+#[derive(Resource, Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct FrameStats {
+    /// Frames rendered so far (this one included).
+    pub frame: u64,
+    /// Everything the frame's systems counted.
+    #[serde(flatten)]
+    pub work: Work,
+}
+
+impl std::ops::Deref for FrameStats {
+    type Target = Work;
+
+    /// The counters read as the stats' own fields (`stats.draws`): the frame
+    /// number is the only thing a frame knows beyond its systems' work.
+    fn deref(&self) -> &Work {
+        &self.work
+    }
+}

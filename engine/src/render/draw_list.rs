@@ -1,0 +1,56 @@
+//! The draw list: what the frame draws, as plain data. [`super::objects`]
+//! writes it in `PrepareSet::Objects`; the meshes, the lights' shadow-map
+//! choice, the batches and the lit pipelines read it. It depends on nothing
+//! else of the renderer, so each of them can read it without depending on
+//! the others.
+
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+
+/// Identifies a mesh by the parameters it is built from. Ordered, so draws
+/// can be grouped by mesh.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum MeshKey {
+    /// A UV sphere of radius 1.
+    Sphere {
+        /// Latitude bands.
+        lat: u32,
+        /// Longitude bands.
+        lon: u32,
+    },
+    /// A plane.
+    Plane {
+        /// `half_extent.x.to_bits()`.
+        x_bits: u32,
+        /// `half_extent.y.to_bits()`.
+        z_bits: u32,
+    },
+}
+
+/// One object to draw this frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DrawItem {
+    /// Which mesh (for a sphere, the unit sphere of its LOD bands).
+    pub mesh: MeshKey,
+    /// Slot of its `GpuObject` in [`ObjectBuffer`].
+    pub slot: u32,
+    /// Whether it takes the ripple variant of the lit pipeline.
+    pub ripple: bool,
+    /// Whether it is drawn into shadow maps.
+    pub casts_shadow: bool,
+    /// Whether it is inside the camera frustum.
+    pub in_view: bool,
+    /// Bounding sphere centre, world space.
+    pub centre: Vec3,
+    /// Bounding sphere radius, world units.
+    pub radius: f32,
+    /// The entity it came from.
+    pub entity: Entity,
+}
+
+/// This frame's objects, in a stable order (by entity).
+#[derive(Resource, Debug, Default)]
+pub struct DrawList {
+    /// Objects to draw.
+    pub items: Vec<DrawItem>,
+}
