@@ -1,10 +1,12 @@
 //! The egui side panel: sliders and pickers over a [`SceneControls`]
 //! snapshot, buttons that queue [`Command`]s, and the stats (frame rate, CPU
-//! and per-pass GPU time, counters, adapter) with a frame-time plot.
+//! and per-pass GPU time, counters, adapter) with a frame-time plot drawn by
+//! egui_plot.
 
 use std::collections::VecDeque;
 
 use egui::{Color32, ComboBox, Slider, Ui};
+use egui_plot::{HLine, Line, Plot, PlotPoints};
 use engine::core::components::{NoiseKind, ShadowFilter};
 use engine::render::data::FrameStats;
 use engine::render::timing::GpuTimings;
@@ -100,27 +102,35 @@ fn stats_section(ui: &mut Ui, stats: &PanelStats) {
     frame_time_plot(ui, &stats.history);
 }
 
-/// A line of frame-to-frame times, scaled to the largest in view.
+/// Frame-to-frame times as an egui_plot line, milliseconds against frames
+/// ago, with the 60 fps budget drawn for scale. Fixed in place: no zoom or
+/// drag, so the panel's scroll and the camera keep the mouse.
 fn frame_time_plot(ui: &mut Ui, history: &VecDeque<f32>) {
-    let max = history.iter().copied().fold(1.0f32, f32::max);
+    let max = history.iter().copied().fold(0.0f32, f32::max);
     ui.label(format!("frame time, last {} frames (max {max:.1} ms)", history.len()));
-    let (response, painter) = ui.allocate_painter(egui::vec2(ui.available_width(), 60.0), egui::Sense::hover());
-    let rect = response.rect;
-    painter.rect_filled(rect, 2.0, Color32::from_gray(20));
-    if history.len() < 2 {
-        return;
-    }
-    let span = (history.len() - 1) as f32;
-    let points: Vec<egui::Pos2> = history
+    let newest = history.len() as f64 - 1.0;
+    let points: PlotPoints = history
         .iter()
         .enumerate()
-        .map(|(i, &ms)| {
-            let x = rect.left() + rect.width() * i as f32 / span;
-            let y = rect.bottom() - rect.height() * (ms / max).clamp(0.0, 1.0);
-            egui::pos2(x, y)
-        })
+        .map(|(i, &ms)| [i as f64 - newest, f64::from(ms)])
         .collect();
-    painter.add(egui::Shape::line(points, egui::Stroke::new(1.0, Color32::LIGHT_GREEN)));
+    Plot::new("frame time")
+        .height(90.0)
+        .include_y(0.0)
+        .include_y(1000.0 / 60.0)
+        .include_x(-(HISTORY as f64 - 1.0))
+        .include_x(0.0)
+        .allow_zoom(false)
+        .allow_drag(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .allow_double_click_reset(false)
+        .x_axis_label("frames ago")
+        .y_axis_label("ms")
+        .show(ui, |plot| {
+            plot.hline(HLine::new("60 fps", 1000.0 / 60.0).color(Color32::DARK_GRAY));
+            plot.line(Line::new("frame time", points).color(Color32::LIGHT_GREEN));
+        });
 }
 
 fn time_section(ui: &mut Ui, c: &mut SceneControls, commands: &mut Vec<Command>) {
