@@ -439,7 +439,8 @@ fn a_frame_at_time_t_is_the_same_bit_for_bit_however_it_is_reached() {
         assert!(a == b, "two renders of t = 3 differ");
         // Back to t = 3 on the first renderer after another frame: drawn
         // again (not the kept capture), and the same.
-        direct.render_at(5.0).unwrap();
+        let d = direct.render_at(5.0).unwrap().to_rgba8();
+        assert!(a != d, "t = 5 came back as the picture of t = 3");
         let c = direct.render_at(3.0).unwrap().to_rgba8();
         assert!(direct.stats().passes > 0, "t = 3 was not drawn again");
         assert!(a == c, "rendering t = 3 again on the same renderer differs");

@@ -171,6 +171,7 @@ fn a_caster_outside_a_lights_box_is_not_drawn_into_its_map() {
 fn paused_and_unchanged_means_no_uploads_no_passes_and_the_last_image() {
     for ctx in &adapters() {
         let (mut r, _) = default_scene(ctx);
+        r.render_at(1.0).unwrap();
         let a = r.render_at(2.0).unwrap();
         let s = r.stats();
         assert!(s.passes > 0 && s.bytes_uploaded > 0);
