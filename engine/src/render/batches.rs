@@ -7,12 +7,14 @@
 
 use bevy_ecs::prelude::*;
 
+use super::bindings;
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawList, MeshKey};
 use super::gpu_types::{GpuInstance, INSTANCE_STRIDE};
 use super::lights::PreparedLights;
 use super::meshes::MeshCache;
+use super::objects::ObjectBuffer;
 use super::upload::DirtyUpload;
 
 /// One instanced draw.
@@ -110,27 +112,48 @@ pub fn prepare_batches(
     batches.slots = slots;
 }
 
-/// Records `batch` as one instanced draw into `pass` (the pipeline and bind
-/// groups already set), counted into `work`.
-pub fn draw_batch(
-    pass: &mut wgpu::RenderPass<'_>,
-    batch: &Batch,
-    instances: &wgpu::Buffer,
-    meshes: &MeshCache,
-    work: &mut Work,
-) {
-    let Some(mesh) = meshes.get(&batch.mesh) else {
-        return;
-    };
-    let start = u64::from(batch.first) * INSTANCE_STRIDE;
-    let end = start + u64::from(batch.count) * INSTANCE_STRIDE;
-    pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-    pass.set_vertex_buffer(1, instances.slice(start..end));
-    pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
-    pass.draw_indexed(0..mesh.index_count, 0, 0..batch.count);
-    work.draws += 1;
-    work.instances += batch.count;
-    work.triangles += u64::from(mesh.index_count / 3) * u64::from(batch.count);
+/// What a pass records instanced draws from: the frame's batches, the
+/// meshes and the objects' bind group (group 1).
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct InstancedDraws<'w> {
+    /// This frame's batches and their instance buffer.
+    pub batches: Res<'w, Batches>,
+    /// The meshes the batches name.
+    pub meshes: Res<'w, MeshCache>,
+    /// The objects storage buffer the instances index.
+    pub objects: Res<'w, ObjectBuffer>,
+}
+
+impl InstancedDraws<'_> {
+    /// Binds the objects (group 1) and records `batches` as one instanced
+    /// draw each (the pipeline and group 0 already set), counted into `work`.
+    pub fn draw<'b>(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        batches: impl IntoIterator<Item = &'b Batch>,
+        work: &mut Work,
+    ) {
+        pass.set_bind_group(bindings::group::OBJECT, &self.objects.bind_group, &[]);
+        for batch in batches {
+            self.draw_one(pass, batch, work);
+        }
+    }
+
+    fn draw_one(&self, pass: &mut wgpu::RenderPass<'_>, batch: &Batch, work: &mut Work) {
+        let Some(mesh) = self.meshes.get(&batch.mesh) else {
+            return;
+        };
+        let instances = self.batches.instances.buffer();
+        let start = u64::from(batch.first) * INSTANCE_STRIDE;
+        let end = start + u64::from(batch.count) * INSTANCE_STRIDE;
+        pass.set_vertex_buffer(0, mesh.vertices.slice(..));
+        pass.set_vertex_buffer(1, instances.slice(start..end));
+        pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
+        pass.draw_indexed(0..mesh.index_count, 0, 0..batch.count);
+        work.draws += 1;
+        work.instances += batch.count;
+        work.triangles += u64::from(mesh.index_count / 3) * u64::from(batch.count);
+    }
 }
 
 #[cfg(test)]

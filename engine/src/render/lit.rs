@@ -8,13 +8,13 @@ use std::collections::HashMap;
 
 use bevy_ecs::prelude::*;
 
-use super::batches::{Batches, draw_batch};
+use super::batches::InstancedDraws;
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{FrameEncoder, FrameTarget, RenderSettings, Work};
 use super::draw_list::DrawList;
 use super::lights::PreparedLights;
-use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
+use super::meshes::{MESH_PRIMITIVE, mesh_vertex_state};
 use super::objects::ObjectBuffer;
 use super::schedule::{PrepareSet, RenderSet, frame_drawn};
 use super::shaders;
@@ -381,19 +381,11 @@ pub struct LitState<'w> {
     bind_group: Res<'w, LitBindGroup>,
 }
 
-/// What the lit pass draws.
-#[derive(bevy_ecs::system::SystemParam)]
-pub struct LitDraws<'w> {
-    batches: Res<'w, Batches>,
-    meshes: Res<'w, MeshCache>,
-    objects: Res<'w, ObjectBuffer>,
-}
-
 /// Records the lit pass: clear, one instanced draw per (variant, mesh) of
 /// the objects in view, resolve into the output.
 pub fn lit_pass(
     state: LitState,
-    draws: LitDraws,
+    draws: InstancedDraws,
     mut timer: ResMut<GpuTimer>,
     mut encoder: ResMut<FrameEncoder>,
     mut work: MessageWriter<Work>,
@@ -458,25 +450,18 @@ pub fn lit_pass(
         return;
     }
     pass.set_bind_group(bindings::group::VIEW, group, &[]);
-    pass.set_bind_group(bindings::group::OBJECT, &draws.objects.bind_group, &[]);
     for variant in [false, true] {
         let Some(pipeline) = pipelines.get(&keys.key(variant)) else {
             continue;
         };
         pass.set_pipeline(pipeline);
-        for batch in draws.batches.lit.iter().filter(|b| b.ripple == variant) {
-            draw_batch(
-                &mut pass,
-                batch,
-                draws.batches.instances.buffer(),
-                &draws.meshes,
-                &mut done,
-            );
-            if variant {
-                done.ripple_draws += batch.count;
-            } else {
-                done.plain_draws += batch.count;
-            }
+        let batches: Vec<_> = draws.batches.lit.iter().filter(|b| b.ripple == variant).collect();
+        let objects: u32 = batches.iter().map(|b| b.count).sum();
+        draws.draw(&mut pass, batches, &mut done);
+        if variant {
+            done.ripple_draws += objects;
+        } else {
+            done.plain_draws += objects;
         }
     }
     drop(pass);

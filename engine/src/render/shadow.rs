@@ -10,13 +10,13 @@
 use bevy_ecs::prelude::*;
 use bytemuck::Zeroable;
 
-use super::batches::{Batches, draw_batch};
+use super::batches::InstancedDraws;
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{FrameEncoder, RenderSettings, Work};
 use super::gpu_types::{GpuShadowView, GpuShadowViewSlot, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
 use super::lights::PreparedLights;
-use super::meshes::{MESH_PRIMITIVE, MeshCache, mesh_vertex_state};
+use super::meshes::{MESH_PRIMITIVE, mesh_vertex_state};
 use super::objects::ObjectBuffer;
 use super::schedule::{PrepareSet, RenderSet, frame_drawn};
 use super::shaders;
@@ -296,9 +296,7 @@ pub fn prepare_shadow_maps(
 pub struct ShadowDraws<'w> {
     maps: Res<'w, ShadowMaps>,
     pipeline: Res<'w, ShadowPipeline>,
-    batches: Res<'w, Batches>,
-    meshes: Res<'w, MeshCache>,
-    objects: Res<'w, ObjectBuffer>,
+    draws: InstancedDraws<'w>,
 }
 
 /// Records one depth pass per shadow layer, drawing the casters inside that
@@ -310,13 +308,7 @@ pub fn shadow_pass(
     mut encoder: ResMut<FrameEncoder>,
     mut work: MessageWriter<Work>,
 ) {
-    let ShadowDraws {
-        maps,
-        pipeline,
-        batches,
-        meshes,
-        objects,
-    } = draws;
+    let ShadowDraws { maps, pipeline, draws } = draws;
     let Some(encoder) = encoder.get() else {
         return;
     };
@@ -349,10 +341,8 @@ pub fn shadow_pass(
             &maps.view_bind_group,
             &[(u64::from(layer) * UNIFORM_STRIDE) as u32],
         );
-        pass.set_bind_group(bindings::group::OBJECT, &objects.bind_group, &[]);
-        for batch in batches.shadow.get(layer as usize).into_iter().flatten() {
-            draw_batch(&mut pass, batch, batches.instances.buffer(), &meshes, &mut done);
-        }
+        let batches = draws.batches.shadow.get(layer as usize).into_iter().flatten();
+        draws.draw(&mut pass, batches, &mut done);
     }
     encoder.pop_debug_group();
     done.send(&mut work);
