@@ -4,15 +4,21 @@
 //! shadow maps sampled with a comparison sampler, and a compute job whose result
 //! is read back without stalling the frame.
 //!
-//! The crate has two halves, split by dependency direction:
+//! Its parts depend on each other one way, `app`, `error` ← `core` ←
+//! `render` ← `headless` ← `lab` (a test enforces it; docs/architecture.md
+//! draws it):
 //!
-//! * [`core`] is GPU-free: components, motion systems, time, meshes, math and the
-//!   default scene. A test can tick it headless with no device at all.
-//! * [`render`] depends on `core` (never the reverse) and turns components into
-//!   GPU work through systems ordered by [`render::RenderSet`].
+//! * [`core`] is GPU-free: components, motion systems, time, meshes, math, the
+//!   default scene and its files, the camera choice. A test can tick it
+//!   headless with no device at all.
+//! * [`render`] turns components into GPU work through systems ordered by
+//!   [`render::RenderSet`] and, inside `Prepare`, [`render::PrepareSet`].
+//! * [`headless::HeadlessRenderer`] is the shortest path from a scene to pixels.
+//! * `lab` (feature `lab`) measures the engine: the ground truth, the accuracy
+//!   sweep, frame cost, soak, stress, the scene state as JSON. Users of the
+//!   engine do not compile it unless they ask for it.
 //!
-//! [`App`] and [`Plugin`] mirror bevy_app's shape without depending on it;
-//! [`headless::HeadlessRenderer`] is the shortest path from a scene to pixels.
+//! [`App`] and [`Plugin`] mirror bevy_app's shape without depending on it.
 
 pub mod app;
 pub mod core;

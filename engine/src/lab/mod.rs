@@ -2,7 +2,7 @@
 //! is compiled unless the `lab` feature is on (the `game` binary and the
 //! workspace tests turn it on; a user of the engine does not pay for it).
 //!
-//! * [`reference`]: the ground truth, an independent f64 CPU renderer of the
+//! * [`mod@reference`]: the ground truth, an independent f64 CPU renderer of the
 //!   same World. It reads `core` only, never `render`, so agreement between
 //!   the two means something.
 //! * [`accuracy`]: run time against error over the quality knobs.

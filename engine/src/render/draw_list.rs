@@ -32,7 +32,7 @@ pub enum MeshKey {
 pub struct DrawItem {
     /// Which mesh (for a sphere, the unit sphere of its LOD bands).
     pub mesh: MeshKey,
-    /// Slot of its `GpuObject` in [`ObjectBuffer`].
+    /// Slot of its `GpuObject` in [`super::objects::ObjectBuffer`].
     pub slot: u32,
     /// Whether it takes the ripple variant of the lit pipeline.
     pub ripple: bool,
