@@ -549,3 +549,55 @@ fn a_sphere_spawned_by_the_user_is_drawn_in_every_pass() {
         assert!(without != gone, "the user's sphere is visible in the frame");
     }
 }
+
+#[test]
+fn a_target_the_adapter_cannot_hold_is_refused_with_its_limits_before_anything_is_made() {
+    use engine::EngineError;
+    use engine::render::target_memory::{TargetMemory, check_offscreen_fits};
+    for ctx in adapters() {
+        let srgb = wgpu::TextureFormat::Rgba8UnormSrgb;
+        // 100 px of 4 bytes is a 400-byte row, padded to 512 for the copy.
+        let m = TargetMemory::estimate(&ctx, 100, 10, srgb, 1);
+        assert_eq!(
+            (m.samples, m.output, m.color, m.depth, m.readback),
+            (1, 4_000, 0, 4_000, 5_120)
+        );
+        let m = TargetMemory::estimate(&ctx, 640, 480, wgpu::TextureFormat::Rgba16Float, 4);
+        if m.samples == 4 {
+            assert_eq!((m.output, m.color, m.depth), (2_457_600, 9_830_400, 4_915_200));
+        }
+        assert_eq!(m.total(), m.output + m.color + m.depth + m.readback);
+
+        let limits = ctx.device.limits();
+        let side = limits.max_texture_dimension_2d;
+        let before = DeviceCounts::read(&ctx);
+        match check_offscreen_fits(&ctx, side + 1, 8, srgb, 4) {
+            Err(e @ EngineError::TargetTooLarge { .. }) => {
+                let text = e.to_string();
+                assert!(text.contains(&format!("largest texture side is {side}")), "{text}");
+                assert!(text.contains(&ctx.describe()), "it names the adapter: {text}");
+            }
+            other => panic!("{} wide passed: {other:?}", side + 1),
+        }
+        // Within the side limit but over one allocation: every side at its
+        // maximum with 4× MSAA is at least 16 × side² bytes of colour.
+        let m = TargetMemory::estimate(&ctx, side, side, srgb, 4);
+        if m.largest().1 > limits.max_buffer_size {
+            let e = check_offscreen_fits(&ctx, side, side, srgb, 4).unwrap_err().to_string();
+            assert!(e.contains("in one allocation"), "{e}");
+            let renderer = HeadlessRenderer::with_context(
+                ctx.clone(),
+                HeadlessOptions {
+                    width: side,
+                    height: side,
+                    msaa: 4,
+                    ..HeadlessOptions::default()
+                },
+            );
+            assert!(matches!(renderer, Err(EngineError::TargetTooLarge { .. })));
+        }
+        let made = DeviceCounts::read(&ctx).since(&before);
+        assert!(made.nothing_new(), "refusing created nothing on the device: {made:?}");
+        check_offscreen_fits(&ctx, 320, 240, srgb, 4).expect("a small target fits");
+    }
+}

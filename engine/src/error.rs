@@ -108,6 +108,25 @@ pub enum EngineError {
         /// wgpu's reason.
         source: wgpu::RequestDeviceError,
     },
+    /// An offscreen target this adapter cannot hold, refused before anything is created.
+    #[error(
+        "a {width}×{height} target at {samples}× MSAA does not fit {adapter}: {reason}; \
+         its targets would take about {total_mib} MiB in all (lower --width/--height or --msaa)"
+    )]
+    TargetTooLarge {
+        /// Width asked for, pixels.
+        width: u32,
+        /// Height asked for, pixels.
+        height: u32,
+        /// MSAA samples the adapter would use.
+        samples: u32,
+        /// Adapter name and backend.
+        adapter: String,
+        /// Which limit it passes.
+        reason: String,
+        /// Estimated memory of all the targets, MiB.
+        total_mib: u64,
+    },
     /// A window surface could not be created or configured.
     #[error("window surface: {0}")]
     Surface(String),

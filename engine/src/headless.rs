@@ -14,6 +14,7 @@ use crate::render::capture::{Capture, CaptureRequest, CapturedFrame};
 use crate::render::compute::{ComputeJob, ComputeResult};
 use crate::render::context::GpuContext;
 use crate::render::data::{FrameStats, FrameTarget};
+use crate::render::target_memory::check_offscreen_fits;
 use crate::render::{RenderPlugin, RenderSettings};
 
 /// Size and format of a headless target.
@@ -58,6 +59,7 @@ impl HeadlessRenderer {
     /// A renderer on an existing device, with an empty scene.
     pub fn with_context(ctx: GpuContext, options: HeadlessOptions) -> Result<Self, EngineError> {
         SceneError::count("msaa", u64::from(options.msaa), 1, 16)?;
+        check_offscreen_fits(&ctx, options.width, options.height, options.format, options.msaa)?;
         let target = FrameTarget::offscreen(&ctx, options.width, options.height, options.format)?;
         let mut app = App::new();
         app.insert_resource(ctx.clone())

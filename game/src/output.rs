@@ -41,7 +41,9 @@ impl fmt::Display for AppError {
 impl From<EngineError> for AppError {
     fn from(e: EngineError) -> Self {
         match e {
-            EngineError::Scene(_) | EngineError::UnknownBackend(_) => AppError::Usage(e.to_string()),
+            EngineError::Scene(_) | EngineError::UnknownBackend(_) | EngineError::TargetTooLarge { .. } => {
+                AppError::Usage(e.to_string())
+            }
             _ => AppError::Runtime(e.to_string()),
         }
     }
@@ -63,8 +65,16 @@ pub fn load_scene(path: Option<&Path>) -> Result<engine::core::scene_file::Scene
     }
 }
 
-/// Checks before any rendering that `path`'s folder exists and is writable.
+/// Checks before any rendering that `path` names a file (not a folder) whose
+/// folder exists and is writable.
 pub fn check_writable(path: &Path) -> Result<(), AppError> {
+    if path.is_dir() {
+        return Err(AppError::Usage(format!(
+            "cannot write {}: it is a directory; give a file name, such as {}",
+            path.display(),
+            path.join("frame.png").display()
+        )));
+    }
     let tmp = temp_path(path);
     std::fs::File::create(&tmp)
         .and_then(|_| std::fs::remove_file(&tmp))

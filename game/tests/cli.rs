@@ -120,6 +120,50 @@ fn an_unwritable_output_is_refused_before_rendering() {
 }
 
 #[test]
+fn a_folder_as_output_is_refused_before_rendering() {
+    let dir = out_dir("folder_out");
+    for args in [
+        vec!["render", "--out", dir.to_str().unwrap()],
+        vec!["render", "--out", "f.png", "--state", dir.to_str().unwrap()],
+    ] {
+        let o = game().current_dir(&dir).args(&args).output().unwrap();
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("is a directory"), "{args:?}: {err}");
+        assert!(
+            !err.contains("adapter:"),
+            "{args:?} should fail before choosing an adapter: {err}"
+        );
+    }
+    assert!(!dir.join("f.png").exists(), "nothing may be rendered");
+}
+
+#[test]
+fn a_target_larger_than_the_adapter_allows_is_refused_before_any_gpu_work() {
+    let dir = out_dir("huge_target");
+    let png = dir.join("huge.png");
+    let o = game()
+        .args(["render", "--width", "16384", "--height", "16384", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("16384×16384 target"), "the message names the size: {err}");
+    assert!(
+        err.contains("MiB in all"),
+        "the message estimates the targets' memory: {err}"
+    );
+    assert!(
+        err.contains("largest texture side") || err.contains("in one allocation"),
+        "the message names the adapter's limit: {err}"
+    );
+    assert!(!err.contains("GPU error"), "nothing may reach the GPU: {err}");
+    assert!(!err.contains("adapter:"), "no renderer may be created: {err}");
+    assert!(!png.exists());
+}
+
+#[test]
 fn without_a_display_the_window_exits_2_and_points_to_render() {
     let o = game()
         .env_remove("DISPLAY")

@@ -11,8 +11,9 @@
 //! [`shaders`] beside them; then the prepare steps in their order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
 //! passes ([`shadow`], [`lit`], [`overlay`], [`compute`]) and the frame's
-//! edges ([`capture`], [`timing`], [`window_surface`]). This file sits on
-//! top and nothing imports it.
+//! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
+//! checks a size against the adapter before any target is created. This
+//! file sits on top and nothing imports it.
 
 pub mod batches;
 pub mod bindings;
@@ -32,6 +33,7 @@ pub mod schedule;
 pub mod shaders;
 pub mod shadow;
 pub mod surface;
+pub mod target_memory;
 pub mod timing;
 pub mod upload;
 pub mod view;
