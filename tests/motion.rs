@@ -302,3 +302,46 @@ fn removal_events_do_not_accumulate_across_frames() {
         "removal events must be dropped after two frames, or long runs leak them"
     );
 }
+
+fn users_system_after_wander() {}
+
+#[test]
+fn the_schedule_order_lists_systems_in_run_order_under_their_sets() {
+    let mut app = App::new();
+    app.add_plugin(CorePlugin);
+    app.add_systems(
+        Update,
+        users_system_after_wander
+            .in_set(engine::core::MotionSet::Motion)
+            .after(engine::core::motion::wander_system),
+    );
+    let order = app.schedule_order(Update).expect("the update schedule builds");
+    let names: Vec<&str> = order.systems.iter().map(|s| s.name.as_str()).collect();
+    let at = |n: &str| {
+        names
+            .iter()
+            .position(|&x| x == n)
+            .unwrap_or_else(|| panic!("{n} missing: {names:?}"))
+    };
+    assert_eq!(names[0], "advance_time", "time comes first: {names:?}");
+    assert!(at("wander_system") < at("users_system_after_wander"));
+    assert!(
+        at("users_system_after_wander") < at("propagate_transforms"),
+        "{names:?}"
+    );
+    let user = &order.systems[at("users_system_after_wander")];
+    assert_eq!(user.sets, ["Motion"]);
+    // The outline: a heading when the sets change, systems indented under it.
+    let text = order.to_string();
+    assert!(text.starts_with("Update\n  Time\n    advance_time\n"), "{text}");
+    assert_eq!(
+        text.matches("\n  Motion\n").count(),
+        1,
+        "one heading per run of a set:\n{text}"
+    );
+    assert!(text.contains("\n    users_system_after_wander\n"), "{text}");
+    // A label that was never added is an error, not a panic.
+    #[derive(bevy_ecs::schedule::ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+    struct Missing;
+    assert!(app.schedule_order(Missing).is_err());
+}

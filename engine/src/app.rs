@@ -23,6 +23,27 @@ pub trait Plugin {
 }
 
 /// A world and its schedules.
+///
+/// Plugins add resources and systems; [`App::update`] runs [`Update`],
+/// [`App::render`] runs [`Render`]. Without [`crate::render::RenderPlugin`]
+/// there is no GPU work at all:
+///
+/// ```
+/// use engine::prelude::*;
+///
+/// let mut app = App::new();
+/// app.add_plugin(CorePlugin);
+/// let spinner = app.world.spawn((
+///     Transform::default(),
+///     GlobalTransform::default(),
+///     Spin { axis: Vec3::Y, rate: std::f64::consts::FRAC_PI_2, phase: 0.0 },
+/// )).id();
+/// app.world.resource_mut::<Time>().set_seconds(1.0);
+/// app.update();
+/// // A quarter turn about +Y takes +X to -Z.
+/// let rotation = app.world.get::<Transform>(spinner).unwrap().rotation;
+/// assert!((rotation * Vec3::X - Vec3::NEG_Z).length() < 1e-6);
+/// ```
 pub struct App {
     /// All entities and resources.
     pub world: World,

@@ -43,6 +43,31 @@ impl Default for HeadlessOptions {
 }
 
 /// An app rendering into an offscreen texture.
+///
+/// Spawn entities through [`HeadlessRenderer::world`], then render a time and
+/// read the pixels back. Here a red sphere is put between the default camera
+/// and what it looks at, so it covers the centre of the picture:
+///
+/// ```
+/// use engine::headless::{HeadlessOptions, HeadlessRenderer};
+/// use engine::prelude::*;
+///
+/// # fn main() -> Result<(), Box<dyn std::error::Error>> {
+/// let options = HeadlessOptions { width: 160, height: 120, ..HeadlessOptions::default() };
+/// let (mut renderer, _scene) = HeadlessRenderer::with_default_scene(options)?;
+/// renderer.world().spawn((
+///     Sphere::new(1.0, 24, 24)?,
+///     Material { base_color: Vec3::new(1.0, 0.0, 0.0), ..Material::default() },
+///     Transform::from_translation(Vec3::new(0.0, 2.2, -6.6)),
+///     GlobalTransform::default(),
+/// ));
+/// let frame = renderer.render_at(1.0)?.to_rgba8();
+/// assert_eq!(frame.dimensions(), (160, 120));
+/// let [r, g, b, _] = frame.get_pixel(80, 60).0;
+/// assert!(r > 2 * g.max(b), "the centre is the red sphere, not ({r}, {g}, {b})");
+/// # Ok(())
+/// # }
+/// ```
 pub struct HeadlessRenderer {
     /// The app: add entities, systems and resources through `app.world`.
     pub app: App,

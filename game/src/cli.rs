@@ -30,6 +30,17 @@ pub enum Command {
     /// Advance the scene to 10³, 10⁶ and 10⁹ s and report every moving
     /// quantity's worst deviation from its f64 closed form (no GPU needed).
     Stress(StressArgs),
+    /// Print both schedules' systems in run order with their sets (the
+    /// window's frame, or `render`'s with --headless).
+    Schedule(ScheduleArgs),
+}
+
+/// Options of `game schedule`.
+#[derive(Args, Debug, Clone)]
+pub struct ScheduleArgs {
+    /// The frame of `game render` (no overlay, no window surface) instead of the window's.
+    #[arg(long)]
+    pub headless: bool,
 }
 
 /// Options of `game stress`.

@@ -1,5 +1,6 @@
 //! `game`: the seed scene in a window (the default), or rendered headless
-//! with `game render`; `game stress` reports numerical stability. Exit codes:
+//! with `game render`; `game stress` reports numerical stability; `game
+//! schedule` prints the order of a frame's systems. Exit codes:
 //! 0 success, 1 a `stress --check` over its limits, 2 invalid input (bad flags
 //! or values, no display), 3 a failure at run time (no adapter, GPU error, I/O).
 
@@ -13,6 +14,7 @@ mod panel;
 mod perf_cmd;
 mod render_cmd;
 mod scene_cmd;
+mod schedule_cmd;
 mod script;
 mod stress_cmd;
 mod window;
@@ -32,6 +34,7 @@ fn main() -> ExitCode {
         Some(cli::Command::Stress(args)) => stress_cmd::run(&args),
         Some(cli::Command::Bench(args)) => bench_cmd::run(&args),
         Some(cli::Command::Scene(args)) => scene_cmd::run(&args),
+        Some(cli::Command::Schedule(args)) => schedule_cmd::run(&args),
         None => window::run(&cli.window),
     };
     match result {

@@ -118,6 +118,15 @@ struct Running {
     screenshots: u32,
 }
 
+/// The window's features, in order: the engine's core and render, the egui
+/// overlay and the window surface. `game schedule` prints what they add.
+pub fn add_plugins(app: &mut App) {
+    app.add_plugin(CorePlugin)
+        .add_plugin(RenderPlugin)
+        .add_plugin(OverlayPlugin)
+        .add_plugin(WindowSurfacePlugin);
+}
+
 impl Running {
     fn new(
         event_loop: &ActiveEventLoop,
@@ -157,10 +166,7 @@ impl Running {
                 msaa: args.msaa,
                 ..RenderSettings::default()
             });
-        app.add_plugin(CorePlugin)
-            .add_plugin(RenderPlugin)
-            .add_plugin(OverlayPlugin)
-            .add_plugin(WindowSurfacePlugin);
+        add_plugins(&mut app);
         app.world.resource_mut::<Time>().set_seconds(args.time);
         scene.spawn(&mut app.world);
         // Every camera of the scene gets the orbit controller.

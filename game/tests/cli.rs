@@ -621,3 +621,69 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "a missing CSV is refused: {}", stderr(&o));
 }
+
+/// The README's listing of a frame, between its two markers.
+fn readme_schedule() -> String {
+    let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
+    let begin = "<!-- game schedule: begin -->\n";
+    let end = "<!-- game schedule: end -->";
+    let start = readme.find(begin).expect("README has the schedule's begin marker") + begin.len();
+    let stop = readme[start..].find(end).expect("and its end marker") + start;
+    let block = readme[start..stop].trim();
+    block
+        .strip_prefix("```text\n")
+        .and_then(|b| b.strip_suffix("```"))
+        .unwrap_or(block)
+        .to_string()
+}
+
+#[test]
+fn game_schedule_lists_both_schedules_as_the_readme_shows_them() {
+    let o = game().arg("schedule").output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let listing = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert_eq!(
+        readme_schedule(),
+        listing,
+        "README.md's \"shape of a frame\" is out of date: paste `game schedule`'s output between its markers"
+    );
+    // The order a frame needs, whatever the listing's layout.
+    let at = |name: &str| {
+        listing
+            .lines()
+            .position(|l| l.trim() == name)
+            .unwrap_or_else(|| panic!("{name} is not listed:\n{listing}"))
+    };
+    let frame = [
+        "Update",
+        "advance_time",
+        "wander_system",
+        "Render",
+        "detect_changes",
+        "prepare_view",
+        "prepare_objects",
+        "prepare_lights",
+        "prepare_batches",
+        "shadow_pass",
+        "lit_pass",
+        "overlay_pass",
+        "submit_frame",
+        "present_surface",
+    ];
+    for pair in frame.windows(2) {
+        assert!(
+            at(pair[0]) < at(pair[1]),
+            "{} must run before {}:\n{listing}",
+            pair[0],
+            pair[1]
+        );
+    }
+    // The headless frame has neither the overlay nor the window surface.
+    let o = game().args(["schedule", "--headless"]).output().unwrap();
+    let headless = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && headless.contains("lit_pass"), "{headless}");
+    assert!(
+        !headless.contains("overlay_pass") && !headless.contains("present_surface"),
+        "{headless}"
+    );
+}

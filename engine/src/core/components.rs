@@ -17,6 +17,17 @@ pub const MIN_BANDS: u32 = 3;
 pub const MAX_BANDS: u32 = 4096;
 
 /// A tessellated sphere, centred on its entity's origin.
+///
+/// ```
+/// use engine::prelude::*;
+///
+/// let seed = Sphere::new(1.0, 40, 40).expect("the original's 40 × 40 sphere");
+/// assert_eq!((seed.lat_bands, seed.lon_bands), (40, 40));
+/// // What a user can get wrong is an error naming the field, not a panic.
+/// let err = Sphere::new(1.0, 2, 40).unwrap_err().to_string();
+/// assert!(err.contains("sphere.lat_bands"), "{err}");
+/// assert!(Sphere::new(-1.0, 40, 40).is_err());
+/// ```
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Sphere {
     /// Radius in world units.

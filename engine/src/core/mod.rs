@@ -38,6 +38,24 @@ pub enum MotionSet {
 }
 
 /// Adds time, the scene resources and the motion systems.
+///
+/// It also checks every scene component when it is added or changed. A bad
+/// value from user code is refused, not passed on to the GPU:
+///
+/// ```
+/// use engine::core::validate::RejectedInput;
+/// use engine::prelude::*;
+///
+/// let mut app = App::new();
+/// app.add_plugin(CorePlugin);
+/// // A struct literal skips `Sphere::new`'s check.
+/// let bad = app.world.spawn((Sphere { radius: f32::NAN, lat_bands: 40, lon_bands: 40 }, Transform::default())).id();
+/// app.update();
+/// assert!(app.world.get::<Sphere>(bad).is_none(), "the NaN sphere is removed");
+/// let rejected = &app.world.resource::<RejectedInput>().0;
+/// assert_eq!((rejected[0].0, rejected[0].1), (bad, "Sphere"));
+/// assert!(rejected[0].2.to_string().contains("sphere.radius"));
+/// ```
 pub struct CorePlugin;
 
 impl Plugin for CorePlugin {
@@ -62,15 +80,21 @@ impl Plugin for CorePlugin {
                 time::advance_time,
                 spawner::spawn_requested_spheres,
                 camera_control::control_camera,
-                reject::<components::Sphere>,
-                reject::<components::Plane>,
-                reject::<components::Material>,
-                reject::<components::PointLight>,
-                reject::<components::Camera>,
-                reject::<motion::Wander>,
-                reject::<motion::Spin>,
-                reject::<motion::Orbit>,
-                reject::<motion::ColorCycle>,
+                // Each validator removes only its own component type, which
+                // no other validator reads: one sync point after them all
+                // (the set's edge) applies every removal before motion.
+                (
+                    reject::<components::Sphere>,
+                    reject::<components::Plane>,
+                    reject::<components::Material>,
+                    reject::<components::PointLight>,
+                    reject::<components::Camera>,
+                    reject::<motion::Wander>,
+                    reject::<motion::Spin>,
+                    reject::<motion::Orbit>,
+                    reject::<motion::ColorCycle>,
+                )
+                    .chain_ignore_deferred(),
             )
                 .chain()
                 .in_set(MotionSet::Time),
