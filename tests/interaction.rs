@@ -119,15 +119,7 @@ fn idle_input_leaves_the_camera_unchanged() {
 #[test]
 fn spawned_spheres_wander_and_are_drawn_then_removed() {
     for ctx in &adapters() {
-        let mut r = HeadlessRenderer::with_context(
-            ctx.clone(),
-            HeadlessOptions {
-                width: 160,
-                height: 120,
-                ..HeadlessOptions::default()
-            },
-        )
-        .unwrap();
+        let mut r = HeadlessRenderer::with_context(ctx.clone(), HeadlessOptions::sized(160, 120)).unwrap();
         spawn_default_scene(r.world());
         r.set_time(2.0).unwrap();
         r.render().unwrap();

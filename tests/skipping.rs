@@ -22,15 +22,7 @@ use engine_tests::{adapters, observe_frame};
 use glam::Vec3;
 
 fn default_scene(ctx: &GpuContext) -> (HeadlessRenderer, DefaultScene) {
-    let mut r = HeadlessRenderer::with_context(
-        ctx.clone(),
-        HeadlessOptions {
-            width: 160,
-            height: 120,
-            ..HeadlessOptions::default()
-        },
-    )
-    .unwrap();
+    let mut r = HeadlessRenderer::with_context(ctx.clone(), HeadlessOptions::sized(160, 120)).unwrap();
     let scene = spawn_default_scene(r.world());
     (r, scene)
 }

@@ -59,15 +59,7 @@ fn a_leak_would_be_seen_by_the_counters() {
 }
 
 fn renderer(ctx: &GpuContext) -> HeadlessRenderer {
-    let mut r = HeadlessRenderer::with_context(
-        ctx.clone(),
-        HeadlessOptions {
-            width: 64,
-            height: 48,
-            ..HeadlessOptions::default()
-        },
-    )
-    .unwrap();
+    let mut r = HeadlessRenderer::with_context(ctx.clone(), HeadlessOptions::sized(64, 48)).unwrap();
     spawn_default_scene(r.world());
     r
 }

@@ -30,6 +30,17 @@ pub struct HeadlessOptions {
     pub msaa: u32,
 }
 
+impl HeadlessOptions {
+    /// A `width × height` sRGB target with the engine's default MSAA.
+    pub fn sized(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for HeadlessOptions {
     /// The original's 800 × 600, sRGB, with the engine's default 4× MSAA.
     fn default() -> Self {
@@ -53,8 +64,7 @@ impl Default for HeadlessOptions {
 /// use engine::prelude::*;
 ///
 /// # fn main() -> Result<(), Box<dyn std::error::Error>> {
-/// let options = HeadlessOptions { width: 160, height: 120, ..HeadlessOptions::default() };
-/// let (mut renderer, _scene) = HeadlessRenderer::with_default_scene(options)?;
+/// let (mut renderer, _scene) = HeadlessRenderer::with_default_scene(HeadlessOptions::sized(160, 120))?;
 /// renderer.world().spawn((
 ///     Sphere::new(1.0, 24, 24)?,
 ///     Material { base_color: Vec3::new(1.0, 0.0, 0.0), ..Material::default() },

@@ -122,7 +122,10 @@
 
 // The example that ticks a world shows a `#[test]` function as a user writes
 // it; a hidden macro runs its body, so the doc-test does execute it.
-#![expect(clippy::test_attr_in_doctest, reason = "the #[test] example runs through a hidden macro")]
+#![expect(
+    clippy::test_attr_in_doctest,
+    reason = "the #[test] example runs through a hidden macro"
+)]
 
 pub mod app;
 pub mod core;

@@ -328,21 +328,9 @@ fn markdown(ctx: &GpuContext, rows: &[Row], size: (u32, u32), times: &[f64], spp
     s
 }
 
-/// Makes the bundled DejaVu Sans plotters' "sans-serif" (no system fonts needed).
-pub fn register_font() {
-    static FONT: std::sync::Once = std::sync::Once::new();
-    FONT.call_once(|| {
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            plotters::style::FontStyle::Normal,
-            crate::fonts::DEJAVU_SANS,
-        );
-    });
-}
-
 fn plot(path: &Path, rows: &[Row], adapter: &str, (default, original): (Quality, Quality)) -> Result<(), String> {
     use plotters::prelude::*;
-    register_font();
+    crate::plots::register_font();
     let root = BitMapBackend::new(path, (1000, 640)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let (t_min, t_max) = rows
@@ -422,13 +410,7 @@ fn plot(path: &Path, rows: &[Row], adapter: &str, (default, original): (Quality,
                 .map_err(|e| e.to_string())?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    crate::plots::draw_legend(&mut chart)?;
     root.present().map_err(|e| e.to_string())?;
     Ok(())
 }

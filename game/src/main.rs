@@ -12,6 +12,7 @@ mod fonts;
 mod output;
 mod panel;
 mod perf_cmd;
+mod plots;
 mod render_cmd;
 mod scene_cmd;
 mod schedule_cmd;

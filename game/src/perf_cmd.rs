@@ -279,7 +279,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
 /// with a line of slope 1 (linear growth) through the first point for reference.
 fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
     use plotters::prelude::*;
-    crate::accuracy_cmd::register_font();
+    crate::plots::register_font();
     let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let max_work = lines.iter().map(|l| l.work).fold(10.0, f64::max);
@@ -330,12 +330,6 @@ fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
             .draw_series(LineSeries::new(linear, color.mix(0.4).stroke_width(1)))
             .map_err(|e| e.to_string())?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 14))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    crate::plots::draw_legend(&mut chart)?;
     root.present().map_err(|e| e.to_string())
 }

@@ -15,12 +15,7 @@ pub fn run(args: &ScheduleArgs) -> Result<(), AppError> {
     let mut headless;
     let mut windowed;
     let app: &mut App = if args.headless {
-        let options = HeadlessOptions {
-            width: 64,
-            height: 64,
-            ..HeadlessOptions::default()
-        };
-        headless = HeadlessRenderer::new(options)?;
+        headless = HeadlessRenderer::new(HeadlessOptions::sized(64, 64))?;
         &mut headless.app
     } else {
         // The window's app, with a target that has no texture yet: the
