@@ -211,12 +211,14 @@ fn start_xvfb() -> Xvfb {
 #[test]
 fn the_window_opens_and_presents_frames_under_xvfb() {
     let o = window(&["--exit-after-frames", "15", "--width", "320", "--height", "240"]);
-    let err = stderr(&o);
+    assert_window_said(&o, "window closed after 15 presented frames (0 skipped");
+}
+
+/// The window ran, closed cleanly and said `expected` on the way out.
+fn assert_window_said(o: &Output, expected: &str) {
+    let err = stderr(o);
     assert!(o.status.success(), "the window failed: {err}");
-    assert!(
-        err.contains("window closed after 15 presented frames (0 skipped"),
-        "{err}"
-    );
+    assert!(err.contains(expected), "expected {expected:?}: {err}");
 }
 
 #[test]
@@ -256,12 +258,7 @@ fn a_paused_window_presents_once_and_then_skips_unchanged_frames() {
         "--height",
         "240",
     ]);
-    let err = stderr(&o);
-    assert!(o.status.success(), "the window failed: {err}");
-    assert!(
-        err.contains("after 1 presented frames (11 skipped as unchanged"),
-        "{err}"
-    );
+    assert_window_said(&o, "after 1 presented frames (11 skipped as unchanged");
 }
 
 #[test]
