@@ -5,16 +5,27 @@
 // The pipeline's constants, set per pipeline (engine::render::lit::LitKey):
 // RIPPLE = false is the ripple-free variant, chosen per material; NOISE_KIND
 // picks the ripple's noise (0 value noise, 1 the original's hash);
-// SHADOW_FILTER the shadow map filter (0, 1, 3 or 5: see lights.wgsl).
+// SHADOW_FILTER the shadow map filter (0, 1, 3 or 5: see lights.wgsl);
+// SAMPLES the MSAA samples of the target, for the exact spheres' coverage.
+//
+// Two geometries share the shading: meshes (vs_lit, fs_lit) and exact
+// spheres (vs_lit_sphere, fs_lit_sphere), ray-cast over a bounding quad with
+// the hit point, normal and depth of the true sphere, and a coverage mask per
+// MSAA sample (written as the sample mask with the SAMPLE_MASK def, else as
+// alpha for alpha to coverage). With the EARLY_DEPTH_TEST shader def (the adapter has
+// SHADER_EARLY_DEPTH_TEST), the written depth is declared greater or equal
+// to the quad's, so the depth test can still run before the shader.
 
 #import engine::object::{objects, VertexIn}
 #import engine::lights::{MAX_LIGHTS, view, lights, shadow_visibility}
 #import engine::noise::ripple_noise
 #import engine::brdf::cook_torrance
+#import engine::sphere::{quad_corner, perspective_quad_point, ray_sphere, sample_offset}
 
 override RIPPLE: bool = true;
 override NOISE_KIND: u32 = 0u;
 override SHADOW_FILTER: u32 = 1u;
+override SAMPLES: u32 = 1u;
 
 struct VertexOut {
     @builtin(position) clip: vec4<f32>,
@@ -54,22 +65,118 @@ fn ripple_normal(n: vec3<f32>, world: vec3<f32>) -> vec3<f32> {
     return safe_normalize(n + vec3<f32>(rx, 0.0, rz), n);
 }
 
-@fragment
-fn fs_lit(in: VertexOut) -> @location(0) vec4<f32> {
-    var n = safe_normalize(in.normal, vec3<f32>(0.0, 1.0, 0.0));
+// Every light's ambient, direct and shadowed contribution at `world` with
+// geometric normal `normal` (rippled when RIPPLE), seen from the eye.
+fn shade(world: vec3<f32>, normal: vec3<f32>, base: vec3<f32>, roughness_metallic: vec2<f32>) -> vec3<f32> {
+    var n = safe_normalize(normal, vec3<f32>(0.0, 1.0, 0.0));
     if RIPPLE {
-        n = ripple_normal(n, in.world);
+        n = ripple_normal(n, world);
     }
-    let v = safe_normalize(view.eye.xyz - in.world, n);
-    let base = in.base_color;
+    let v = safe_normalize(view.eye.xyz - world, n);
     var color = vec3<f32>(0.0);
     let count = min(view.light_count, MAX_LIGHTS);
     for (var i = 0u; i < count; i++) {
         let light = lights.items[i];
-        let l = safe_normalize(light.position.xyz - in.world, n);
+        let l = safe_normalize(light.position.xyz - world, n);
         color += light.ambient.rgb * base;
-        let direct = cook_torrance(n, v, l, base, in.roughness_metallic.x, in.roughness_metallic.y) * light.radiance.rgb;
-        color += direct * shadow_visibility(light, in.world, SHADOW_FILTER);
+        let direct = cook_torrance(n, v, l, base, roughness_metallic.x, roughness_metallic.y) * light.radiance.rgb;
+        color += direct * shadow_visibility(light, world, SHADOW_FILTER);
     }
-    return vec4<f32>(color, 1.0);
+    return color;
+}
+
+@fragment
+fn fs_lit(in: VertexOut) -> @location(0) vec4<f32> {
+    return vec4<f32>(shade(in.world, in.normal, in.base_color, in.roughness_metallic), 1.0);
+}
+
+struct SphereIn {
+    @builtin(vertex_index) index: u32,
+    // Per instance: the object's slot in `objects`.
+    @location(2) slot: u32,
+}
+
+struct SphereOut {
+    @builtin(position) clip: vec4<f32>,
+    // The point of the bounding quad: the ray from the eye goes through it.
+    @location(0) world: vec3<f32>,
+    @location(1) @interpolate(flat) centre_radius: vec4<f32>,
+    @location(2) @interpolate(flat) base_color: vec3<f32>,
+    @location(3) @interpolate(flat) roughness_metallic: vec2<f32>,
+}
+
+// One corner of the sphere's bounding quad (six vertices per instance). The
+// object's matrix is the sphere's: its translation the centre, its (uniform)
+// scale the radius.
+@vertex
+fn vs_lit_sphere(in: SphereIn) -> SphereOut {
+    let object = objects[in.slot];
+    let centre = object.world_from_local[3].xyz;
+    let radius = length(object.world_from_local[0].xyz);
+    let world = perspective_quad_point(view.eye.xyz, centre, radius, quad_corner(in.index));
+    var out: SphereOut;
+    out.clip = view.clip_from_world * vec4<f32>(world, 1.0);
+    out.world = world;
+    out.centre_radius = vec4<f32>(centre, radius);
+    out.base_color = object.base_color.rgb;
+    out.roughness_metallic = vec2<f32>(object.roughness, object.metallic);
+    return out;
+}
+
+struct SphereFragment {
+    // Alpha: the fraction of samples whose ray hits (alpha to coverage where
+    // there is no sample mask).
+    @location(0) color: vec4<f32>,
+    @builtin(frag_depth) depth: f32,
+#ifdef SAMPLE_MASK
+    // The samples whose own ray hits the sphere: anti-aliased silhouettes
+    // under MSAA at one shading per pixel.
+    @builtin(sample_mask) mask: u32,
+#endif
+}
+
+// Casts the ray of each MSAA sample (its position from the quad point's
+// screen derivatives) and shades the hit of the pixel centre's ray, or of the
+// first sample's that hits when the centre's misses.
+#ifdef EARLY_DEPTH_TEST
+@early_depth_test(greater_equal)
+#endif
+@fragment
+fn fs_lit_sphere(in: SphereOut) -> SphereFragment {
+    let eye = view.eye.xyz;
+    let step_x = dpdx(in.world);
+    let step_y = dpdy(in.world);
+    let centre = in.centre_radius.xyz;
+    let radius = in.centre_radius.w;
+    var dir = normalize(in.world - eye);
+    var t = ray_sphere(eye, dir, centre, radius);
+    var mask = select(0u, 1u, t > 0.0);
+    if SAMPLES > 1u {
+        mask = 0u;
+        for (var i = 0u; i < min(SAMPLES, 32u); i++) {
+            let offset = sample_offset(SAMPLES, i);
+            let sample_dir = normalize(in.world + step_x * offset.x + step_y * offset.y - eye);
+            let sample_t = ray_sphere(eye, sample_dir, centre, radius);
+            if sample_t > 0.0 {
+                mask |= 1u << i;
+                if t <= 0.0 {
+                    t = sample_t;
+                    dir = sample_dir;
+                }
+            }
+        }
+    }
+    if mask == 0u || t <= 0.0 {
+        discard;
+    }
+    let hit = eye + dir * t;
+    let clip = view.clip_from_world * vec4<f32>(hit, 1.0);
+    var out: SphereFragment;
+    let coverage = f32(countOneBits(mask)) / f32(max(SAMPLES, 1u));
+    out.color = vec4<f32>(shade(hit, (hit - centre) / radius, in.base_color, in.roughness_metallic), coverage);
+    out.depth = clip.z / clip.w;
+#ifdef SAMPLE_MASK
+    out.mask = mask;
+#endif
+    return out;
 }

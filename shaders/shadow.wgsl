@@ -1,8 +1,21 @@
 // Shadow pass: depth only, rendered once per shadow-casting light with that
 // light's orthographic clip_from_world (selected by a dynamic offset).
+// Meshes: vs_shadow, depth from the rasteriser, biased by the pipeline.
+// Exact spheres: vs_shadow_sphere / fs_shadow_sphere, a square around the
+// sphere across the light's axis at its nearest depth, each texel's ray along
+// the axis ray-cast, the exact depth written with the pipeline's bias
+// (CONSTANT_BIAS, SLOPE_BIAS: the rasteriser's bias does not apply to a
+// written depth).
 // Rust twin: GpuShadowView.
 
 #import engine::object::{objects, VertexIn}
+#import engine::sphere::quad_corner
+
+// Constant bias in units of the depth's resolution at its exponent (D32 float:
+// 2^(e − 23)), and slope-scaled bias: what wgpu's DepthBiasState does to a
+// rasterised depth.
+override CONSTANT_BIAS: f32 = 0.0;
+override SLOPE_BIAS: f32 = 0.0;
 
 struct ShadowView {
     clip_from_world: mat4x4<f32>,
@@ -13,4 +26,63 @@ struct ShadowView {
 @vertex
 fn vs_shadow(in: VertexIn) -> @builtin(position) vec4<f32> {
     return shadow_view.clip_from_world * objects[in.slot].world_from_local * vec4<f32>(in.position, 1.0);
+}
+
+// Row `i` of the light's matrix: the world direction along which its x (0),
+// y (1) or depth (2) grows, scaled.
+fn light_row(i: u32) -> vec3<f32> {
+    let m = shadow_view.clip_from_world;
+    return vec3<f32>(m[0][i], m[1][i], m[2][i]);
+}
+
+struct SphereIn {
+    @builtin(vertex_index) index: u32,
+    @location(2) slot: u32,
+}
+
+struct SphereOut {
+    @builtin(position) clip: vec4<f32>,
+    @location(0) world: vec3<f32>,
+    @location(1) @interpolate(flat) centre_radius: vec4<f32>,
+}
+
+// A corner of the square of side 2r across the light's axis, at the sphere's
+// nearest depth (not before the box's near plane).
+@vertex
+fn vs_shadow_sphere(in: SphereIn) -> SphereOut {
+    let object = objects[in.slot];
+    let centre = object.world_from_local[3].xyz;
+    let radius = length(object.world_from_local[0].xyz);
+    let corner = quad_corner(in.index);
+    let world = centre + (normalize(light_row(0u)) * corner.x + normalize(light_row(1u)) * corner.y) * radius
+        - normalize(light_row(2u)) * radius;
+    var out: SphereOut;
+    out.clip = shadow_view.clip_from_world * vec4<f32>(world, 1.0);
+    out.clip.z = max(out.clip.z, 0.0);
+    out.world = world;
+    out.centre_radius = vec4<f32>(centre, radius);
+    return out;
+}
+
+#ifdef EARLY_DEPTH_TEST
+@early_depth_test(greater_equal)
+#endif
+@fragment
+fn fs_shadow_sphere(in: SphereOut) -> @builtin(frag_depth) f32 {
+    let centre = in.centre_radius.xyz;
+    let radius = in.centre_radius.w;
+    let axis = normalize(light_row(2u));
+    // The texel's ray along the axis, from the quad: its offset from the axis
+    // through the centre, and how far behind the quad it meets the sphere.
+    let across = in.world - (centre - axis * radius);
+    let off2 = dot(across, across);
+    let behind = radius - sqrt(max(radius * radius - off2, 0.0));
+    let hit = in.world + axis * behind;
+    let depth = (shadow_view.clip_from_world * vec4<f32>(hit, 1.0)).z;
+    let slope = max(abs(dpdx(depth)), abs(dpdy(depth)));
+    if off2 > radius * radius {
+        discard;
+    }
+    let unit = exp2(floor(log2(max(depth, 1e-30))) - 23.0);
+    return clamp(depth + CONSTANT_BIAS * unit + SLOPE_BIAS * slope, 0.0, 1.0);
 }

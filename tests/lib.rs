@@ -58,10 +58,21 @@ impl Pinhole {
 
     /// Unit direction through the centre of pixel (x, y).
     pub fn ray(&self, x: u32, y: u32) -> Vec3 {
+        self.ray_at(x as f32 + 0.5, y as f32 + 0.5)
+    }
+
+    /// Unit direction through the image point (`px`, `py`), in pixels from
+    /// the top-left corner (a pixel's centre is at + 0.5).
+    pub fn ray_at(&self, px: f32, py: f32) -> Vec3 {
         let aspect = self.width as f32 / self.height as f32;
-        let sx = (2.0 * (x as f32 + 0.5) / self.width as f32 - 1.0) * self.tan_half * aspect;
-        let sy = (1.0 - 2.0 * (y as f32 + 0.5) / self.height as f32) * self.tan_half;
+        let sx = (2.0 * px / self.width as f32 - 1.0) * self.tan_half * aspect;
+        let sy = (1.0 - 2.0 * py / self.height as f32) * self.tan_half;
         (self.forward + self.right * sx + self.up * sy).normalize()
+    }
+
+    /// The unit view direction.
+    pub fn forward(&self) -> Vec3 {
+        self.forward
     }
 
     /// Pixel coordinates of a world point (x right, y down), if in front.

@@ -16,6 +16,7 @@ use engine::lab::state::SceneState;
 use engine::render::capture::{Capture, CapturePixels};
 use engine::render::compute::ComputeJob;
 use engine::render::context::GpuContext;
+use engine::render::draw_list::{DrawList, MeshKey};
 use engine::render::gpu_types::MAX_LIGHTS;
 use engine_tests::*;
 use glam::{Vec2, Vec3};
@@ -199,9 +200,11 @@ fn predicted_visibility(p: Vec3, light: Vec3, b: &ShadowBox, sphere: (Vec3, f32)
     }
 }
 
+/// For meshes and for exact spheres, whose shadow is ray-cast along the
+/// light's axis.
 #[test]
 fn plane_is_darker_exactly_where_the_sphere_blocks_the_light() {
-    for ctx in &adapters() {
+    for (ctx, mode) in adapters().iter().flat_map(|c| SphereMode::ALL.map(|m| (c, m))) {
         let cam = camera(Vec3::new(0.0, 7.0, -10.0), Vec3::new(0.0, 0.0, 1.0));
         let sphere = (Vec3::new(0.5, 2.0, 0.5), 1.0f32);
         let light_at = Vec3::new(6.0, 9.0, -4.0);
@@ -216,6 +219,7 @@ fn plane_is_darker_exactly_where_the_sphere_blocks_the_light() {
         let render = |casts: bool| {
             let mut r = renderer(ctx, wgpu::TextureFormat::Rgba16Float);
             let world = r.world();
+            world.insert_resource(mode);
             world.spawn(cam);
             spawn_sphere(world, sphere.0, sphere.1, 64, matte(Vec3::splat(0.8)));
             world.spawn((
@@ -236,7 +240,17 @@ fn plane_is_darker_exactly_where_the_sphere_blocks_the_light() {
                     ..default_light()
                 },
             );
-            r.render_at(0.0).unwrap()
+            let frame = r.render_at(0.0).unwrap();
+            let drawn = r
+                .world()
+                .resource::<DrawList>()
+                .items
+                .iter()
+                .map(|d| d.mesh)
+                .collect::<Vec<_>>();
+            let exact = drawn.contains(&MeshKey::SphereExact);
+            assert_eq!(exact, mode == SphereMode::Exact, "{mode:?}: drawn as {drawn:?}");
+            frame
         };
         let (with, without) = (render(true), render(false));
         let (a, b) = (linear(&with), linear(&without));
@@ -289,18 +303,23 @@ fn plane_is_darker_exactly_where_the_sphere_blocks_the_light() {
         }
         if !bad.is_empty() {
             save_failure_image(
-                &format!("shadow-{:?}", ctx.info.backend),
+                &format!("shadow-{:?}-{}", ctx.info.backend, mode.label()),
                 "actual.png",
                 &with.to_rgba8(),
             );
             save_failure_image(
-                &format!("shadow-{:?}", ctx.info.backend),
+                &format!("shadow-{:?}-{}", ctx.info.backend, mode.label()),
                 "without_shadows.png",
                 &without.to_rgba8(),
             );
-            let p = save_failure_image(&format!("shadow-{:?}", ctx.info.backend), "difference.png", &diff);
+            let p = save_failure_image(
+                &format!("shadow-{:?}-{}", ctx.info.backend, mode.label()),
+                "difference.png",
+                &diff,
+            );
             panic!(
-                "{} plane pixels disagree with the predicted shadow (first (x, y, ratio, expected) = {:?}); see {}",
+                "{}: {} plane pixels disagree with the predicted shadow (first (x, y, ratio, expected) = {:?}); see {}",
+                mode.label(),
                 bad.len(),
                 bad[0],
                 p.display()

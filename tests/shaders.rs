@@ -416,3 +416,28 @@ fn pipeline_constants_and_limits_are_the_rust_ones() {
         "the WGSL lights array holds MAX_LIGHTS = {MAX_LIGHTS} lights"
     );
 }
+
+#[test]
+fn every_module_composes_and_validates_with_every_optional_feature() {
+    for entry in MODULES {
+        let module = entry
+            .compose_for(shaders::ShaderFeatures::ALL)
+            .unwrap_or_else(|e| panic!("{e}"));
+        assert!(!module.entry_points.is_empty(), "{} has no entry point", entry.name);
+    }
+    // The exact spheres' fragment shaders declare their depth conservative
+    // only where the device can honour it.
+    let early = |features| {
+        let lit = MODULES.iter().find(|m| m.name == "lit").unwrap();
+        let module = lit.compose_for(features).unwrap();
+        let ep = module.entry_points.iter().find(|e| e.name == "fs_lit_sphere").unwrap();
+        ep.early_depth_test
+    };
+    assert_eq!(
+        early(shaders::ShaderFeatures::ALL),
+        Some(naga::EarlyDepthTest::Allow {
+            conservative: naga::ConservativeDepth::GreaterEqual
+        })
+    );
+    assert_eq!(early(shaders::ShaderFeatures::default()), None);
+}

@@ -371,6 +371,33 @@ impl Default for Ripple {
     }
 }
 
+/// How spheres are drawn: as tessellated UV meshes (the seed's 40 × 40
+/// sphere, with level of detail), or exactly, ray-cast in the fragment shader
+/// of every pass over one bounding quad per sphere. A sphere the exact mode
+/// cannot draw from its quad (the camera inside it or close to it, a sphere
+/// crossing the near plane, a non-uniform scale) is drawn as its mesh.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub enum SphereMode {
+    /// UV meshes of the sphere's bands (or fewer, with level of detail).
+    #[default]
+    Mesh,
+    /// Ray-cast: the exact silhouette, hit point, normal and depth.
+    Exact,
+}
+
+impl SphereMode {
+    /// Both modes, mesh first.
+    pub const ALL: [SphereMode; 2] = [Self::Mesh, Self::Exact];
+
+    /// A short name for logs, tables and panels.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Mesh => "mesh",
+            Self::Exact => "exact",
+        }
+    }
+}
+
 /// What a pixel that no surface covers shows: linear RGB, opaque. A property
 /// of the scene (the ground truth shows it too), the original's black by default.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]

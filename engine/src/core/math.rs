@@ -85,6 +85,28 @@ pub fn sphere_in_frustum(planes: &[Vec4; 6], centre: Vec3, radius: f32) -> bool 
     planes.iter().all(|p| p.truncate().dot(centre) + p.w >= -radius)
 }
 
+/// Whether the sphere (`centre`, `radius`) can be drawn exactly from its
+/// bounding quad seen through `camera`: the eye is outside the sphere, and
+/// the whole quad of `shaders/sphere.wgsl` (the square in the sphere's
+/// tangent plane nearest the eye that circumscribes the silhouette cone) lies
+/// beyond the near plane, so no part of it is clipped away. Every point of
+/// that square is within √(r² + 2h²) of the centre, h the square's half-size
+/// (d − r)·r / √(d² − r²), d the eye's distance; the test asks that ball to
+/// clear the near plane, with a margin. A sphere that fails is drawn as its mesh.
+pub fn sphere_quad_clears_near_plane(camera: &Camera, centre: Vec3, radius: f32) -> bool {
+    let (centre, radius) = (centre.as_dvec3(), f64::from(radius));
+    let eye = camera.eye.as_dvec3();
+    let forward = (camera.target.as_dvec3() - eye).normalize_or_zero();
+    let d = (centre - eye).length();
+    let outside = d.is_finite() && d > radius * 1.001;
+    if !outside || !radius.is_finite() || forward == glam::DVec3::ZERO {
+        return false;
+    }
+    let half = (d - radius) * radius / ((d - radius) * (d + radius)).sqrt();
+    let reach = (radius * radius + 2.0 * half * half).sqrt() * 1.01;
+    (centre - eye).dot(forward) - reach > f64::from(camera.near) * 1.01
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -120,5 +142,44 @@ mod tests {
         let far_centre = m.project_point3(light + f * b.far);
         assert!(near_centre.z.abs() < 1e-5 && (far_centre.z - 1.0).abs() < 1e-5);
         assert!(near_centre.truncate().length() < 1e-5);
+    }
+
+    #[test]
+    fn a_sphere_quad_clears_the_near_plane_only_when_the_whole_square_does() {
+        let camera = crate::core::scene::default_camera();
+        let forward = (camera.target - camera.eye).normalize();
+        let at = |distance: f32| camera.eye + forward * distance;
+        // Far in front: drawn exactly. Eye inside, or the sphere behind: not.
+        assert!(sphere_quad_clears_near_plane(&camera, at(10.0), 1.0));
+        assert!(!sphere_quad_clears_near_plane(&camera, at(0.5), 1.0));
+        assert!(!sphere_quad_clears_near_plane(&camera, at(-5.0), 1.0));
+        // Just outside the sphere, but its nearest point is inside the near plane.
+        assert!(!sphere_quad_clears_near_plane(&camera, at(1.05), 1.0));
+        // Whenever it says so, every corner of the square (built here as
+        // the shader builds it) is beyond the near plane.
+        let mut exact = 0;
+        for step in 0..400 {
+            let d = 1.01 + step as f32 * 0.01;
+            let angle = (step % 7) as f32 * 0.05;
+            let dir = (forward + Vec3::X * angle.tan()).normalize();
+            let centre = camera.eye + dir * d;
+            let (f, near) = (dir, d - 1.0);
+            let half = near / (near * (d + 1.0)).sqrt();
+            let helper = if f.y.abs() > 0.9 { Vec3::X } else { Vec3::Y };
+            let u = helper.cross(f).normalize();
+            let v = f.cross(u);
+            let corners = [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
+                .map(|(x, y)| camera.eye + f * near + (u * x + v * y) * half);
+            let nearest = corners
+                .iter()
+                .map(|c| (*c - camera.eye).dot(forward))
+                .fold(f32::MAX, f32::min);
+            if sphere_quad_clears_near_plane(&camera, centre, 1.0) {
+                exact += 1;
+                assert!(nearest > camera.near, "d {d}, angle {angle}: a corner at {nearest}");
+            }
+        }
+        // And it is not so cautious that close spheres always fall back.
+        assert!(exact > 350, "{exact} of 400");
     }
 }

@@ -67,6 +67,7 @@ impl Plugin for CorePlugin {
         app.world.init_resource::<components::Ripple>();
         app.world.init_resource::<components::ShadowSettings>();
         app.world.init_resource::<components::ClearColor>();
+        app.world.init_resource::<components::SphereMode>();
         app.edit_schedule(Update, |s| {
             s.configure_sets((MotionSet::Time, MotionSet::Motion, MotionSet::Propagate).chain());
         });

@@ -123,6 +123,7 @@ pub fn default_scene_file() -> SceneFile {
         ]),
         ripple: Validated(Ripple::default()),
         shadow: Validated(ShadowSettings::default()),
+        sphere_mode: SphereMode::default(),
     }
 }
 

@@ -312,6 +312,9 @@ pub struct SceneFile {
     /// Shadow parameters, default map 1024², factor 0.7.
     #[serde(default)]
     pub shadow: Validated<ShadowSettings>,
+    /// How spheres are drawn, default [`SphereMode::Mesh`].
+    #[serde(default)]
+    pub sphere_mode: SphereMode,
 }
 
 fn camera() -> Validated<Camera> {
@@ -532,6 +535,7 @@ impl SceneFile {
         }
         world.insert_resource(self.ripple.0);
         world.insert_resource(self.shadow.0);
+        world.insert_resource(self.sphere_mode);
         spawned
     }
 }

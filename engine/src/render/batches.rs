@@ -11,6 +11,7 @@ use super::bindings;
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawList, MeshKey};
+use super::exact;
 use super::gpu_types::{GpuInstance, INSTANCE_STRIDE};
 use super::lights::PreparedLights;
 use super::meshes::MeshCache;
@@ -125,8 +126,10 @@ pub struct InstancedDraws<'w> {
 }
 
 impl InstancedDraws<'_> {
-    /// Binds the objects (group 1) and records `batches` as one instanced
-    /// draw each (the pipeline and group 0 already set), counted into `work`.
+    /// Binds the objects (group 1) and records the meshes of `batches` as one
+    /// instanced draw each (the mesh pipeline and group 0 already set; exact
+    /// spheres, which have no mesh, are left to [`Self::draw_exact`]),
+    /// counted into `work`.
     pub fn draw<'b>(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
@@ -139,15 +142,38 @@ impl InstancedDraws<'_> {
         }
     }
 
+    /// Binds the objects (group 1) and records the exact spheres of
+    /// `batches` (those of [`MeshKey::SphereExact`]; the others are skipped)
+    /// as one instanced draw of quads each, counted into `work`. The
+    /// exact-sphere pipeline and group 0 are already set.
+    pub fn draw_exact<'b>(
+        &self,
+        pass: &mut wgpu::RenderPass<'_>,
+        batches: impl IntoIterator<Item = &'b Batch>,
+        work: &mut Work,
+    ) {
+        pass.set_bind_group(bindings::group::OBJECT, &self.objects.bind_group, &[]);
+        for batch in batches.into_iter().filter(|b| b.mesh == MeshKey::SphereExact) {
+            pass.set_vertex_buffer(1, self.instance_slice(batch));
+            pass.draw(0..exact::QUAD_VERTICES, 0..batch.count);
+            work.draws += 1;
+            work.instances += batch.count;
+            work.triangles += exact::QUAD_TRIANGLES * u64::from(batch.count);
+        }
+    }
+
+    fn instance_slice(&self, batch: &Batch) -> wgpu::BufferSlice<'_> {
+        let start = u64::from(batch.first) * INSTANCE_STRIDE;
+        let end = start + u64::from(batch.count) * INSTANCE_STRIDE;
+        self.batches.instances.buffer().slice(start..end)
+    }
+
     fn draw_one(&self, pass: &mut wgpu::RenderPass<'_>, batch: &Batch, work: &mut Work) {
         let Some(mesh) = self.meshes.get(&batch.mesh) else {
             return;
         };
-        let instances = self.batches.instances.buffer();
-        let start = u64::from(batch.first) * INSTANCE_STRIDE;
-        let end = start + u64::from(batch.count) * INSTANCE_STRIDE;
         pass.set_vertex_buffer(0, mesh.vertices.slice(..));
-        pass.set_vertex_buffer(1, instances.slice(start..end));
+        pass.set_vertex_buffer(1, self.instance_slice(batch));
         pass.set_index_buffer(mesh.indices.slice(..), wgpu::IndexFormat::Uint32);
         pass.draw_indexed(0..mesh.index_count, 0, 0..batch.count);
         work.draws += 1;

@@ -144,7 +144,7 @@ impl ComputeJob {
             bind_group_layouts: &[Some(&layout)],
             immediate_size: 0,
         });
-        let module = shaders::COMPUTE_MODULE.create(&ctx.device);
+        let module = shaders::COMPUTE_MODULE.create(&ctx.device, ctx.shader_features());
         let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some("compute pipeline"),
             layout: Some(&pipeline_layout),

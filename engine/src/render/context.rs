@@ -129,6 +129,11 @@ pub fn create_instance(backends: Backends, display: Option<Box<dyn WgpuHasDispla
 }
 
 impl GpuContext {
+    /// The optional shader features this device has, which the modules are composed for.
+    pub fn shader_features(&self) -> super::shaders::ShaderFeatures {
+        super::shaders::ShaderFeatures::of(&self.device, self.info.backend)
+    }
+
     /// A context with no surface (headless rendering). Each backend gets its
     /// own instance, tried in order, so a machine with Vulkan never
     /// initialises GL (and its EGL probing) at all.
@@ -205,10 +210,14 @@ impl GpuContext {
         let (device, queue) = adapter
             .request_device(&wgpu::DeviceDescriptor {
                 label: Some("engine device"),
-                // Pass timings, and the adapter's own MSAA sample counts (8× on most
-                // desktop GPUs), when the adapter has them; nothing else optional.
+                // Pass timings, the adapter's own MSAA sample counts (8× on most
+                // desktop GPUs) and conservative depth for the exact spheres
+                // (`render::shaders::ShaderFeatures`), when the adapter has them;
+                // nothing else optional.
                 required_features: adapter.features()
-                    & (wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES),
+                    & (wgpu::Features::TIMESTAMP_QUERY
+                        | wgpu::Features::TEXTURE_ADAPTER_SPECIFIC_FORMAT_FEATURES
+                        | wgpu::Features::SHADER_EARLY_DEPTH_TEST),
                 required_limits: adapter.limits(),
                 ..Default::default()
             })

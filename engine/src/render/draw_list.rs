@@ -18,6 +18,9 @@ pub enum MeshKey {
         /// Longitude bands.
         lon: u32,
     },
+    /// An exact sphere: no mesh, one bounding quad ray-cast in the
+    /// fragment shader of each pass ([`crate::core::components::SphereMode::Exact`]).
+    SphereExact,
     /// A plane.
     Plane {
         /// `half_extent.x.to_bits()`.
@@ -27,10 +30,17 @@ pub enum MeshKey {
     },
 }
 
+impl MeshKey {
+    /// Whether it is drawn from a mesh (every key but [`MeshKey::SphereExact`]).
+    pub fn has_mesh(&self) -> bool {
+        !matches!(self, MeshKey::SphereExact)
+    }
+}
+
 /// One object to draw this frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DrawItem {
-    /// Which mesh (for a sphere, the unit sphere of its LOD bands).
+    /// Which mesh (for a sphere, the unit sphere of its LOD bands, or none: exact).
     pub mesh: MeshKey,
     /// Slot of its `GpuObject` in [`super::objects::ObjectBuffer`].
     pub slot: u32,

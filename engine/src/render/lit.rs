@@ -2,7 +2,9 @@
 //! map, into a multisampled colour target resolved into the frame's output.
 //!
 //! Pipelines are specialised through WGSL `override` constants (`RIPPLE`,
-//! `NOISE_KIND`) and cached per [`LitKey`]; each is created once.
+//! `NOISE_KIND`, `SHADOW_FILTER`, `SAMPLES`) and by geometry (meshes, or
+//! exact spheres ray-cast over a quad), and cached per [`LitKey`]; each is
+//! created once, when a frame first draws something that needs it.
 
 use std::collections::HashMap;
 
@@ -12,7 +14,8 @@ use super::batches::InstancedDraws;
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{FrameEncoder, FrameTarget, RenderSettings, Work};
-use super::draw_list::DrawList;
+use super::draw_list::{DrawItem, DrawList};
+use super::exact;
 use super::lights::PreparedLights;
 use super::meshes::{MESH_PRIMITIVE, mesh_vertex_state};
 use super::objects::ObjectBuffer;
@@ -61,6 +64,8 @@ pub struct LitKey {
     pub noise: NoiseKind,
     /// Shadow-map filter (`SHADOW_FILTER` override).
     pub shadow_filter: ShadowFilter,
+    /// Exact spheres (`vs_lit_sphere`, `fs_lit_sphere`) rather than meshes.
+    pub exact: bool,
 }
 
 /// Layouts, the module, and the pipeline cache.
@@ -128,7 +133,7 @@ impl LitPipelines {
         Self {
             view_layout,
             layout,
-            module: shaders::LIT_MODULE.create(&ctx.device),
+            module: shaders::LIT_MODULE.create(&ctx.device, ctx.shader_features()),
             cache: HashMap::new(),
         }
     }
@@ -148,20 +153,30 @@ impl LitPipelines {
                 },
             ),
             ("SHADOW_FILTER", key.shadow_filter.shader_value()),
+            ("SAMPLES", f64::from(key.samples)),
         ];
         let options = wgpu::PipelineCompilationOptions {
             constants: &constants,
             ..Default::default()
         };
+        // Exact spheres' coverage per sample: the shader's sample mask, or
+        // where the backend cannot write one, alpha to coverage (the alpha is
+        // the fraction of samples whose ray hits; only colour is written).
+        let alpha_coverage = key.exact && key.samples > 1 && !ctx.shader_features().sample_mask;
         let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some(if key.ripple {
-                "lit pipeline (ripple)"
-            } else {
-                "lit pipeline"
+            label: Some(match (key.exact, key.ripple) {
+                (false, false) => "lit pipeline",
+                (false, true) => "lit pipeline (ripple)",
+                (true, false) => "lit pipeline (exact spheres)",
+                (true, true) => "lit pipeline (exact spheres, ripple)",
             }),
             layout: Some(&self.layout),
-            vertex: mesh_vertex_state(&self.module, "vs_lit"),
-            primitive: MESH_PRIMITIVE,
+            vertex: if key.exact {
+                exact::vertex_state(&self.module, "vs_lit_sphere")
+            } else {
+                mesh_vertex_state(&self.module, "vs_lit")
+            },
+            primitive: if key.exact { exact::PRIMITIVE } else { MESH_PRIMITIVE },
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: DEPTH_FORMAT,
                 depth_write_enabled: Some(true),
@@ -171,13 +186,22 @@ impl LitPipelines {
             }),
             multisample: wgpu::MultisampleState {
                 count: key.samples,
+                alpha_to_coverage_enabled: alpha_coverage,
                 ..Default::default()
             },
             fragment: Some(wgpu::FragmentState {
                 module: &self.module,
-                entry_point: Some("fs_lit"),
+                entry_point: Some(if key.exact { "fs_lit_sphere" } else { "fs_lit" }),
                 compilation_options: options,
-                targets: &[Some(key.format.into())],
+                targets: &[Some(wgpu::ColorTargetState {
+                    format: key.format,
+                    blend: None,
+                    write_mask: if alpha_coverage {
+                        wgpu::ColorWrites::COLOR
+                    } else {
+                        wgpu::ColorWrites::ALL
+                    },
+                })],
             }),
             multiview_mask: None,
             cache: None,
@@ -297,14 +321,15 @@ pub struct LitKeys<'w> {
 }
 
 impl LitKeys<'_> {
-    /// The pipeline of `variant` (ripple or not).
-    fn key(&self, variant: bool) -> LitKey {
+    /// The pipeline of `variant` (ripple or not) for meshes or exact spheres.
+    fn key(&self, variant: bool, exact: bool) -> LitKey {
         LitKey {
             format: self.target.format,
             samples: self.targets.samples,
             ripple: variant,
             noise: self.ripple.noise,
             shadow_filter: self.shadow.filter,
+            exact,
         }
     }
 }
@@ -319,8 +344,11 @@ pub fn prepare_lit_pipelines(
 ) {
     let mut done = Work::default();
     for variant in [false, true] {
-        if draws.items.iter().any(|d| d.in_view && d.ripple == variant) {
-            done.pipelines_created += u32::from(pipelines.ensure(&ctx, keys.key(variant)));
+        for exact in [false, true] {
+            let drawn = |d: &&DrawItem| d.in_view && d.ripple == variant && d.mesh.has_mesh() != exact;
+            if draws.items.iter().any(|d| drawn(&d)) {
+                done.pipelines_created += u32::from(pipelines.ensure(&ctx, keys.key(variant, exact)));
+            }
         }
     }
     done.send(&mut work);
@@ -450,14 +478,26 @@ pub fn lit_pass(
         return;
     }
     pass.set_bind_group(bindings::group::VIEW, group, &[]);
-    for variant in [false, true] {
-        let Some(pipeline) = pipelines.get(&keys.key(variant)) else {
+    for (variant, exact) in [(false, false), (false, true), (true, false), (true, true)] {
+        let Some(pipeline) = pipelines.get(&keys.key(variant, exact)) else {
             continue;
         };
+        let batches: Vec<_> = draws
+            .batches
+            .lit
+            .iter()
+            .filter(|b| b.ripple == variant && b.mesh.has_mesh() != exact)
+            .collect();
+        if batches.is_empty() {
+            continue;
+        }
         pass.set_pipeline(pipeline);
-        let batches: Vec<_> = draws.batches.lit.iter().filter(|b| b.ripple == variant).collect();
         let objects: u32 = batches.iter().map(|b| b.count).sum();
-        draws.draw(&mut pass, batches, &mut done);
+        if exact {
+            draws.draw_exact(&mut pass, batches, &mut done);
+        } else {
+            draws.draw(&mut pass, batches, &mut done);
+        }
         if variant {
             done.ripple_draws += objects;
         } else {

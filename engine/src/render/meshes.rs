@@ -23,6 +23,10 @@ impl MeshKey {
     /// The mesh this key names.
     pub fn build(&self) -> Result<MeshData, SceneError> {
         match *self {
+            MeshKey::SphereExact => Err(SceneError::Inconsistent {
+                field: "mesh",
+                detail: "an exact sphere is ray-cast, it has no mesh".into(),
+            }),
             MeshKey::Sphere { lat, lon } => mesh::sphere_mesh(&Sphere::new(1.0, lat, lon)?),
             MeshKey::Plane { x_bits, z_bits } => mesh::plane_mesh(&Plane {
                 half_extent: Vec2::new(f32::from_bits(x_bits), f32::from_bits(z_bits)),
@@ -44,7 +48,7 @@ pub fn prepare_meshes(
     let mut previous = None;
     for item in &draws.items {
         // Neighbours often share a mesh: it is marked used once.
-        if previous.replace(item.mesh) == Some(item.mesh) {
+        if previous.replace(item.mesh) == Some(item.mesh) || !item.mesh.has_mesh() {
             continue;
         }
         match meshes.ensure(&ctx, item.mesh, frame.0) {

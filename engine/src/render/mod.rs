@@ -8,7 +8,7 @@
 //! The modules depend on each other one way (a test checks there is no
 //! cycle): [`data`] (settings, target, encoder, need, work) and the device
 //! ([`context`]) at the bottom; [`upload`], [`gpu_types`], [`bindings`],
-//! [`shaders`] beside them; then the prepare steps in their order —
+//! [`shaders`], [`exact`] (the exact spheres' pipeline pieces) beside them; then the prepare steps in their order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
 //! passes ([`shadow`], [`lit`], [`overlay`], [`compute`]) and the frame's
 //! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
@@ -22,6 +22,7 @@ pub mod compute;
 pub mod context;
 pub mod data;
 pub mod draw_list;
+pub mod exact;
 pub mod gpu_types;
 pub mod lights;
 pub mod lit;

@@ -1,6 +1,6 @@
 //! [`PrepareSet::Objects`](super::PrepareSet::Objects): the frame's
 //! [`DrawList`] — every valid sphere and plane with its mesh (level of detail
-//! chosen), its bounds and whether it is in view — and every drawn object's
+//! chosen; none for a sphere drawn exactly), its bounds and whether it is in view — and every drawn object's
 //! [`GpuObject`] in one storage buffer (group 1 of the shadow and lit
 //! pipelines), at a slot that stays the object's for as long as it is drawn.
 //!
@@ -22,7 +22,7 @@ use super::lod::{self, LodSettings};
 use super::upload;
 use super::view::PreparedView;
 use crate::core::components::*;
-use crate::core::math::sphere_in_frustum;
+use crate::core::math::{sphere_in_frustum, sphere_quad_clears_near_plane};
 
 fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
     GpuObject {
@@ -34,6 +34,14 @@ fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
         pad_a: 0.0,
         pad_b: 0.0,
     }
+}
+
+/// Whether the upper 3 × 3 of `m` scales every axis alike (to 1 part in
+/// 10⁴), so a unit sphere stays a sphere: what an exact sphere needs.
+fn uniform_scale(m: &Mat4) -> bool {
+    let lengths = [m.x_axis, m.y_axis, m.z_axis].map(|a| a.truncate().length());
+    let (lo, hi) = (lengths.iter().copied().fold(f32::MAX, f32::min), max_scale(m));
+    hi - lo <= 1e-4 * hi
 }
 
 /// Largest scale of the upper 3 × 3 of `m`: what a local length becomes at most.
@@ -62,6 +70,7 @@ pub struct ObjectInputs<'w> {
     ripple: Res<'w, Ripple>,
     settings: Res<'w, RenderSettings>,
     lod: Res<'w, LodSettings>,
+    mode: Res<'w, SphereMode>,
     view: Res<'w, PreparedView>,
 }
 
@@ -122,12 +131,20 @@ pub fn prepare_objects(
             continue;
         }
         let radius = sphere.radius * max_scale(&global.world_from_local);
-        let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
-        let (lat, lon) = lod::bands_for(&sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
+        let exact = *inputs.mode == SphereMode::Exact
+            && camera.is_some_and(|c| sphere_quad_clears_near_plane(&c, global.translation(), radius))
+            && uniform_scale(&global.world_from_local);
+        let mesh = if exact {
+            MeshKey::SphereExact
+        } else {
+            let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
+            let (lat, lon) = lod::bands_for(&sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
+            MeshKey::Sphere { lat, lon }
+        };
         add(
             Candidate {
                 entity,
-                mesh: MeshKey::Sphere { lat, lon },
+                mesh,
                 world_from_local: global.world_from_local * Mat4::from_scale(Vec3::splat(sphere.radius)),
                 material: &material,
                 changed: sphere.is_changed() || global.is_changed(),

@@ -175,6 +175,7 @@ pub struct SceneResources<'w> {
     ripple: Res<'w, Ripple>,
     shadow: Res<'w, ShadowSettings>,
     clear: Res<'w, ClearColor>,
+    sphere_mode: Res<'w, SphereMode>,
 }
 
 /// The scene's part of the need: a frame is drawn when anything that affects
@@ -199,6 +200,7 @@ pub fn detect_changes(
         || scene.ripple.is_changed()
         || scene.shadow.is_changed()
         || scene.clear.is_changed()
+        || scene.sphere_mode.is_changed()
     {
         need.draw(NeedReason::Scene);
     }

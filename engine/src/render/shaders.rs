@@ -10,9 +10,11 @@
 //! composed modules, so a broken shader fails `cargo test`.
 
 use std::borrow::Cow;
+use std::collections::HashMap;
 
 use naga_oil::compose::{
-    ComposableModuleDescriptor, Composer, ComposerError, NagaModuleDescriptor, ShaderLanguage, ShaderType,
+    ComposableModuleDescriptor, Composer, ComposerError, NagaModuleDescriptor, ShaderDefValue, ShaderLanguage,
+    ShaderType,
 };
 
 /// One file of `shaders/`.
@@ -40,6 +42,7 @@ pub const LIBRARY: &[(&str, ShaderFile)] = &[
     ("engine::lights", shader_file!("lights.wgsl")),
     ("engine::noise", shader_file!("noise.wgsl")),
     ("engine::brdf", shader_file!("brdf.wgsl")),
+    ("engine::sphere", shader_file!("sphere.wgsl")),
 ];
 
 /// A pipeline's shader module: a label and its entry file.
@@ -51,12 +54,12 @@ pub struct ShaderEntry {
     pub file: ShaderFile,
 }
 
-/// The shadow pass module (`vs_shadow`).
+/// The shadow pass module (`vs_shadow`; exact spheres: `vs_shadow_sphere`, `fs_shadow_sphere`).
 pub const SHADOW_MODULE: ShaderEntry = ShaderEntry {
     name: "shadow",
     file: shader_file!("shadow.wgsl"),
 };
-/// The lit pass module (`vs_lit`, `fs_lit`).
+/// The lit pass module (`vs_lit`, `fs_lit`; exact spheres: `vs_lit_sphere`, `fs_lit_sphere`).
 pub const LIT_MODULE: ShaderEntry = ShaderEntry {
     name: "lit",
     file: shader_file!("lit.wgsl"),
@@ -86,11 +89,73 @@ pub fn composed_name(path: Option<&str>, item: &str) -> String {
     Composer::decorated_name(path, item)
 }
 
+/// What a module is composed for: the optional shader features the device
+/// has. Each is a naga_oil shader def (`#ifdef NAME`) and a naga capability.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ShaderFeatures {
+    /// `SHADER_EARLY_DEPTH_TEST`: the exact spheres declare their written
+    /// depth conservative (`@early_depth_test(greater_equal)`), so the depth
+    /// test can run before their fragment shader. Def `EARLY_DEPTH_TEST`.
+    pub early_depth_test: bool,
+    /// A fragment shader may write `@builtin(sample_mask)`: every backend
+    /// but GL, where naga writes `gl_SampleMask` with the wrong type
+    /// (gfx-rs/wgpu#4335); there the exact spheres' coverage goes through
+    /// alpha to coverage instead. Def `SAMPLE_MASK`.
+    pub sample_mask: bool,
+}
+
+impl ShaderFeatures {
+    /// Every optional feature: what the shader test validates besides none.
+    pub const ALL: Self = Self {
+        early_depth_test: true,
+        sample_mask: true,
+    };
+
+    /// The features of `device`, created on `backend`.
+    pub fn of(device: &wgpu::Device, backend: wgpu::Backend) -> Self {
+        Self {
+            early_depth_test: device.features().contains(wgpu::Features::SHADER_EARLY_DEPTH_TEST),
+            sample_mask: backend != wgpu::Backend::Gl,
+        }
+    }
+
+    fn defs(self) -> HashMap<String, ShaderDefValue> {
+        let mut defs = HashMap::new();
+        for (on, name) in [
+            (self.early_depth_test, "EARLY_DEPTH_TEST"),
+            (self.sample_mask, "SAMPLE_MASK"),
+        ] {
+            if on {
+                defs.insert(name.to_owned(), ShaderDefValue::Bool(true));
+            }
+        }
+        defs
+    }
+
+    fn capabilities(self) -> naga::valid::Capabilities {
+        let mut caps = naga::valid::Capabilities::default();
+        if self.early_depth_test {
+            caps |= naga::valid::Capabilities::EARLY_DEPTH_TEST;
+        }
+        caps
+    }
+}
+
 /// Composes the WGSL `source` (read from `path`, for messages) with the
 /// library it imports, and validates it: what [`ShaderEntry::compose`] does
 /// for the engine's entries, open to other entries (a test's probe kernel).
 pub fn compose(module: &'static str, path: &str, source: &str) -> Result<naga::Module, ShaderError> {
-    let mut composer = Composer::default();
+    compose_for(module, path, source, ShaderFeatures::default())
+}
+
+/// [`compose`] for a device with `features`.
+pub fn compose_for(
+    module: &'static str,
+    path: &str,
+    source: &str,
+    features: ShaderFeatures,
+) -> Result<naga::Module, ShaderError> {
+    let mut composer = Composer::default().with_capabilities(features.capabilities());
     let fail = |composer: &Composer, e: ComposerError| ShaderError {
         module,
         report: e.emit_to_string(composer),
@@ -111,23 +176,31 @@ pub fn compose(module: &'static str, path: &str, source: &str) -> Result<naga::M
         source,
         file_path: path,
         shader_type: ShaderType::Wgsl,
+        shader_defs: features.defs(),
         ..Default::default()
     });
     composed.map_err(|e| fail(&composer, e))
 }
 
 impl ShaderEntry {
-    /// Composes the entry with the library and validates it.
+    /// Composes the entry with the library and validates it, for a device
+    /// without optional shader features.
     pub fn compose(&self) -> Result<naga::Module, ShaderError> {
-        compose(self.name, self.file.path, self.file.source)
+        self.compose_for(ShaderFeatures::default())
     }
 
-    /// Compiles it on `device`. A module that does not compose is a bug the
-    /// shader test catches; should one reach here anyway, it is logged and
-    /// handed to wgpu as it is, whose validation error then reaches the
-    /// caller through the device's error log (see `GpuContext::take_errors`).
-    pub fn create(&self, device: &wgpu::Device) -> wgpu::ShaderModule {
-        let source = match self.compose() {
+    /// Composes the entry for a device with `features`.
+    pub fn compose_for(&self, features: ShaderFeatures) -> Result<naga::Module, ShaderError> {
+        compose_for(self.name, self.file.path, self.file.source, features)
+    }
+
+    /// Compiles it on `device` for `features` (see [`ShaderFeatures::of`]). A module that does
+    /// not compose is a bug the shader test catches; should one reach here
+    /// anyway, it is logged and handed to wgpu as it is, whose validation
+    /// error then reaches the caller through the device's error log (see
+    /// `GpuContext::take_errors`).
+    pub fn create(&self, device: &wgpu::Device, features: ShaderFeatures) -> wgpu::ShaderModule {
+        let source = match self.compose_for(features) {
             Ok(module) => wgpu::ShaderSource::Naga(Cow::Owned(module)),
             Err(e) => {
                 log::error!("{e}");

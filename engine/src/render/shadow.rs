@@ -1,5 +1,6 @@
 //! Shadow maps: one depth layer per shadow-casting light, rendered from that
-//! light with its orthographic box, and sampled by the lit pass through a
+//! light with its orthographic box (meshes rasterised, exact spheres
+//! ray-cast along the light's axis), and sampled by the lit pass through a
 //! comparison sampler. Depth bias (constant and slope-scaled) is part of the
 //! pipeline and follows [`ShadowSettings`].
 //!
@@ -14,6 +15,8 @@ use super::batches::InstancedDraws;
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{FrameEncoder, RenderSettings, Work};
+use super::draw_list::{DrawList, MeshKey};
+use super::exact;
 use super::gpu_types::{GpuShadowView, GpuShadowViewSlot, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
 use super::lights::PreparedLights;
 use super::meshes::{MESH_PRIMITIVE, mesh_vertex_state};
@@ -73,7 +76,8 @@ impl ShadowMaps {
             label: Some("shadow view layout"),
             entries: &[wgpu::BindGroupLayoutEntry {
                 binding: bindings::shadow_view::SHADOW_VIEW,
-                visibility: wgpu::ShaderStages::VERTEX,
+                // The exact spheres' fragments read the light's axis from it.
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
                 ty: wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Uniform,
                     has_dynamic_offset: true,
@@ -165,13 +169,16 @@ impl ShadowMaps {
     }
 }
 
-/// The depth-only pipeline, rebuilt when the bias settings change.
+/// The depth-only pipelines, rebuilt when the bias settings change: meshes'
+/// (from the start) and exact spheres' (when a frame first has an exact caster).
 #[derive(Resource)]
 pub struct ShadowPipeline {
     layout: wgpu::PipelineLayout,
     module: wgpu::ShaderModule,
-    /// The pipeline.
+    /// The pipeline for meshes.
     pub pipeline: wgpu::RenderPipeline,
+    /// The pipeline for exact spheres, once needed.
+    pub exact: Option<wgpu::RenderPipeline>,
     bias: (i32, u32),
 }
 
@@ -185,15 +192,55 @@ impl ShadowPipeline {
             bind_group_layouts: &groups,
             immediate_size: 0,
         });
-        let module = shaders::SHADOW_MODULE.create(&ctx.device);
+        let module = shaders::SHADOW_MODULE.create(&ctx.device, ctx.shader_features());
         let settings = ShadowSettings::default();
         let pipeline = Self::create(ctx, &layout, &module, &settings);
         Self {
             layout,
             module,
             pipeline,
+            exact: None,
             bias: (settings.constant_bias, settings.slope_bias.to_bits()),
         }
+    }
+
+    /// The exact spheres' pipeline: the square ray-cast along the light's
+    /// axis, the depth written with the bias the rasteriser would have added.
+    fn create_exact(
+        ctx: &GpuContext,
+        layout: &wgpu::PipelineLayout,
+        module: &wgpu::ShaderModule,
+        s: &ShadowSettings,
+    ) -> wgpu::RenderPipeline {
+        let constants = [
+            ("CONSTANT_BIAS", f64::from(s.constant_bias)),
+            ("SLOPE_BIAS", f64::from(s.slope_bias)),
+        ];
+        ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow pipeline (exact spheres)"),
+            layout: Some(layout),
+            vertex: exact::vertex_state(module, "vs_shadow_sphere"),
+            primitive: exact::PRIMITIVE,
+            depth_stencil: Some(wgpu::DepthStencilState {
+                format: SHADOW_FORMAT,
+                depth_write_enabled: Some(true),
+                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                stencil: Default::default(),
+                bias: Default::default(),
+            }),
+            multisample: Default::default(),
+            fragment: Some(wgpu::FragmentState {
+                module,
+                entry_point: Some("fs_shadow_sphere"),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    ..Default::default()
+                },
+                targets: &[],
+            }),
+            multiview_mask: None,
+            cache: None,
+        })
     }
 
     fn create(
@@ -226,17 +273,32 @@ impl ShadowPipeline {
     }
 }
 
+/// What the shadow maps are prepared from.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct ShadowInputs<'w> {
+    ctx: Res<'w, GpuContext>,
+    settings: Res<'w, ShadowSettings>,
+    render: Res<'w, RenderSettings>,
+    lights: Res<'w, PreparedLights>,
+    draws: Res<'w, DrawList>,
+}
+
 /// Sizes the map array for this frame's shadow layers and uploads their
-/// views; rebuilds the pipeline if the bias changed.
+/// views; rebuilds the pipelines if the bias changed, and creates the exact
+/// spheres' when a caster first needs it.
 pub fn prepare_shadow_maps(
-    ctx: Res<GpuContext>,
-    settings: Res<ShadowSettings>,
-    render: Res<RenderSettings>,
-    lights: Res<PreparedLights>,
+    inputs: ShadowInputs,
     mut maps: ResMut<ShadowMaps>,
     mut pipeline: ResMut<ShadowPipeline>,
     mut work: MessageWriter<Work>,
 ) {
+    let ShadowInputs {
+        ctx,
+        settings,
+        render,
+        lights,
+        draws,
+    } = inputs;
     let mut done = Work::default();
     let layers = lights.shadow_layers.len() as u32;
     let size = if layers == 0 {
@@ -285,7 +347,19 @@ pub fn prepare_shadow_maps(
     if pipeline.bias != bias {
         let rebuilt = ShadowPipeline::create(&ctx, &pipeline.layout, &pipeline.module, &settings);
         pipeline.pipeline = rebuilt;
+        pipeline.exact = None;
         pipeline.bias = bias;
+        done.pipelines_created += 1;
+    }
+    let exact_caster = || {
+        draws
+            .items
+            .iter()
+            .any(|d| d.casts_shadow && d.mesh == MeshKey::SphereExact)
+    };
+    if pipeline.exact.is_none() && layers > 0 && exact_caster() {
+        let created = ShadowPipeline::create_exact(&ctx, &pipeline.layout, &pipeline.module, &settings);
+        pipeline.exact = Some(created);
         done.pipelines_created += 1;
     }
     done.send(&mut work);
@@ -341,8 +415,14 @@ pub fn shadow_pass(
             &maps.view_bind_group,
             &[(u64::from(layer) * UNIFORM_STRIDE) as u32],
         );
-        let batches = draws.batches.shadow.get(layer as usize).into_iter().flatten();
+        let batches = draws.batches.shadow.get(layer as usize).map_or(&[][..], Vec::as_slice);
         draws.draw(&mut pass, batches, &mut done);
+        if let Some(exact) = &pipeline.exact
+            && batches.iter().any(|b| b.mesh == MeshKey::SphereExact)
+        {
+            pass.set_pipeline(exact);
+            draws.draw_exact(&mut pass, batches, &mut done);
+        }
     }
     encoder.pop_debug_group();
     done.send(&mut work);

@@ -1,0 +1,253 @@
+//! Exact spheres ([`SphereMode::Exact`]) on whatever adapter is present:
+//! their silhouettes against the independent pinhole prediction (close, far,
+//! beside a sphere crossing the near plane, from inside another sphere),
+//! their per-sample anti-aliasing under MSAA, and the fallback to the mesh
+//! where a quad cannot be used. Their shadows are checked with the meshes' in
+//! `render.rs` (`plane_is_darker_exactly_where_the_sphere_blocks_the_light`).
+
+#![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
+
+use bevy_ecs::prelude::*;
+use engine::core::components::*;
+use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::render::capture::{Capture, CapturePixels};
+use engine::render::context::GpuContext;
+use engine::render::draw_list::{DrawList, MeshKey};
+use engine::render::lit::effective_samples;
+use engine_tests::*;
+use glam::Vec3;
+
+const W: u32 = 320;
+const H: u32 = 240;
+
+fn renderer(ctx: &GpuContext, msaa: u32) -> HeadlessRenderer {
+    let mut r = HeadlessRenderer::with_context(
+        ctx.clone(),
+        HeadlessOptions {
+            width: W,
+            height: H,
+            format: wgpu::TextureFormat::Rgba16Float,
+            msaa,
+        },
+    )
+    .unwrap_or_else(|e| panic!("no headless renderer: {e}"));
+    r.world().insert_resource(SphereMode::Exact);
+    r
+}
+
+fn camera(eye: Vec3, target: Vec3) -> Camera {
+    Camera {
+        eye,
+        target,
+        up: Vec3::Y,
+        fov_y: 45f32.to_radians(),
+        near: 0.1,
+        far: 200.0,
+    }
+}
+
+fn white() -> Material {
+    Material {
+        base_color: Vec3::ONE,
+        roughness: 0.9,
+        metallic: 0.0,
+        ripple: false,
+    }
+}
+
+/// Renders white spheres lit by ambient 1 alone (covered pixels are 1,
+/// the rest 0): the red channel of each pixel is its coverage.
+fn coverage(r: &mut HeadlessRenderer, cam: Camera, spheres: &[(Vec3, f32)]) -> (Capture, Vec<f32>, Vec<Entity>) {
+    let world = r.world();
+    world.spawn(cam);
+    let entities = spheres
+        .iter()
+        .map(|&(centre, radius)| spawn_sphere(world, centre, radius, 256, white()))
+        .collect();
+    spawn_light(
+        world,
+        Vec3::new(0.0, 10.0, 0.0),
+        PointLight {
+            intensity: 0.0,
+            ambient: 1.0,
+            casts_shadow: false,
+            ..engine::core::scene::default_light()
+        },
+    );
+    let capture = r.render_at(0.0).unwrap();
+    let values = match &capture.pixels {
+        CapturePixels::LinearF32(p) => p.iter().map(|p| p[0]).collect(),
+        CapturePixels::Rgba8(_) => panic!("expected a float capture"),
+    };
+    (capture, values, entities)
+}
+
+/// How each of `spheres` was drawn.
+fn drawn_as(r: &mut HeadlessRenderer, spheres: &[Entity]) -> Vec<Option<MeshKey>> {
+    let items = &r.world().resource::<DrawList>().items;
+    spheres
+        .iter()
+        .map(|e| items.iter().find(|d| d.entity == *e).map(|d| d.mesh))
+        .collect()
+}
+
+/// Whether the ray meets the sphere at a point the near plane keeps: its
+/// first hit at a view depth of at least `near` (a mesh is clipped there and
+/// its back faces are culled).
+fn predicted_hit(cam: &Camera, ph: &Pinhole, dir: Vec3, (centre, radius): (Vec3, f32)) -> bool {
+    let inside = (cam.eye - centre).length() < radius;
+    match ray_sphere(cam.eye, dir, centre, radius) {
+        Some(t) if !inside => (dir * t).dot(ph.forward()) >= cam.near,
+        _ => false,
+    }
+}
+
+/// A view of spheres (centre, radius), and whether each must be drawn exactly.
+type Case = (&'static str, Camera, Vec<(Vec3, f32)>, Vec<bool>);
+
+#[test]
+fn exact_silhouettes_match_the_pinhole_prediction_close_far_and_beside_a_fallback() {
+    // (name, camera, spheres, the mode each must be drawn in: true = exact)
+    let eye = Vec3::new(0.0, 0.5, -3.2);
+    let near_eye = Vec3::new(0.0, 0.0, -8.0);
+    let cases: [Case; 4] = [
+        (
+            "close",
+            camera(eye, Vec3::ZERO),
+            vec![(Vec3::new(0.2, 0.1, 0.0), 1.2)],
+            vec![true],
+        ),
+        (
+            "far",
+            camera(Vec3::new(0.0, 2.0, -60.0), Vec3::ZERO),
+            vec![(Vec3::new(0.5, 0.0, 0.0), 3.0)],
+            vec![true],
+        ),
+        (
+            // The second sphere crosses the near plane at the left edge of the view.
+            "across the near plane",
+            camera(near_eye, Vec3::ZERO),
+            vec![
+                (Vec3::new(0.8, 0.0, 0.0), 1.5),
+                (near_eye + Vec3::new(-0.9, 0.0, 0.3), 0.6),
+            ],
+            vec![true, false],
+        ),
+        (
+            // The eye is inside a large sphere (drawn as its mesh, whose back
+            // faces are culled): the small one inside it is drawn exactly.
+            "inside another sphere",
+            camera(near_eye, Vec3::ZERO),
+            vec![
+                (near_eye + Vec3::new(0.0, 0.0, 2.0), 12.0),
+                (Vec3::new(-0.5, 0.3, 0.0), 1.0),
+            ],
+            vec![false, true],
+        ),
+    ];
+    for ctx in &adapters() {
+        for (name, cam, spheres, exact) in &cases {
+            let mut r = renderer(ctx, 1);
+            let (capture, values, entities) = coverage(&mut r, *cam, spheres);
+            let modes: Vec<bool> = drawn_as(&mut r, &entities)
+                .iter()
+                .map(|m| *m == Some(MeshKey::SphereExact))
+                .collect();
+            assert_eq!(&modes, exact, "{name}: which spheres are drawn exactly");
+            let ph = Pinhole::new(cam.eye, cam.target, cam.up, cam.fov_y, W, H);
+            let (mut inter, mut union) = (0u32, 0u32);
+            let mut diff = image::RgbaImage::new(W, H);
+            for y in 0..H {
+                for x in 0..W {
+                    let covered = values[(y * W + x) as usize] > 0.5;
+                    let dir = ph.ray(x, y);
+                    let predicted = spheres.iter().any(|&s| predicted_hit(cam, &ph, dir, s));
+                    inter += u32::from(covered && predicted);
+                    union += u32::from(covered || predicted);
+                    if covered != predicted {
+                        diff.put_pixel(x, y, image::Rgba([255, 0, 0, 255]));
+                    }
+                }
+            }
+            let iou = f64::from(inter) / f64::from(union.max(1));
+            let folder = format!("exact-silhouette-{name}-{:?}", ctx.info.backend);
+            if iou < 0.995 {
+                let a = save_failure_image(&folder, "actual.png", &capture.to_rgba8());
+                save_failure_image(&folder, "difference.png", &diff);
+                panic!(
+                    "{name}: silhouette IoU {iou:.5} < 0.995 on {}; see {}",
+                    ctx.describe(),
+                    a.display()
+                );
+            }
+            assert!(
+                union > 500,
+                "{name}: the spheres should cover hundreds of pixels, cover {union}"
+            );
+        }
+    }
+}
+
+/// Offsets from the pixel centre of the standard 4× sample positions (y down).
+const STANDARD_4X: [(f32, f32); 4] = [(-0.125, -0.375), (0.375, -0.125), (-0.375, 0.125), (0.125, 0.375)];
+
+#[test]
+fn exact_silhouettes_are_antialiased_per_sample_under_msaa() {
+    for ctx in &adapters() {
+        if effective_samples(ctx, wgpu::TextureFormat::Rgba16Float, 4) != 4 {
+            eprintln!("{}: no 4× MSAA, skipped", ctx.describe());
+            continue;
+        }
+        let cam = camera(Vec3::new(0.0, 1.0, -6.0), Vec3::ZERO);
+        let sphere = (Vec3::new(0.3, 0.2, 0.0), 1.4);
+        let mut r = renderer(ctx, 4);
+        let (capture, values, _) = coverage(&mut r, cam, &[sphere]);
+        let ph = Pinhole::new(cam.eye, cam.target, cam.up, cam.fov_y, W, H);
+        let hits = |px: f32, py: f32| predicted_hit(&cam, &ph, ph.ray_at(px, py), sphere);
+        let (mut edge, mut graded, mut sample_err, mut area_err) = (0u32, 0u32, 0f32, 0f32);
+        let mut worst = (0.0f32, 0u32, 0u32);
+        for y in 0..H {
+            for x in 0..W {
+                let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+                // The pixel's area covered, from 8 × 8 rays across it.
+                let area = (0..64)
+                    .filter(|k| {
+                        hits(
+                            x as f32 + (k % 8) as f32 / 8.0 + 1.0 / 16.0,
+                            y as f32 + (k / 8) as f32 / 8.0 + 1.0 / 16.0,
+                        )
+                    })
+                    .count() as f32
+                    / 64.0;
+                if !(0.05..=0.95).contains(&area) {
+                    continue;
+                }
+                edge += 1;
+                let v = values[(y * W + x) as usize];
+                let samples = STANDARD_4X.iter().filter(|(dx, dy)| hits(cx + dx, cy + dy)).count() as f32 / 4.0;
+                graded += u32::from(v > 0.1 && v < 0.9);
+                sample_err += (v - samples).abs();
+                area_err += (v - area).abs();
+                if (v - samples).abs() > worst.0 {
+                    worst = ((v - samples).abs(), x, y);
+                }
+            }
+        }
+        let n = edge.max(1) as f32;
+        let (sample_err, area_err) = (sample_err / n, area_err / n);
+        let report = format!(
+            "{}: {edge} edge pixels, {graded} graded; mean |value − 4-sample coverage| {sample_err:.3}, \
+             mean |value − area| {area_err:.3}; worst {worst:?}",
+            ctx.describe()
+        );
+        eprintln!("{report}");
+        if edge < 100 || graded * 10 < edge * 6 || sample_err > 0.05 || area_err > 0.12 {
+            let a = save_failure_image(
+                &format!("exact-msaa-{:?}", ctx.info.backend),
+                "actual.png",
+                &capture.to_rgba8(),
+            );
+            panic!("{report}; see {}", a.display());
+        }
+    }
+}
