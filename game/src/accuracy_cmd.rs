@@ -1,5 +1,5 @@
 //! `game bench accuracy`: run time against error. Every configuration of the
-//! quality knobs (sphere bands, shadow map size, shadow filter, MSAA) renders
+//! quality knobs (sphere mode and bands, shadow map size, shadow filter, MSAA) renders
 //! the default scene; its GPU time per frame comes from timestamp queries
 //! (CPU wall time where the adapter has none, labelled so), the fastest of
 //! three rounds timed back to back before any comparison, and its error from
@@ -10,7 +10,7 @@
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
-use engine::core::components::ShadowFilter;
+use engine::core::components::{ShadowFilter, SphereMode};
 use engine::core::scene::spawn_default_scene;
 use engine::lab::accuracy::{Comparison, Quality, TimeSource, compare, gpu_time, reference_frame};
 use engine::render::context::GpuContext;
@@ -50,9 +50,14 @@ pub fn configurations(ctx: &GpuContext, quick: bool) -> Vec<Quality> {
     let d = Quality { lod: false, ..default };
     let mut list = vec![default, Quality::ORIGINAL];
     if quick {
-        list.extend([Quality { bands: 8, ..d }, Quality { msaa: 1, ..d }]);
+        list.extend([Quality { bands: 8, ..d }, Quality { msaa: 1, ..d }, d.exact()]);
         return effective(ctx, list);
     }
+    // Exact spheres beside the defaults, and with each MSAA and shadow setting.
+    list.push(d.exact());
+    list.extend([1, 2, 4, 8].map(|msaa| Quality { msaa, ..d }.exact()));
+    list.extend([512, 1024, 2048].map(|map_size| Quality { map_size, ..d }.exact()));
+    list.extend(ShadowFilter::ALL.map(|filter| Quality { filter, ..d }.exact()));
     list.extend([d, Quality { bands: 256, ..default }]);
     list.extend([8, 16, 24, 32, 48, 64, 96, 128, 192, 256].map(|bands| Quality { bands, ..d }));
     list.extend([256, 512, 1024, 2048, 4096].map(|map_size| Quality { map_size, ..d }));
@@ -68,6 +73,7 @@ pub fn configurations(ctx: &GpuContext, quick: bool) -> Vec<Quality> {
                         filter,
                         msaa,
                         lod: false,
+                        mode: SphereMode::Mesh,
                     });
                 }
             }
@@ -251,12 +257,13 @@ fn source_label(s: TimeSource) -> &'static str {
 
 fn to_csv(rows: &[Row]) -> String {
     let mut s = String::from(
-        "bands,map_size,filter,msaa,lod,ms_per_frame,ms_spread,time_source,flip_mean,flip_p99,rmse_linear,silhouette_iou,shadow_iou,mesh_error,mesh_bound,pareto,pareto_all\n",
+        "mode,bands,map_size,filter,msaa,lod,ms_per_frame,ms_spread,time_source,flip_mean,flip_p99,rmse_linear,silhouette_iou,shadow_iou,mesh_error,mesh_bound,pareto,pareto_all\n",
     );
     for r in rows {
         let e = &r.error;
         s += &format!(
-            "{},{},{:?},{},{},{:.5},{:.4},{},{:.6},{:.6},{:.6},{:.5},{:.5},{:.6},{:.6},{},{}\n",
+            "{},{},{},{:?},{},{},{:.5},{:.4},{},{:.6},{:.6},{:.6},{:.5},{:.5},{:.6},{:.6},{},{}\n",
+            r.quality.mode.label(),
             r.quality.bands,
             r.quality.map_size,
             r.quality.filter,

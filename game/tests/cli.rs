@@ -526,10 +526,14 @@ fn bench_accuracy_writes_the_table_the_csv_and_the_plot() {
     let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
     let lines: Vec<&str> = csv.lines().collect();
     assert!(
-        lines[0].starts_with("bands,map_size,filter,msaa,lod,ms_per_frame"),
+        lines[0].starts_with("mode,bands,map_size,filter,msaa,lod,ms_per_frame"),
         "{csv}"
     );
-    assert!(lines.len() >= 4, "one row per configuration: {csv}");
+    assert!(lines.len() >= 6, "one row per configuration: {csv}");
+    // The exact spheres' row: no tessellation, so no mesh error.
+    let exact = lines.iter().find(|l| l.starts_with("exact,")).expect("an exact-spheres row");
+    let fields: Vec<&str> = exact.split(',').collect();
+    assert_eq!((fields[14], fields[15]), ("0.000000", "0.000000"), "{exact}");
     let png = image::open(md.with_extension("png")).unwrap();
     assert_eq!((png.width(), png.height()), (1000, 640));
     let o = game().args(["bench", "accuracy", "--spp", "99"]).output().unwrap();
@@ -572,8 +576,18 @@ fn the_window_respects_the_scale_factor() {
 fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     let dir = out_dir("bench_perf");
     let md = dir.join("quick.md");
+    // A stand-in for the peer engine: prints its timing line as the Bevy peer does.
+    let peer = dir.join("peer.sh");
+    std::fs::write(
+        &peer,
+        "#!/bin/sh\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 50.000 ms/frame, 20 fps\"\n",
+    )
+    .unwrap();
+    std::fs::set_permissions(&peer, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     let o = game()
         .args(["bench", "perf", "--quick", "--frames", "2", "--max-spheres", "10"])
+        .arg("--peer")
+        .arg(&peer)
         .arg("--out")
         .arg(&md)
         .output()
@@ -581,24 +595,40 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     assert!(o.status.success(), "{}", stderr(&o));
     let table = std::fs::read_to_string(&md).unwrap();
     for row in [
-        "| 320×240 |",
-        "| 1 spheres | 4 |",
-        "| 10 spheres |",
+        "| 320×240 | mesh |",
+        "| 320×240 | exact |",
+        "| 1 spheres | cloud | mesh | 4 |",
+        "| 10 spheres | cloud | exact |",
+        "| 10 spheres | field | mesh |",
+        "| 10 spheres | field | exact |",
         "| 10 spheres, LOD off |",
         "| 256 bands |",
     ] {
         assert!(table.contains(row), "{row} missing: {table}");
     }
     // Ten spheres are far fewer than 3 × 10 draws: one per mesh and pass.
-    let draws: u32 = table
-        .lines()
-        .find(|l| l.starts_with("| 10 spheres |"))
-        .and_then(|l| l.split('|').nth(2))
-        .and_then(|d| d.trim().parse().ok())
-        .expect("a draw count");
+    let cell = |prefix: &str, column: usize| -> String {
+        table
+            .lines()
+            .find(|l| l.starts_with(prefix))
+            .and_then(|l| l.split('|').nth(column))
+            .map(|c| c.trim().to_owned())
+            .unwrap_or_else(|| panic!("no row {prefix}: {table}"))
+    };
+    let draws: u32 = cell("| 10 spheres | cloud | mesh |", 4).parse().expect("a draw count");
     assert!(draws < 3 * 10, "{draws} draws for 10 spheres: {table}");
+    // The peer's 20 fps is in the peer column of the targets and of the cloud rows.
+    assert_eq!(cell("| 320×240 | exact |", 11), "20.0", "{table}");
+    assert_eq!(cell("| 10 spheres | cloud | mesh |", 9), "20.0", "{table}");
+    assert_eq!(
+        cell("| 10 spheres | field | mesh |", 9),
+        "—",
+        "the peer has no field: {table}"
+    );
     let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
-    assert_eq!(csv.lines().count(), 1 + 1 + 3 + 6, "{csv}");
+    // Header, two targets and the peer's, four series of two counts, the
+    // cloud without LOD, six band counts, the peer's two cloud counts.
+    assert_eq!(csv.lines().count(), 1 + 3 + 8 + 1 + 6 + 2, "{csv}");
     assert!(image::open(md.with_extension("png")).is_ok());
     // The plot can be redrawn from the CSV alone (a run made on another machine).
     let again = dir.join("replot.md");
@@ -617,6 +647,11 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "a missing CSV is refused: {}", stderr(&o));
+    let o = game()
+        .args(["bench", "perf", "--quick", "--peer", "/nonexistent-peer"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "a missing peer is refused: {}", stderr(&o));
 }
 
 /// The README's listing of a frame, between its two markers.

@@ -40,6 +40,9 @@ pub struct Quality {
     /// Level of detail at its default 0.5 px: `bands` is then the most a
     /// sphere gets, and fewer are drawn where they are within the budget.
     pub lod: bool,
+    /// How spheres are drawn: meshes of `bands` (with `lod`), or exactly
+    /// (`bands` and `lod` then only matter for a sphere that falls back to its mesh).
+    pub mode: SphereMode,
 }
 
 impl Quality {
@@ -50,6 +53,7 @@ impl Quality {
         filter: ShadowFilter::Hardware2x2,
         msaa: 8,
         lod: false,
+        mode: SphereMode::Mesh,
     };
 
     /// The engine's defaults: the scene's bands and the default shadow and render settings.
@@ -60,10 +64,20 @@ impl Quality {
             filter: ShadowSettings::default().filter,
             msaa: RenderSettings::default().msaa,
             lod: LodSettings::default().enabled(),
+            mode: SphereMode::default(),
         }
     }
 
-    /// Sets the knobs in `world`: every sphere's bands, the shadow settings, MSAA.
+    /// Exact spheres, with the other knobs of `self`.
+    pub fn exact(self) -> Self {
+        Quality {
+            mode: SphereMode::Exact,
+            ..self
+        }
+    }
+
+    /// Sets the knobs in `world`: every sphere's bands, the shadow settings,
+    /// MSAA, level of detail, the sphere mode.
     pub fn apply(&self, world: &mut World) {
         for mut sphere in world.query::<&mut Sphere>().iter_mut(world) {
             sphere.lat_bands = self.bands;
@@ -78,17 +92,26 @@ impl Quality {
         } else {
             LodSettings::OFF
         });
+        world.insert_resource(self.mode);
     }
 
-    /// A compact label: `bands 40 · map 1024 · hardware 2×2 · 4× MSAA`, `… · LOD` with LOD.
+    /// A compact label: `bands 40 · map 1024 · hardware 2×2 · 4× MSAA`,
+    /// `… · LOD` with LOD; `exact · map 1024 · …` for exact spheres.
     pub fn label(&self) -> String {
+        let geometry = match self.mode {
+            SphereMode::Mesh => format!("bands {}", self.bands),
+            SphereMode::Exact => "exact".to_owned(),
+        };
         format!(
-            "bands {} · map {} · {} · {}× MSAA{}",
-            self.bands,
+            "{geometry} · map {} · {} · {}× MSAA{}",
             self.map_size,
             self.filter.label(),
             self.msaa,
-            if self.lod { " · LOD" } else { "" }
+            if self.lod && self.mode == SphereMode::Mesh {
+                " · LOD"
+            } else {
+                ""
+            }
         )
     }
 }
@@ -167,8 +190,9 @@ fn linear(pixels: CapturePixels) -> Result<Vec<[f32; 4]>, EngineError> {
 /// A GPU frame in linear RGBA with its silhouette and cast-shadow masks.
 struct GpuFrame {
     linear: Vec<[f32; 4]>,
-    /// Latitude bands the first sphere was drawn with (LOD may lower them).
-    drawn_bands: Option<u32>,
+    /// How the first sphere was drawn: the latitude bands of its mesh (LOD
+    /// may lower them), or `None` when it was drawn exactly.
+    drawn_bands: Option<Option<u32>>,
     silhouette: Vec<bool>,
     shadow: Vec<bool>,
 }
@@ -189,7 +213,8 @@ fn gpu_frame(
         .items
         .iter()
         .find_map(|d| match d.mesh {
-            MeshKey::Sphere { lat, .. } => Some(lat),
+            MeshKey::Sphere { lat, .. } => Some(Some(lat)),
+            MeshKey::SphereExact => Some(None),
             MeshKey::Plane { .. } => None,
         });
 
@@ -309,8 +334,16 @@ pub fn compare(
         let world = r.world();
         world.query::<&Sphere>().iter(world).next().map_or(1.0, |s| s.radius)
     };
-    let bands = drawn_bands.unwrap_or(quality.bands);
-    let sphere = Sphere::new(radius, bands, bands)?;
+    // An exact sphere has no tessellation: its surface is the sphere's own
+    // equation, so its mesh error and bound are 0 (what f32 rounding leaves
+    // shows in the silhouette IoU and FLIP).
+    let (mesh_error, mesh_bound) = match drawn_bands.unwrap_or(Some(quality.bands)) {
+        Some(bands) => {
+            let sphere = Sphere::new(radius, bands, bands)?;
+            (metrics::mesh_radial_error(&sphere)?, sphere_error_bound(radius, bands))
+        }
+        None => (0.0, 0.0),
+    };
     Ok((
         Comparison {
             flip_mean: mean,
@@ -318,8 +351,8 @@ pub fn compare(
             rmse: metrics::rmse(&truth.color, &frame),
             silhouette_iou: metrics::iou(&truth_silhouette, &silhouette),
             shadow_iou: metrics::iou(&truth_shadow, &shadow),
-            mesh_error: metrics::mesh_radial_error(&sphere)?,
-            mesh_bound: sphere_error_bound(radius, bands),
+            mesh_error,
+            mesh_bound,
         },
         ComparisonImages {
             gpu: gpu_srgb,
