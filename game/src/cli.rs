@@ -93,6 +93,10 @@ pub struct WindowArgs {
     /// MSAA samples per pixel (the adapter may support fewer).
     #[arg(long, default_value_t = 4, value_parser = parse_msaa)]
     pub msaa: u32,
+    /// How spheres are drawn: `mesh` (UV meshes with level of detail) or
+    /// `exact` (ray-cast); default the scene file's `sphere_mode` (mesh).
+    #[arg(long, value_enum)]
+    pub spheres: Option<SpheresArg>,
     /// How frames are presented.
     #[arg(long, value_enum, default_value_t = PresentMode::Fifo)]
     pub present_mode: PresentMode,
@@ -150,6 +154,10 @@ pub struct RenderArgs {
     /// MSAA samples per pixel.
     #[arg(long, default_value_t = 4, value_parser = parse_msaa)]
     pub msaa: u32,
+    /// How spheres are drawn: `mesh` (UV meshes with level of detail) or
+    /// `exact` (ray-cast); default the scene file's `sphere_mode` (mesh).
+    #[arg(long, value_enum)]
+    pub spheres: Option<SpheresArg>,
     /// Where to write the PNG.
     #[arg(long, default_value = "frame.png")]
     pub out: PathBuf,
@@ -167,11 +175,41 @@ pub struct RenderArgs {
     pub lose_device_after: Option<u64>,
 }
 
+/// `--spheres`: how spheres are drawn.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SpheresArg {
+    /// Tessellated UV meshes, with level of detail.
+    Mesh,
+    /// Ray-cast over a bounding quad: the exact silhouette, normal and depth.
+    Exact,
+}
+
+impl SpheresArg {
+    /// The engine's mode.
+    pub fn mode(self) -> engine::core::components::SphereMode {
+        match self {
+            Self::Mesh => engine::core::components::SphereMode::Mesh,
+            Self::Exact => engine::core::components::SphereMode::Exact,
+        }
+    }
+}
+
 fn parse_msaa(s: &str) -> Result<u32, String> {
     match s.parse::<u32>() {
         Ok(n @ (1 | 2 | 4 | 8 | 16)) => Ok(n),
         _ => Err(format!("{s:?} is not a sample count: use 1, 2, 4, 8 or 16")),
     }
+}
+
+/// A target size, `WIDTHxHEIGHT`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Size(pub u32, pub u32);
+
+fn parse_size(s: &str) -> Result<Size, String> {
+    let bad = || format!("{s:?} is not a size: use WIDTHxHEIGHT, each 1 to 16384, e.g. 1280x720");
+    let (w, h) = s.split_once('x').ok_or_else(bad)?;
+    let side = |v: &str| v.parse::<u32>().ok().filter(|v| (1..=16384).contains(v));
+    Ok(Size(side(w).ok_or_else(bad)?, side(h).ok_or_else(bad)?))
 }
 
 fn parse_time(s: &str) -> Result<f64, String> {
@@ -223,13 +261,21 @@ pub struct BenchArgs {
     /// `perf`: the largest sphere count (1, 10, 100, … up to this).
     #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub max_spheres: u32,
-    /// `accuracy`: only four configurations (default, original, 8 bands, 1× MSAA);
+    /// `accuracy`: only five configurations (default, original, 8 bands, 1× MSAA, exact spheres);
     /// `perf`: one 320 × 240 target. A smoke test.
     #[arg(long)]
     pub quick: bool,
     /// `accuracy`: the ground truth's samples per pixel are this squared (stratified).
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(4..=16))]
     pub spp: u32,
+    /// `perf`: the targets to measure, `WxH,WxH` (default 1280x720,
+    /// 1920x1080, 3840x2160; 320x240 with `--quick`).
+    #[arg(long, value_delimiter = ',', value_parser = parse_size)]
+    pub sizes: Vec<Size>,
+    /// `perf`: the peer engine's binary (`../shared/peers/bevy-sphere`),
+    /// run after the engine on each target and cloud size, for a side-by-side column.
+    #[arg(long)]
+    pub peer: Option<PathBuf>,
     /// `perf`: measure nothing; redraw the scaling plot (`--out`'s PNG) from
     /// this CSV of an earlier run, e.g. one made on another machine.
     #[arg(long)]

@@ -5,20 +5,26 @@
 //!   time per frame (update + prepare + encode + submit) and frames per second,
 //!   beside the floor — the same targets only cleared and resolved (every pass
 //!   forced on, no objects).
-//! * Scaling with the number of spheres (1 … `--max-spheres`, spawned by the
-//!   spawner, with LOD, and the largest count again without) at 1920 × 1080,
-//!   and with the sphere's bands (8 … 256, LOD off so the bands are drawn) at
-//!   1280 × 720; both at 320 × 240 with `--quick`.
+//!   Each with spheres as meshes and exact (ray-cast), one row per mode.
+//! * Scaling with the number of spheres (1 … `--max-spheres`) at 1920 × 1080,
+//!   per mode, in two layouts: the spawner's crowded cloud (with LOD, and the
+//!   largest count again without), and the field of [`spawn_field`], every
+//!   sphere in view and a few pixels across; and with the sphere's bands
+//!   (8 … 256, LOD off so the bands are drawn) at 1280 × 720; all at
+//!   320 × 240 with `--quick`.
+//! * With `--peer BINARY`, the same scene in another engine
+//!   (`../shared/peers/bevy-sphere`), run right after the engine's rows of
+//!   each target and cloud size: its frames per second beside the engine's.
 //!
-//! Writes a Markdown table, a CSV and a log–log plot of time against work.
+//! Writes a Markdown table, a CSV and a log–log plot of time against spheres.
 
 use std::path::{Path, PathBuf};
 
 use bevy_ecs::world::World;
-use engine::core::components::{Material, Plane, ShadowSettings, Sphere};
+use engine::core::components::{Camera, Material, Plane, ShadowSettings, Sphere, SphereMode};
 use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
-use engine::lab::perf::{FrameCost, measure};
+use engine::lab::perf::{FrameCost, measure, spawn_field};
 use engine::render::context::GpuContext;
 use engine::render::lod::LodSettings;
 use engine::render::{RenderSettings, SkipMode};
@@ -31,11 +37,12 @@ const MAP: u32 = 2048;
 /// MSAA of every measurement.
 const MSAA: u32 = 4;
 
-/// The default scene with `MAP`² shadow maps and `extra` spawned spheres;
-/// `bands` replaces every sphere's bands and turns LOD off.
-fn scene(extra: u32, bands: Option<u32>, lod: bool) -> impl Fn(&mut World) {
+/// The default scene with `MAP`² shadow maps, spheres drawn in `mode` and
+/// `extra` spawned spheres; `bands` replaces every sphere's bands and turns LOD off.
+fn scene(mode: SphereMode, extra: u32, bands: Option<u32>, lod: bool) -> impl Fn(&mut World) {
     move |w: &mut World| {
         spawn_default_scene(w);
+        w.insert_resource(mode);
         w.resource_mut::<ShadowSettings>().map_size = MAP;
         w.resource_mut::<SphereSpawner>().spawn = extra;
         if !lod || bands.is_some() {
@@ -50,9 +57,23 @@ fn scene(extra: u32, bands: Option<u32>, lod: bool) -> impl Fn(&mut World) {
     }
 }
 
+/// The field layout ([`spawn_field`]): the default scene's camera and
+/// lights, its sphere and plane replaced by `n` spheres all in view.
+fn field(mode: SphereMode, n: u32, aspect: f32) -> impl Fn(&mut World) {
+    move |w: &mut World| {
+        let handles = spawn_default_scene(w);
+        w.insert_resource(mode);
+        w.resource_mut::<ShadowSettings>().map_size = MAP;
+        w.despawn(handles.sphere);
+        w.despawn(handles.plane);
+        let camera = *w.get::<Camera>(handles.camera).expect("the default scene has a camera");
+        spawn_field(w, n, &camera, aspect);
+    }
+}
+
 /// The floor: the same lights and targets, every pass forced, nothing drawn.
 fn floor(w: &mut World) {
-    scene(0, None, true)(w);
+    scene(SphereMode::Mesh, 0, None, true)(w);
     let objects: Vec<_> = w
         .query_filtered::<bevy_ecs::entity::Entity, bevy_ecs::query::Or<(
             bevy_ecs::query::With<Sphere>,
@@ -67,8 +88,12 @@ fn floor(w: &mut World) {
     w.resource_mut::<RenderSettings>().skip = SkipMode::Never;
 }
 
+/// One measured point of a series.
 #[derive(Clone)]
 struct Line {
+    /// The series: `cloud mesh`, `cloud exact`, `field mesh`, `field exact`,
+    /// `cloud mesh without LOD`, `bands`, `peer cloud`.
+    series: String,
     what: String,
     work: f64,
     cost: FrameCost,
@@ -78,7 +103,64 @@ fn ms(v: Option<f64>) -> String {
     v.map_or("—".into(), |v| format!("{v:.3}"))
 }
 
-/// The "spheres" rows of a CSV written by [`run`], as plot lines.
+/// The peer: the same scene in another engine (`../shared/peers/bevy-sphere`),
+/// run as `PEER WIDTH HEIGHT FRAMES MAP` with `PEER_N` extra cloud spheres.
+struct Peer {
+    binary: PathBuf,
+}
+
+/// What one run of the peer reported.
+#[derive(Debug, Clone, Copy)]
+struct PeerRun {
+    ms: f64,
+    fps: f64,
+}
+
+impl Peer {
+    /// Runs the peer; `None` (and a message) when it fails or prints no timing.
+    fn run(&self, (width, height): (u32, u32), frames: u32, extra: u32) -> Option<PeerRun> {
+        let out = std::process::Command::new(&self.binary)
+            .args([width, height, frames, MAP].map(|v| v.to_string()))
+            .env("PEER_N", extra.to_string())
+            .output();
+        let text = match out {
+            Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).into_owned(),
+            Ok(o) => {
+                eprintln!(
+                    "peer failed ({}): {}",
+                    o.status,
+                    String::from_utf8_lossy(&o.stderr).trim()
+                );
+                return None;
+            }
+            Err(e) => {
+                eprintln!("peer {}: {e}", self.binary.display());
+                return None;
+            }
+        };
+        let run = parse_peer(&text);
+        if run.is_none() {
+            eprintln!("peer printed no timing: {}", text.trim());
+        }
+        run
+    }
+}
+
+/// The timing line of the peer: `bevy peer: N frames, X ms/frame, Y fps`.
+fn parse_peer(text: &str) -> Option<PeerRun> {
+    let line = text.lines().find(|l| l.starts_with("bevy peer:"))?;
+    let field = |suffix: &str| {
+        line.split(',')
+            .find_map(|f| f.trim().strip_suffix(suffix))
+            .and_then(|v| v.trim().parse::<f64>().ok())
+    };
+    Some(PeerRun {
+        ms: field("ms/frame")?,
+        fps: field("fps")?,
+    })
+}
+
+/// The series of a CSV written by [`run`], as plot lines.
 fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
     let mut lines = Vec::new();
     for (n, row) in text.lines().enumerate().skip(1) {
@@ -86,7 +168,7 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
         if f.len() != 7 {
             return Err(format!("line {}: expected 7 fields, found {}", n + 1, f.len()));
         }
-        if f[0] != "spheres" {
+        if !is_scaling(f[0]) {
             continue;
         }
         let num = |i: usize| {
@@ -104,15 +186,21 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
         cost.stats.work.draws = num(5)? as u32;
         cost.stats.work.triangles = num(6)? as u64;
         lines.push(Line {
+            series: f[0].to_owned(),
             what: format!("{} spheres", f[1]),
             work: num(1)?,
             cost,
         });
     }
     if lines.is_empty() {
-        return Err("no \"spheres\" rows".into());
+        return Err("no sphere-scaling rows".into());
     }
     Ok(lines)
+}
+
+/// Whether a CSV series is one of the plot's (time against spheres).
+fn is_scaling(series: &str) -> bool {
+    ["cloud mesh", "cloud exact", "field mesh", "field exact", "peer cloud"].contains(&series)
 }
 
 /// `--replot`: the plot of an earlier run's CSV.
@@ -128,6 +216,30 @@ fn replot(csv: &Path, png: &Path) -> Result<(), AppError> {
     Ok(())
 }
 
+/// A peer run as a plot and CSV line (its wall time stands for both GPU and CPU).
+fn peer_line(run: PeerRun, n: u32) -> Line {
+    Line {
+        series: "peer cloud".into(),
+        what: format!("{n} spheres"),
+        work: f64::from(n),
+        cost: FrameCost {
+            gpu_passes: Default::default(),
+            gpu_ms: None,
+            cpu_ms: run.ms,
+            fps: run.fps,
+            stats: Default::default(),
+            timed_frames: 0,
+        },
+    }
+}
+
+fn peer_cells(run: Option<PeerRun>, fps: f64) -> String {
+    match run {
+        Some(p) => format!("{:.1} | {:.2}", p.fps, fps / p.fps),
+        None => "— | —".into(),
+    }
+}
+
 /// Runs the benchmark.
 pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let out = args.out.clone().unwrap_or_else(|| PathBuf::from("perf.md"));
@@ -139,12 +251,21 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     for p in [&md, &csv, &png] {
         check_writable(p)?;
     }
+    let peer = match &args.peer {
+        Some(p) if !p.is_file() => {
+            return Err(AppError::Usage(format!("--peer {}: no such file", p.display())));
+        }
+        Some(p) => Some(Peer { binary: p.clone() }),
+        None => None,
+    };
     let ctx = GpuContext::new_headless()?;
     let frames = args.frames;
-    let sizes: &[(u32, u32)] = if args.quick {
-        &[(320, 240)]
+    let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
+        args.sizes.iter().map(|s| (s.0, s.1)).collect()
+    } else if args.quick {
+        vec![(320, 240)]
     } else {
-        &[(1280, 720), (1920, 1080), (3840, 2160)]
+        vec![(1280, 720), (1920, 1080), (3840, 2160)]
     };
     // Spheres scale at 1920 × 1080 (the 10 000-sphere target's size), bands at 1280 × 720.
     let (sphere_size, band_size) = if args.quick {
@@ -154,133 +275,205 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     };
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).\n\n",
+        "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         engine::lab::perf::WARM_UP,
-        engine::lab::perf::WARM_UP_SECONDS
+        engine::lab::perf::WARM_UP_SECONDS,
+        if peer.is_some() {
+            " Peer: the same scene in Bevy (`../shared/peers/bevy-sphere`), wall time per frame, run right after the engine's rows."
+        } else {
+            ""
+        }
     );
-    text += "| target | GPU ms / frame | shadow | lit | compute | floor (clear + resolve) | ratio to floor | CPU ms / frame | fps |\n";
-    text += "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+    text += "| target | spheres | GPU ms / frame | shadow | lit | compute | floor (clear + resolve) | ratio to floor | CPU ms / frame | fps | peer fps | fps ÷ peer |\n";
+    text += "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
     let mut csv_text = String::from("series,work,gpu_ms,cpu_ms,fps,draws,triangles\n");
-    for &(w, h) in sizes {
+    for &(w, h) in &sizes {
         eprintln!("{w}×{h}");
-        let c = measure(&ctx, (w, h), MSAA, frames, &scene(0, None, true))?;
         let mut f = measure(&ctx, (w, h), MSAA, frames, &floor)?;
         // The forced mode also dispatches the compute job each frame; the
         // floor is the clears and the resolve only.
         if let Some(compute) = f.gpu_passes.remove("compute") {
             f.gpu_ms = f.gpu_ms.map(|v| v - compute);
         }
-        let pass = |name: &str| ms(c.gpu_passes.get(name).copied());
-        let ratio = match (c.gpu_ms, f.gpu_ms) {
-            (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
-            _ => "—".into(),
-        };
-        text += &format!(
-            "| {w}×{h} | {} | {} | {} | {} | {} | {ratio} | {:.3} | {:.1} |\n",
-            ms(c.gpu_ms),
-            pass("shadow"),
-            pass("lit"),
-            pass("compute"),
-            ms(f.gpu_ms),
-            c.cpu_ms,
-            c.fps
-        );
-        csv_text += &format!(
-            "resolution {w}x{h},{},{},{:.4},{:.1},{},{}\n",
-            u64::from(w) * u64::from(h),
-            ms(c.gpu_ms),
-            c.cpu_ms,
-            c.fps,
-            c.stats.draws,
-            c.stats.triangles
-        );
+        let mut costs = Vec::new();
+        for mode in SphereMode::ALL {
+            costs.push((mode, measure(&ctx, (w, h), MSAA, frames, &scene(mode, 0, None, true))?));
+        }
+        let peer_run = peer.as_ref().and_then(|p| p.run((w, h), frames, 0));
+        for (mode, c) in costs {
+            let pass = |name: &str| ms(c.gpu_passes.get(name).copied());
+            let ratio = match (c.gpu_ms, f.gpu_ms) {
+                (Some(a), Some(b)) if b > 0.0 => format!("{:.2}", a / b),
+                _ => "—".into(),
+            };
+            text += &format!(
+                "| {w}×{h} | {} | {} | {} | {} | {} | {} | {ratio} | {:.3} | {:.1} | {} |\n",
+                mode.label(),
+                ms(c.gpu_ms),
+                pass("shadow"),
+                pass("lit"),
+                pass("compute"),
+                ms(f.gpu_ms),
+                c.cpu_ms,
+                c.fps,
+                peer_cells(peer_run, c.fps)
+            );
+            csv_text += &format!(
+                "resolution {w}x{h} {},{},{},{:.4},{:.1},{},{}\n",
+                mode.label(),
+                u64::from(w) * u64::from(h),
+                ms(c.gpu_ms),
+                c.cpu_ms,
+                c.fps,
+                c.stats.draws,
+                c.stats.triangles
+            );
+        }
+        if let Some(p) = peer_run {
+            csv_text += &format!(
+                "peer {w}x{h},{},,{:.4},{:.1},,\n",
+                u64::from(w) * u64::from(h),
+                p.ms,
+                p.fps
+            );
+        }
     }
-    let mut spheres = Vec::new();
-    let mut n = 1u32;
     let max = args.max_spheres.max(1);
+    let mut counts = Vec::new();
+    let mut n = 1u32;
     while n <= max {
-        eprintln!("{n} spheres");
-        let cost = measure(&ctx, sphere_size, MSAA, frames, &scene(n - 1, None, true))?;
-        spheres.push(Line {
-            what: format!("{n} spheres"),
-            work: f64::from(n),
-            cost,
-        });
+        counts.push(n);
         n = if n < max && n * 10 > max { max } else { n * 10 };
     }
-    let last = spheres.last().map_or(1, |l| l.work as u32);
-    eprintln!("{last} spheres, LOD off");
+    let aspect = sphere_size.0 as f32 / sphere_size.1 as f32;
+    let (mut scaling, mut peers) = (Vec::new(), Vec::new());
+    for &n in &counts {
+        for mode in SphereMode::ALL {
+            eprintln!("{n} spheres, cloud, {}", mode.label());
+            let cost = measure(&ctx, sphere_size, MSAA, frames, &scene(mode, n - 1, None, true))?;
+            scaling.push(Line {
+                series: format!("cloud {}", mode.label()),
+                what: format!("{n} spheres"),
+                work: f64::from(n),
+                cost,
+            });
+        }
+        if let Some(p) = &peer {
+            eprintln!("{n} spheres, cloud, peer");
+            peers.push((n, p.run(sphere_size, frames, n - 1)));
+        }
+        for mode in SphereMode::ALL {
+            eprintln!("{n} spheres, field, {}", mode.label());
+            let cost = measure(&ctx, sphere_size, MSAA, frames, &field(mode, n, aspect))?;
+            scaling.push(Line {
+                series: format!("field {}", mode.label()),
+                what: format!("{n} spheres"),
+                work: f64::from(n),
+                cost,
+            });
+        }
+    }
+    eprintln!("{max} spheres, cloud, mesh, LOD off");
     let no_lod = Line {
-        what: format!("{last} spheres, LOD off"),
-        work: f64::from(last),
-        cost: measure(&ctx, sphere_size, MSAA, frames, &scene(last - 1, None, false))?,
+        series: "cloud mesh without LOD".into(),
+        what: format!("{max} spheres, LOD off"),
+        work: f64::from(max),
+        cost: measure(
+            &ctx,
+            sphere_size,
+            MSAA,
+            frames,
+            &scene(SphereMode::Mesh, max - 1, None, false),
+        )?,
     };
     let mut bands = Vec::new();
     for b in [8u32, 16, 32, 64, 128, 256] {
         eprintln!("{b} bands");
-        let cost = measure(&ctx, band_size, MSAA, frames, &scene(0, Some(b), false))?;
+        let cost = measure(
+            &ctx,
+            band_size,
+            MSAA,
+            frames,
+            &scene(SphereMode::Mesh, 0, Some(b), false),
+        )?;
         bands.push(Line {
+            series: "bands".into(),
             what: format!("{b} bands"),
             work: f64::from(b * b),
             cost,
         });
     }
-    let spheres_title = format!(
-        "spheres, LOD {} px ({}×{})",
-        LodSettings::default().max_error_px,
+    let peer_of = |n: f64| peers.iter().find(|(k, _)| f64::from(*k) == n).and_then(|(_, r)| *r);
+    text += &format!(
+        "\n| spheres ({}×{}; LOD {} px) | layout | mode | draws | triangles | GPU ms / frame | CPU ms / frame | fps | peer fps | fps ÷ peer |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
         sphere_size.0,
-        sphere_size.1
+        sphere_size.1,
+        LodSettings::default().max_error_px
     );
-    let bands_title = format!("one sphere's bands, LOD off ({}×{})", band_size.0, band_size.1);
-    let mut spheres_rows = spheres.clone();
-    spheres_rows.push(no_lod);
-    for (title, lines) in [(&spheres_title, &spheres_rows), (&bands_title, &bands)] {
+    let mut rows = scaling.clone();
+    rows.push(no_lod);
+    for l in &rows {
+        let (layout, mode) = l.series.split_once(' ').unwrap_or((&l.series, ""));
+        let peer_run = if layout == "cloud" { peer_of(l.work) } else { None };
         text += &format!(
-            "\n| {title} | draws | triangles | GPU ms / frame | CPU ms / frame | fps |\n| --- | ---: | ---: | ---: | ---: | ---: |\n"
+            "| {} | {layout} | {mode} | {} | {} | {} | {:.3} | {:.1} | {} |\n",
+            l.what,
+            l.cost.stats.draws,
+            l.cost.stats.triangles,
+            ms(l.cost.gpu_ms),
+            l.cost.cpu_ms,
+            l.cost.fps,
+            peer_cells(peer_run, l.cost.fps)
         );
-        for l in lines.iter() {
-            text += &format!(
-                "| {} | {} | {} | {} | {:.3} | {:.1} |\n",
-                l.what,
-                l.cost.stats.draws,
-                l.cost.stats.triangles,
-                ms(l.cost.gpu_ms),
-                l.cost.cpu_ms,
-                l.cost.fps
-            );
-            csv_text += &format!(
-                "{},{},{},{:.4},{:.1},{},{}\n",
-                if !title.starts_with("spheres") {
-                    "bands"
-                } else if l.what.ends_with("LOD off") {
-                    "spheres without LOD"
-                } else {
-                    "spheres"
-                },
-                l.work,
-                ms(l.cost.gpu_ms),
-                l.cost.cpu_ms,
-                l.cost.fps,
-                l.cost.stats.draws,
-                l.cost.stats.triangles
-            );
-        }
+    }
+    text += &format!(
+        "\n| one sphere's bands, LOD off ({}×{}) | draws | triangles | GPU ms / frame | CPU ms / frame | fps |\n| --- | ---: | ---: | ---: | ---: | ---: |\n",
+        band_size.0, band_size.1
+    );
+    for l in &bands {
+        text += &format!(
+            "| {} | {} | {} | {} | {:.3} | {:.1} |\n",
+            l.what,
+            l.cost.stats.draws,
+            l.cost.stats.triangles,
+            ms(l.cost.gpu_ms),
+            l.cost.cpu_ms,
+            l.cost.fps
+        );
+    }
+    let mut plotted = scaling;
+    plotted.extend(peers.iter().filter_map(|&(n, r)| r.map(|r| peer_line(r, n))));
+    for l in rows
+        .iter()
+        .chain(&bands)
+        .chain(plotted.iter().filter(|l| l.series == "peer cloud"))
+    {
+        csv_text += &format!(
+            "{},{},{},{:.4},{:.1},{},{}\n",
+            l.series,
+            l.work,
+            ms(l.cost.gpu_ms),
+            l.cost.cpu_ms,
+            l.cost.fps,
+            l.cost.stats.draws,
+            l.cost.stats.triangles
+        );
     }
     print!("{text}");
     write_atomic(&md, text.as_bytes())?;
     write_atomic(&csv, csv_text.as_bytes())?;
-    plot(&png, &spheres, &ctx.describe()).map_err(|e| AppError::Runtime(format!("plot {}: {e}", png.display())))?;
+    plot(&png, &plotted, &ctx.describe()).map_err(|e| AppError::Runtime(format!("plot {}: {e}", png.display())))?;
     eprintln!("wrote {}, {} and {}", md.display(), csv.display(), png.display());
     Ok(())
 }
 
-/// Log–log plot of GPU and CPU milliseconds against the number of spheres,
-/// with a line of slope 1 (linear growth) through the first point for reference.
+/// Log–log plot of milliseconds per frame against spheres: GPU (solid) and
+/// CPU (dashed) per series (layout and mode), and the peer's wall time.
 fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
     use plotters::prelude::*;
     crate::plots::register_font();
-    let root = BitMapBackend::new(path, (900, 600)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1000, 650)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| e.to_string())?;
     let max_work = lines.iter().map(|l| l.work).fold(10.0, f64::max);
     let values: Vec<f64> = lines
@@ -303,32 +496,52 @@ fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;
-    let series = |f: &dyn Fn(&Line) -> Option<f64>| -> Vec<(f64, f64)> {
-        lines.iter().filter_map(|l| f(l).map(|v| (l.work, v))).collect()
-    };
-    for (name, color, points) in [
-        ("GPU (timestamps)", BLUE, series(&|l| l.cost.gpu_ms)),
-        (
-            "CPU (update + prepare + encode + submit)",
-            RED,
-            series(&|l| Some(l.cost.cpu_ms)),
-        ),
-    ] {
-        if points.is_empty() {
+    let colours = [
+        ("cloud mesh", RGBColor(31, 119, 180)),
+        ("cloud exact", RGBColor(214, 39, 40)),
+        ("field mesh", RGBColor(44, 160, 44)),
+        ("field exact", RGBColor(255, 127, 14)),
+        ("peer cloud", RGBColor(80, 80, 80)),
+    ];
+    for (series, colour) in colours {
+        let of: Vec<&Line> = lines.iter().filter(|l| l.series == series).collect();
+        if of.is_empty() {
             continue;
         }
-        let linear: Vec<(f64, f64)> = [points[0], (max_work, points[0].1 * max_work / points[0].0)].into();
-        chart
-            .draw_series(LineSeries::new(points.clone(), color.stroke_width(2)))
-            .map_err(|e| e.to_string())?
-            .label(name)
-            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-        chart
-            .draw_series(points.iter().map(|&p| Circle::new(p, 4, color.filled())))
-            .map_err(|e| e.to_string())?;
-        chart
-            .draw_series(LineSeries::new(linear, color.mix(0.4).stroke_width(1)))
-            .map_err(|e| e.to_string())?;
+        let gpu: Vec<(f64, f64)> = of.iter().filter_map(|l| l.cost.gpu_ms.map(|v| (l.work, v))).collect();
+        let cpu: Vec<(f64, f64)> = of.iter().map(|l| (l.work, l.cost.cpu_ms)).collect();
+        let peer = series == "peer cloud";
+        for (name, points, dashed) in [
+            (format!("{series}: GPU"), gpu, false),
+            (
+                if peer {
+                    format!("{series}: wall time")
+                } else {
+                    format!("{series}: CPU")
+                },
+                cpu,
+                !peer,
+            ),
+        ] {
+            if points.is_empty() {
+                continue;
+            }
+            let style = colour.stroke_width(if dashed { 1 } else { 2 });
+            chart
+                .draw_series(LineSeries::new(points.clone(), style))
+                .map_err(|e| e.to_string())?
+                .label(name)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+            chart
+                .draw_series(points.iter().map(|&p| {
+                    if dashed {
+                        Circle::new(p, 3, colour.stroke_width(1))
+                    } else {
+                        Circle::new(p, 4, colour.filled())
+                    }
+                }))
+                .map_err(|e| e.to_string())?;
+        }
     }
     crate::plots::draw_legend(&mut chart)?;
     root.present().map_err(|e| e.to_string())

@@ -13,7 +13,10 @@ const STATS_HEADER: &str =
 
 /// Renders `args.frames` frames and writes the last.
 pub fn run(args: &RenderArgs) -> Result<(), AppError> {
-    let scene = load_scene(args.scene.as_deref())?;
+    let mut scene = load_scene(args.scene.as_deref())?;
+    if let Some(spheres) = args.spheres {
+        scene.sphere_mode = spheres.mode();
+    }
     check_writable(&args.out)?;
     if let Some(state) = &args.state {
         check_writable(state)?;

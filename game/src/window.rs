@@ -40,7 +40,10 @@ use engine::core::scene_file::SceneFile;
 
 /// Opens the window and runs until it is closed.
 pub fn run(args: &WindowArgs) -> Result<(), AppError> {
-    let scene = load_scene(args.scene.as_deref())?;
+    let mut scene = load_scene(args.scene.as_deref())?;
+    if let Some(spheres) = args.spheres {
+        scene.sphere_mode = spheres.mode();
+    }
     let event_loop = EventLoop::new().map_err(|e| {
         AppError::Usage(format!(
             "cannot open a window ({e}). Without a display, render headless instead: \
