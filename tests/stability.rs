@@ -109,7 +109,7 @@ fn scene() -> impl Strategy<Value = RandomScene> {
                     bands,
                     wander: Wander {
                         origin: Vec3::ZERO,
-                        axes: [x, y, z],
+                        axes: [x.into(), y.into(), z.into()],
                     },
                     spin: Spin { axis, rate, phase },
                     pivot: if local { Pivot::Local } else { Pivot::WorldOrigin },

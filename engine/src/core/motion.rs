@@ -47,6 +47,15 @@ impl TryFrom<RawSineTerm> for SineTerm {
 /// Most sine terms per axis of a [`Wander`].
 pub const MAX_WANDER_TERMS: usize = 64;
 
+/// Terms a [`Wander`] axis holds inline, in the component itself: the
+/// seed's three and the spawner's two need no heap allocation, so evaluating
+/// many entities reads one contiguous table row each.
+pub const INLINE_WANDER_TERMS: usize = 4;
+
+/// One axis's sine terms: up to [`INLINE_WANDER_TERMS`] inline, more (a
+/// scene file may give up to [`MAX_WANDER_TERMS`]) on the heap.
+pub type WanderTerms = smallvec::SmallVec<[SineTerm; INLINE_WANDER_TERMS]>;
+
 impl SineTerm {
     /// Checks every parameter is finite.
     pub fn validate(&self) -> Result<(), SceneError> {
@@ -74,7 +83,7 @@ pub struct Wander {
     #[serde(default)]
     pub origin: Vec3,
     /// Terms for x, y and z.
-    pub axes: [Vec<SineTerm>; 3],
+    pub axes: [WanderTerms; 3],
 }
 
 impl Wander {
@@ -82,11 +91,11 @@ impl Wander {
     /// and y, z the same rates with its phases.
     pub fn seed() -> Self {
         let terms = |p: [f64; 3]| {
-            vec![
+            WanderTerms::from_slice(&[
                 SineTerm::new(2.0, 1.0, p[0]),
                 SineTerm::new(1.5, 1.73, p[1]),
                 SineTerm::new(1.0, 0.73, p[2]),
-            ]
+            ])
         };
         Self {
             origin: Vec3::ZERO,

@@ -7,7 +7,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 
 use super::components::{GlobalTransform, Material, Pivot, ShadowCaster, Sphere, Transform};
-use super::motion::{SineTerm, Spin, Wander};
+use super::motion::{SineTerm, Spin, Wander, WanderTerms};
 use super::noise::pcg;
 
 /// Requests and the spheres spawned so far.
@@ -38,7 +38,7 @@ fn unit(seed: u32, k: u32) -> f64 {
 pub fn spawned_sphere(n: u32) -> (Sphere, Material, Wander, Spin) {
     let u = |k| unit(n, k);
     let axis = |k: u32| {
-        vec![
+        WanderTerms::from_slice(&[
             SineTerm {
                 amplitude: 0.5 + u(k),
                 rate: 0.3 + u(k + 1),
@@ -49,7 +49,7 @@ pub fn spawned_sphere(n: u32) -> (Sphere, Material, Wander, Spin) {
                 rate: 1.0 + u(k + 4),
                 phase: 0.0,
             },
-        ]
+        ])
     };
     let origin = Vec3::new((8.0 * u(0) - 4.0) as f32, 0.0, (8.0 * u(1) - 4.0) as f32);
     let hue = u(2) as f32;

@@ -11,7 +11,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec3;
 
 use crate::core::components::{Camera, GlobalTransform, Material, Pivot, ShadowCaster, Sphere, Transform};
-use crate::core::motion::{SineTerm, Wander};
+use crate::core::motion::{SineTerm, Wander, WanderTerms};
 use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::render::context::GpuContext;
@@ -160,11 +160,11 @@ pub fn spawn_field(world: &mut World, n: u32, camera: &Camera, aspect: f32) {
         let radius = 0.4 * cell * depth;
         let hue = (k as f32 * 0.618_034).fract();
         let term = |phase: f64| {
-            vec![SineTerm {
+            WanderTerms::from_slice(&[SineTerm {
                 amplitude: 0.1 * f64::from(radius),
                 rate: 1.0,
                 phase,
-            }]
+            }])
         };
         world.spawn((
             Sphere {
