@@ -16,7 +16,7 @@
 // SHADER_EARLY_DEPTH_TEST), the written depth is declared greater or equal
 // to the quad's, so the depth test can still run before the shader.
 
-#import engine::object::{objects, VertexIn}
+#import engine::object::{objects, VertexIn, normal_to_world}
 #import engine::lights::{MAX_LIGHTS, view, lights, shadow_visibility}
 #import engine::noise::ripple_noise
 #import engine::brdf::cook_torrance
@@ -43,7 +43,7 @@ fn vs_lit(in: VertexIn) -> VertexOut {
     var out: VertexOut;
     out.clip = view.clip_from_world * world;
     out.world = world.xyz;
-    out.normal = (object.normal_from_local * vec4<f32>(in.normal, 0.0)).xyz;
+    out.normal = normal_to_world(object.world_from_local, in.normal);
     out.base_color = object.base_color.rgb;
     out.roughness_metallic = vec2<f32>(object.roughness, object.metallic);
     return out;

@@ -9,8 +9,6 @@
 
 struct Object {
     world_from_local: mat4x4<f32>,
-    // Inverse-transpose of world_from_local; w column unused.
-    normal_from_local: mat4x4<f32>,
     base_color: vec4<f32>,
     roughness: f32,
     metallic: f32,
@@ -25,4 +23,18 @@ struct VertexIn {
     @location(1) normal: vec3<f32>,
     // Per instance: the object's slot in `objects`.
     @location(2) slot: u32,
+}
+
+// `normal` (local) turned into world space by the inverse transpose of the
+// upper 3 × 3 of `m`, up to a positive factor: its cofactor matrix, whose
+// columns are cross products of m's columns, times the sign of m's
+// determinant. Exact for any invertible matrix (non-uniform scales and
+// mirrors included), with no inverse; the caller normalises.
+fn normal_to_world(m: mat4x4<f32>, normal: vec3<f32>) -> vec3<f32> {
+    let a = m[0].xyz;
+    let b = m[1].xyz;
+    let c = m[2].xyz;
+    let bc = cross(b, c);
+    let n = bc * normal.x + cross(c, a) * normal.y + cross(a, b) * normal.z;
+    return select(n, -n, dot(a, bc) < 0.0);
 }

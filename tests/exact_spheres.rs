@@ -251,3 +251,121 @@ fn exact_silhouettes_are_antialiased_per_sample_under_msaa() {
         }
     }
 }
+
+/// A pseudo-random number in [-1, 1) from `k` (a fixed sequence, no crate).
+fn noise(k: u32) -> f32 {
+    let mut x = k.wrapping_mul(0x9E37_79B9) ^ 0x85EB_CA6B;
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7FEB_352D);
+    x ^= x >> 15;
+    (x as f32 / 4_294_967_296.0) * 2.0 - 1.0
+}
+
+#[test]
+fn the_shaders_normal_transform_is_the_inverse_transpose_for_any_matrix() {
+    // Matrices with non-uniform scales, shears and mirrors, and a normal each:
+    // the GPU's cofactor form against glam's inverse transpose, directions compared.
+    let kernel = r"
+#import engine::object::normal_to_world
+@group(0) @binding(0) var<storage, read> inputs: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read_write> outputs: array<vec4<f32>>;
+@compute @workgroup_size(64)
+fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if 4u * i + 3u >= arrayLength(&inputs) { return; }
+    let m = mat4x4<f32>(inputs[4u * i], inputs[4u * i + 1u], inputs[4u * i + 2u], vec4<f32>(0.0, 0.0, 0.0, 1.0));
+    outputs[i] = vec4<f32>(normalize(normal_to_world(m, inputs[4u * i + 3u].xyz)), 0.0);
+}";
+    let cases: Vec<(glam::Mat4, Vec3)> = (0..256u32)
+        .map(|k| {
+            let c = |j: u32| Vec3::new(noise(k * 16 + j), noise(k * 16 + j + 1), noise(k * 16 + j + 2));
+            let mut m = glam::Mat4::from_cols(c(0).extend(0.0), c(3).extend(0.0), c(6).extend(0.0), glam::Vec4::W);
+            // Keep them well conditioned: add a scaled identity, mirrored for every third.
+            let s = if k % 3 == 0 { -1.5 } else { 1.5 };
+            m.x_axis.x += s;
+            m.y_axis.y += 1.5;
+            m.z_axis.z += 1.5;
+            (m, c(9).normalize())
+        })
+        .collect();
+    let inputs: Vec<[f32; 4]> = cases
+        .iter()
+        .flat_map(|(m, n)| {
+            [
+                m.x_axis.to_array(),
+                m.y_axis.to_array(),
+                m.z_axis.to_array(),
+                n.extend(0.0).to_array(),
+            ]
+        })
+        .collect();
+    for ctx in &adapters() {
+        // The probe reads four inputs per case: give it one invocation per case.
+        let out = gpu_probe(ctx, kernel, &inputs, 1);
+        for (k, (m, n)) in cases.iter().enumerate() {
+            let want = (m.inverse().transpose() * n.extend(0.0)).truncate().normalize();
+            let got = Vec3::from_slice(&out[k][..3]);
+            assert!(
+                got.dot(want) > 1.0 - 1e-5,
+                "{}: case {k}: {got} against {want}",
+                ctx.describe()
+            );
+        }
+    }
+}
+
+#[test]
+fn the_ray_hit_is_exact_to_float_rounding_near_and_far() {
+    // Rays from the origin at spheres from 2 to 10⁴ units away: the GPU's hit
+    // distance against f64, relative error within a few f32 ulps, and misses
+    // where the f64 test misses.
+    let kernel = r"
+#import engine::sphere::ray_sphere
+@group(0) @binding(0) var<storage, read> inputs: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read_write> outputs: array<vec4<f32>>;
+@compute @workgroup_size(64)
+fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if 2u * i + 1u >= arrayLength(&inputs) { return; }
+    let sphere = inputs[2u * i];
+    let dir = normalize(inputs[2u * i + 1u].xyz);
+    outputs[i] = vec4<f32>(ray_sphere(vec3<f32>(0.0), dir, sphere.xyz, sphere.w), 0.0, 0.0, 0.0);
+}";
+    let mut inputs = Vec::new();
+    let mut cases = Vec::new();
+    for k in 0..512u32 {
+        let distance = 2.0 * 5000f32.powf((k % 64) as f32 / 63.0);
+        let dir_c = Vec3::new(noise(3 * k), noise(3 * k + 1), noise(3 * k + 2) + 2.0).normalize();
+        let (centre, radius) = (dir_c * distance, distance * 0.2 * (0.2 + 0.5 * (noise(7 * k) + 1.0)));
+        // A ray near the sphere's rim: inside or just outside its cone.
+        let off = Vec3::new(noise(11 * k), noise(11 * k + 1), 0.0) * (radius / distance) * 1.2;
+        let dir = (dir_c + off).normalize();
+        inputs.push(centre.extend(radius).to_array());
+        inputs.push(dir.extend(0.0).to_array());
+        cases.push((centre, radius, dir));
+    }
+    for ctx in &adapters() {
+        let out = gpu_probe(ctx, kernel, &inputs, 1);
+        let (mut hits, mut worst) = (0, 0f64);
+        for (k, &(centre, radius, dir)) in cases.iter().enumerate() {
+            // f64 truth: the near root of |t·d − c|² = r².
+            let (c, d, r) = (centre.as_dvec3(), dir.as_dvec3().normalize(), f64::from(radius));
+            let b = d.dot(c);
+            let h = r * r - (c - d * b).length_squared();
+            let got = f64::from(out[k][0]);
+            if h < 0.0 {
+                // A miss, or a graze within rounding.
+                assert!(got < 0.0 || h > -1e-5 * r * r, "case {k}: hit {got} where f64 misses");
+                continue;
+            }
+            if h < 1e-4 * r * r {
+                continue; // grazing: the root is ill-conditioned in any precision
+            }
+            hits += 1;
+            let want = b - h.sqrt();
+            worst = worst.max((got - want).abs() / want);
+        }
+        assert!(hits > 100, "{hits} hits");
+        assert!(worst < 1e-5, "{}: worst relative error {worst:e}", ctx.describe());
+    }
+}

@@ -243,3 +243,71 @@ pub fn observe_frame(
     });
     (stats, seen, labels)
 }
+
+/// Runs `kernel` (WGSL composed with the engine's shader library; entry
+/// `probe`, `@group(0) @binding(0)` an input `array<vec4<f32>>`, binding 1 a
+/// read-write output `array<vec4<f32>>` of `outputs_per_input` entries per
+/// input) on `ctx` over `inputs`, and returns the outputs.
+pub fn gpu_probe(ctx: &GpuContext, kernel: &str, inputs: &[[f32; 4]], outputs_per_input: usize) -> Vec<[f32; 4]> {
+    use wgpu::util::DeviceExt;
+    let module = engine::render::shaders::compose("probe", "tests/lib.rs", kernel).unwrap_or_else(|e| panic!("{e}"));
+    let d = &ctx.device;
+    let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("probe"),
+        source: wgpu::ShaderSource::Naga(std::borrow::Cow::Owned(module)),
+    });
+    let pipeline = d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+        label: Some("probe"),
+        layout: None,
+        module: &module,
+        entry_point: Some("probe"),
+        compilation_options: Default::default(),
+        cache: None,
+    });
+    let input = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: None,
+        contents: bytemuck::cast_slice(inputs),
+        usage: wgpu::BufferUsages::STORAGE,
+    });
+    let size = (inputs.len() * outputs_per_input * 16) as u64;
+    let output = d.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let readback = d.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: 0,
+                resource: input.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: 1,
+                resource: output.as_entire_binding(),
+            },
+        ],
+    });
+    let mut encoder = d.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &group, &[]);
+        pass.dispatch_workgroups((inputs.len() as u32).div_ceil(64), 1, 1);
+    }
+    encoder.copy_buffer_to_buffer(&output, 0, &readback, 0, size);
+    ctx.queue.submit([encoder.finish()]);
+    readback.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
+    d.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let out = bytemuck::cast_slice::<u8, [f32; 4]>(&readback.get_mapped_range(..).unwrap()).to_vec();
+    ctx.take_errors("running a probe kernel").unwrap();
+    out
+}

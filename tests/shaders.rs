@@ -255,7 +255,6 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
             size_of::<GpuObject>(),
             rust_fields!(GpuObject {
                 world_from_local,
-                normal_from_local,
                 base_color,
                 roughness,
                 metallic,

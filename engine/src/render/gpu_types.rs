@@ -20,10 +20,10 @@ pub const UNIFORM_STRIDE: u64 = 256;
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuObject {
-    /// Local to world.
+    /// Local to world. The vertex shader derives the normal's transform
+    /// from it (the cofactor matrix of its upper 3 × 3), so no inverse is
+    /// computed or uploaded per object.
     pub world_from_local: Mat4,
-    /// Inverse transpose of `world_from_local`.
-    pub normal_from_local: Mat4,
     /// Linear base colour, alpha unused.
     pub base_color: Vec4,
     /// Perceptual roughness.

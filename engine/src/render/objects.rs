@@ -27,7 +27,6 @@ use crate::core::math::{sphere_in_frustum, sphere_quad_clears_near_plane};
 fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
     GpuObject {
         world_from_local,
-        normal_from_local: world_from_local.inverse().transpose(),
         base_color: material.base_color.extend(1.0),
         roughness: material.roughness,
         metallic: material.metallic,
