@@ -531,7 +531,10 @@ fn bench_accuracy_writes_the_table_the_csv_and_the_plot() {
     );
     assert!(lines.len() >= 6, "one row per configuration: {csv}");
     // The exact spheres' row: no tessellation, so no mesh error.
-    let exact = lines.iter().find(|l| l.starts_with("exact,")).expect("an exact-spheres row");
+    let exact = lines
+        .iter()
+        .find(|l| l.starts_with("exact,"))
+        .expect("an exact-spheres row");
     let fields: Vec<&str> = exact.split(',').collect();
     assert_eq!((fields[14], fields[15]), ("0.000000", "0.000000"), "{exact}");
     let png = image::open(md.with_extension("png")).unwrap();

@@ -4,11 +4,13 @@
 //! [`GpuObject`] in one storage buffer (group 1 of the shadow and lit
 //! pipelines), at a slot that stays the object's for as long as it is drawn.
 //!
-//! Only the objects that changed are written, as few writes as there are runs
-//! of adjacent changed slots; slots of despawned objects are reused. A CPU
-//! mirror keeps the buffer rebuildable when it grows.
+//! Every drawable is prepared in parallel (bounds, culling, level of detail
+//! or the exact mode, its `GpuObject`); slots are then claimed by entity
+//! index, with no hashing. Only the objects that changed are written, as few
+//! writes as there are runs of adjacent changed slots; slots of despawned
+//! objects are reused. A CPU mirror keeps the buffer rebuildable when it grows.
 
-use std::collections::{HashMap, HashSet};
+use std::collections::HashSet;
 
 use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3};
@@ -73,21 +75,44 @@ pub struct ObjectInputs<'w> {
     view: Res<'w, PreparedView>,
 }
 
-/// One drawable's part of the frame, before it gets a slot.
-struct Candidate<'a> {
-    entity: Entity,
-    mesh: MeshKey,
-    world_from_local: Mat4,
-    material: &'a Ref<'a, Material>,
-    changed: bool,
-    caster: bool,
-    radius: f32,
+/// One drawable's part of the frame, computed in parallel: its draw item
+/// (all but the slot), its GPU object, whether that changed, or why it is
+/// not drawn.
+enum Prepared {
+    Drawn {
+        item: DrawItem,
+        object: GpuObject,
+        changed: bool,
+    },
+    Invalid(Entity, crate::error::SceneError),
 }
 
-/// Builds the draw list (frustum culling against the camera, LOD bands for
-/// spheres) and stores every object in [`ObjectBuffer`], uploading only
-/// those that changed (all of them when nothing is skipped). Invalid entities
-/// are skipped and reported once.
+/// Drawables per parallel task.
+const CHUNK: usize = 2048;
+
+/// Maps `f` over `items`, in parallel (chunks of [`CHUNK`]) when there are
+/// more than one chunk's worth, in order.
+fn map_in_parallel<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(&T) -> U + Sync) -> Vec<U> {
+    if items.len() <= CHUNK {
+        return items.iter().map(f).collect();
+    }
+    let f = &f;
+    bevy_tasks::ComputeTaskPool::get()
+        .scope(|scope| {
+            for chunk in items.chunks(CHUNK) {
+                scope.spawn(async move { chunk.iter().map(f).collect::<Vec<U>>() });
+            }
+        })
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// Builds the draw list (frustum culling against the camera, LOD bands or
+/// the exact mode for spheres) and stores every object in [`ObjectBuffer`],
+/// uploading only those that changed (all of them when nothing is skipped).
+/// Each drawable is prepared in parallel; slots are then claimed in one pass,
+/// by entity index (no hashing). Invalid entities are skipped and reported once.
 pub fn prepare_objects(
     inputs: ObjectInputs,
     spheres: Query<Drawable<Sphere>>,
@@ -101,78 +126,79 @@ pub fn prepare_objects(
     let cull = !inputs.settings.skip.forced();
     let view = &inputs.view;
     let camera = view.camera.map(|(_, c)| c);
+    let exact_mode = *inputs.mode == SphereMode::Exact;
     let frame = inputs.frame.0;
-    draws.items.clear();
-    let mut add = |c: Candidate, objects: &mut ObjectBuffer| {
-        let centre = c.world_from_local.w_axis.truncate();
-        let in_view = !cull || camera.is_none() || sphere_in_frustum(&view.frustum, centre, c.radius);
-        let changed = c.changed || c.material.is_changed();
-        let slot = objects.claim(c.entity, frame, || gpu_object(c.world_from_local, c.material), changed);
-        draws.items.push(DrawItem {
-            mesh: c.mesh,
-            slot,
-            ripple: c.material.ripple && ripple_on,
-            casts_shadow: c.caster,
-            in_view,
+    let item = |entity, mesh, world_from_local: Mat4, material: &Material, caster, radius| {
+        let centre = world_from_local.w_axis.truncate();
+        DrawItem {
+            mesh,
+            slot: 0,
+            ripple: material.ripple && ripple_on,
+            casts_shadow: caster,
+            in_view: !cull || camera.is_none() || sphere_in_frustum(&view.frustum, centre, radius),
             centre,
-            radius: c.radius,
-            entity: c.entity,
-        });
-    };
-    let mut report = |entity: Entity, error: &dyn std::fmt::Display| {
-        if reported.insert(entity) {
-            log::error!("entity {entity} is not drawn: {error}");
+            radius,
+            entity,
         }
     };
-    for (entity, sphere, material, global, caster) in &spheres {
+    let sphere_list: Vec<_> = spheres.iter().collect();
+    let mut prepared = map_in_parallel(&sphere_list, |(entity, sphere, material, global, caster)| {
         if let Err(e) = material.validate().and_then(|()| sphere.validate()) {
-            report(entity, &e);
-            continue;
+            return Prepared::Invalid(*entity, e);
         }
-        let radius = sphere.radius * max_scale(&global.world_from_local);
-        let exact = *inputs.mode == SphereMode::Exact
+        let m = &global.world_from_local;
+        let radius = sphere.radius * max_scale(m);
+        let exact = exact_mode
             && camera.is_some_and(|c| sphere_quad_clears_near_plane(&c, global.translation(), radius))
-            && uniform_scale(&global.world_from_local);
+            && uniform_scale(m);
         let mesh = if exact {
             MeshKey::SphereExact
         } else {
             let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
-            let (lat, lon) = lod::bands_for(&sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
+            let (lat, lon) = lod::bands_for(sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
             MeshKey::Sphere { lat, lon }
         };
-        add(
-            Candidate {
-                entity,
-                mesh,
-                world_from_local: global.world_from_local * Mat4::from_scale(Vec3::splat(sphere.radius)),
-                material: &material,
-                changed: sphere.is_changed() || global.is_changed(),
-                caster,
-                radius,
-            },
-            &mut objects,
-        );
-    }
-    for (entity, plane, material, global, caster) in &planes {
-        if let Err(e) = material.validate().and_then(|()| plane.validate()) {
-            report(entity, &e);
-            continue;
+        let world_from_local = *m * Mat4::from_scale(Vec3::splat(sphere.radius));
+        Prepared::Drawn {
+            item: item(*entity, mesh, world_from_local, material, *caster, radius),
+            object: gpu_object(world_from_local, material),
+            changed: sphere.is_changed() || global.is_changed() || material.is_changed(),
         }
-        add(
-            Candidate {
-                entity,
-                mesh: MeshKey::Plane {
-                    x_bits: plane.half_extent.x.to_bits(),
-                    z_bits: plane.half_extent.y.to_bits(),
-                },
-                world_from_local: global.world_from_local,
-                material: &material,
-                changed: plane.is_changed() || global.is_changed(),
-                caster,
-                radius: plane.half_extent.length() * max_scale(&global.world_from_local),
-            },
-            &mut objects,
-        );
+    });
+    prepared.extend(planes.iter().map(|(entity, plane, material, global, caster)| {
+        if let Err(e) = material.validate().and_then(|()| plane.validate()) {
+            return Prepared::Invalid(entity, e);
+        }
+        let m = global.world_from_local;
+        let mesh = MeshKey::Plane {
+            x_bits: plane.half_extent.x.to_bits(),
+            z_bits: plane.half_extent.y.to_bits(),
+        };
+        let radius = plane.half_extent.length() * max_scale(&m);
+        Prepared::Drawn {
+            item: item(entity, mesh, m, &material, caster, radius),
+            object: gpu_object(m, &material),
+            changed: plane.is_changed() || global.is_changed() || material.is_changed(),
+        }
+    }));
+    draws.items.clear();
+    draws.items.reserve(prepared.len());
+    for p in prepared {
+        match p {
+            Prepared::Drawn {
+                mut item,
+                object,
+                changed,
+            } => {
+                item.slot = objects.claim(item.entity, frame, || object, changed);
+                draws.items.push(item);
+            }
+            Prepared::Invalid(entity, e) => {
+                if reported.insert(entity) {
+                    log::error!("entity {entity} is not drawn: {e}");
+                }
+            }
+        }
     }
     draws.items.sort_unstable_by_key(|d| d.entity);
     let mut done = objects.finish_frame(&inputs.ctx, frame, !cull);
@@ -194,7 +220,12 @@ pub struct ObjectBuffer {
     pub bind_group: wgpu::BindGroup,
     /// How many objects fit.
     pub capacity: u32,
-    slots: HashMap<Entity, u32>,
+    /// Per entity index, its slot + 1 (0: none).
+    slot_of_index: Vec<u32>,
+    /// Per slot, the entity holding it (`None` when free).
+    owner: Vec<Option<Entity>>,
+    /// Slots held.
+    held: usize,
     free: Vec<u32>,
     /// CPU copy of every slot.
     mirror: Vec<GpuObject>,
@@ -226,7 +257,9 @@ impl ObjectBuffer {
             buffer,
             bind_group,
             capacity: INITIAL_CAPACITY,
-            slots: HashMap::new(),
+            slot_of_index: Vec::new(),
+            owner: Vec::new(),
+            held: 0,
             free: Vec::new(),
             mirror: Vec::new(),
             claimed: Vec::new(),
@@ -254,26 +287,40 @@ impl ObjectBuffer {
 
     /// Objects held.
     pub fn len(&self) -> usize {
-        self.slots.len()
+        self.held
     }
 
     /// Whether none is held.
     pub fn is_empty(&self) -> bool {
-        self.slots.is_empty()
+        self.held == 0
+    }
+
+    /// The slot `entity` holds, if any.
+    fn slot_of(&self, entity: Entity) -> Option<u32> {
+        let plus_one = *self.slot_of_index.get(entity.index_u32() as usize)?;
+        let slot = plus_one.checked_sub(1)?;
+        (self.owner[slot as usize] == Some(entity)).then_some(slot)
     }
 
     /// The slot of `entity` for `frame`, with `object` stored there when the
     /// slot is new or `changed`. Each entity should be claimed once a frame.
     pub fn claim(&mut self, entity: Entity, frame: u64, object: impl FnOnce() -> GpuObject, changed: bool) -> u32 {
-        let (slot, fresh) = match self.slots.get(&entity) {
-            Some(&slot) => (slot, false),
+        let (slot, fresh) = match self.slot_of(entity) {
+            Some(slot) => (slot, false),
             None => {
                 let slot = self.free.pop().unwrap_or_else(|| {
                     self.mirror.push(bytemuck::Zeroable::zeroed());
                     self.claimed.push(0);
+                    self.owner.push(None);
                     (self.mirror.len() - 1) as u32
                 });
-                self.slots.insert(entity, slot);
+                let index = entity.index_u32() as usize;
+                if self.slot_of_index.len() <= index {
+                    self.slot_of_index.resize(index + 1, 0);
+                }
+                self.slot_of_index[index] = slot + 1;
+                self.owner[slot as usize] = Some(entity);
+                self.held += 1;
                 (slot, true)
             }
         };
@@ -288,15 +335,19 @@ impl ObjectBuffer {
     /// Frees the slots not claimed in `frame`, grows the buffer if needed,
     /// and uploads the changed slots (all of them with `upload_all`).
     pub fn finish_frame(&mut self, ctx: &GpuContext, frame: u64, upload_all: bool) -> Work {
-        let claimed = &self.claimed;
-        let free = &mut self.free;
-        self.slots.retain(|_, slot| {
-            let keep = claimed[*slot as usize] == frame;
-            if !keep {
-                free.push(*slot);
+        for (slot, owner) in self.owner.iter_mut().enumerate() {
+            if let Some(entity) = *owner
+                && self.claimed[slot] != frame
+            {
+                *owner = None;
+                let index = entity.index_u32() as usize;
+                if self.slot_of_index[index] == slot as u32 + 1 {
+                    self.slot_of_index[index] = 0;
+                }
+                self.free.push(slot as u32);
+                self.held -= 1;
             }
-            keep
-        });
+        }
         let mut work = Work::default();
         let mut upload_all = upload_all;
         let needed = self.mirror.len() as u32;
