@@ -24,8 +24,12 @@ struct View {
 }
 
 struct Light {
-    // Orthographic clip_from_world of its shadow box (unused when shadow_layer == -1).
+    // Orthographic clip_from_world of its whole shadow box (unused when shadow_layer == -1).
     clip_from_world: mat4x4<f32>,
+    // The shadow map's: the box narrowed across the light's axis to the
+    // bounds of the casters inside it, so the map's texels go where shadows
+    // can fall. Outside that rectangle (but inside the box) nothing casts.
+    map_from_world: mat4x4<f32>,
     position: vec4<f32>,
     // colour × intensity.
     radiance: vec4<f32>,
@@ -80,7 +84,9 @@ fn shadow_lit_fraction(layer: i32, uv: vec2<f32>, depth: f32, filter_kind: u32) 
 // How much of `light`'s direct contribution reaches `world`: 1 when lit,
 // view.shadow_factor in shadow. As the seed document says, a point outside the
 // light's box (x, y outside [0, 1] or depth outside [0, 1]) counts as in
-// shadow. Inside, the map is sampled with `filter_kind` (see shadow_lit_fraction).
+// shadow. Inside, where the map covers (the casters' rectangle), the map is
+// sampled with `filter_kind` (see shadow_lit_fraction); elsewhere in the box
+// no caster can reach, so the point is lit.
 fn shadow_visibility(light: Light, world: vec3<f32>, filter_kind: u32) -> f32 {
     if light.shadow_layer == -1 {
         return 1.0;
@@ -95,6 +101,11 @@ fn shadow_visibility(light: Light, world: vec3<f32>, filter_kind: u32) -> f32 {
     if light.shadow_layer < 0 {
         return 1.0;
     }
-    let lit = shadow_lit_fraction(light.shadow_layer, uv, ndc.z, filter_kind);
+    let map = light.map_from_world * vec4<f32>(world, 1.0);
+    let map_uv = vec2<f32>(map.x * 0.5 + 0.5, 0.5 - map.y * 0.5);
+    if any(map_uv < vec2<f32>(0.0)) || any(map_uv > vec2<f32>(1.0)) {
+        return 1.0;
+    }
+    let lit = shadow_lit_fraction(light.shadow_layer, map_uv, map.z, filter_kind);
     return mix(view.shadow_factor, 1.0, lit);
 }

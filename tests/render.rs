@@ -18,6 +18,7 @@ use engine::render::compute::ComputeJob;
 use engine::render::context::GpuContext;
 use engine::render::draw_list::{DrawList, MeshKey};
 use engine::render::gpu_types::MAX_LIGHTS;
+use engine::render::shadow::ShadowMaps;
 use engine_tests::*;
 use glam::{Vec2, Vec3};
 
@@ -250,6 +251,16 @@ fn plane_is_darker_exactly_where_the_sphere_blocks_the_light() {
                 .collect::<Vec<_>>();
             let exact = drawn.contains(&MeshKey::SphereExact);
             assert_eq!(exact, mode == SphereMode::Exact, "{mode:?}: drawn as {drawn:?}");
+            // The map is fitted to the one caster: a fraction of the side
+            // that the same density over the whole box would take.
+            let (side, full) = (
+                r.world().resource::<ShadowMaps>().size,
+                r.world().resource::<ShadowSettings>().map_size,
+            );
+            assert!(
+                !casts || side * 4 <= full,
+                "a {side}² map for one sphere (full box: {full}²)"
+            );
             frame
         };
         let (with, without) = (render(true), render(false));

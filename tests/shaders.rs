@@ -285,6 +285,7 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
             size_of::<GpuLight>(),
             rust_fields!(GpuLight {
                 clip_from_world,
+                map_from_world,
                 position,
                 radiance,
                 ambient,

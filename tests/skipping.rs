@@ -15,7 +15,7 @@ use engine::core::scene::{DefaultScene, spawn_default_scene};
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
 use engine::render::data::FrameStats;
-use engine::render::gpu_types::{GpuObject, GpuView};
+use engine::render::gpu_types::{GpuLights, GpuObject, GpuShadowViewSlot, GpuView};
 use engine::render::shadow::ShadowMaps;
 use engine::render::{RenderSettings, SkipMode};
 use engine_tests::{adapters, observe_frame};
@@ -258,10 +258,18 @@ fn time_is_uploaded_only_when_the_ripple_needs_it_and_objects_only_when_they_cha
         frame(&mut r, 2.0);
         let s = frame(&mut r, 3.0);
         assert_eq!((s.bytes_uploaded, s.passes), (0, 0), "time alone changed: {s:?}");
-        // Moving one object uploads that object only.
-        r.world().get_mut::<Transform>(scene.sphere).unwrap().translation.x += 0.5;
+        // Moving the plane (no caster) uploads that object only.
+        r.world().get_mut::<Transform>(scene.plane).unwrap().translation.x += 0.5;
         let s = frame(&mut r, 3.0);
         assert_eq!(s.bytes_uploaded, std::mem::size_of::<GpuObject>() as u64, "{s:?}");
+        // Moving the sphere, a caster, also moves the shadow maps fitted to
+        // it: the lights uniform and the two lights' shadow views, and no more
+        // (not the view, not the instance slots).
+        r.world().get_mut::<Transform>(scene.sphere).unwrap().translation.x += 0.5;
+        let s = frame(&mut r, 3.0);
+        let views = 2 * std::mem::size_of::<GpuShadowViewSlot>();
+        let expected = std::mem::size_of::<GpuObject>() + std::mem::size_of::<GpuLights>() + views;
+        assert_eq!(s.bytes_uploaded, expected as u64, "{s:?}");
     }
 }
 

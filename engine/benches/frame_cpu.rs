@@ -23,7 +23,11 @@ fn renderer(ctx: &GpuContext, extra: u32, mode: SphereMode) -> HeadlessRenderer 
     // The exact spheres' CPU work does not depend on the target's size (no
     // level of detail): a small one keeps a software adapter's GPU wait,
     // outside the timing, short.
-    let (width, height) = if mode == SphereMode::Exact { (320, 180) } else { (1920, 1080) };
+    let (width, height) = if mode == SphereMode::Exact {
+        (320, 180)
+    } else {
+        (1920, 1080)
+    };
     let mut r = HeadlessRenderer::with_context(
         ctx.clone(),
         HeadlessOptions {

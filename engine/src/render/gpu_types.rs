@@ -126,8 +126,12 @@ pub struct GpuView {
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuLight {
-    /// Shadow map clip-from-world.
+    /// The light's whole shadow box as a clip-from-world (the seed's
+    /// outside-the-box rule is evaluated against it).
     pub clip_from_world: Mat4,
+    /// The shadow map's clip-from-world: the box narrowed across the light's
+    /// axis to the casters inside it (equal to `clip_from_world` when unfitted).
+    pub map_from_world: Mat4,
     /// World position, w = 1.
     pub position: Vec4,
     /// colour × intensity.

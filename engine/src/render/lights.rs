@@ -4,6 +4,13 @@
 //! [`MAX_SHADOW_LIGHTS`]): those whose box holds a caster and a visible
 //! receiver of this frame's draw list. A casting light without either gets no
 //! map; its shader applies only the outside-the-box rule (layer −2).
+//!
+//! Each map is fitted to its casters: its matrix narrows the light's box,
+//! across the axis, to the rectangle the casters inside it cover (plus a
+//! filter's margin), and its side is what keeps the density of
+//! `ShadowSettings::map_size` texels across the whole box over that
+//! rectangle. The outside-the-box rule is still evaluated against the whole
+//! box; between the rectangle and the box nothing casts, so it is lit.
 
 use std::collections::HashSet;
 
@@ -16,16 +23,63 @@ use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawItem, DrawList};
 use super::gpu_types::{GpuLight, GpuLights, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
 use super::upload::DirtyUpload;
-use crate::core::components::{GlobalTransform, PointLight};
+use crate::core::components::{GlobalTransform, PointLight, ShadowSettings};
 use crate::core::math::{self, sphere_in_frustum};
 
-/// A shadow map this frame renders: its light's box as a matrix and as planes.
+/// A shadow map this frame renders: its light's box as a matrix and as
+/// planes, and the map's own matrix, fitted to the casters inside the box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShadowLayer {
-    /// The light's orthographic clip-from-world.
+    /// The light's orthographic clip-from-world (its whole box).
     pub clip_from_world: Mat4,
     /// Its planes, for deciding what is inside the box.
     pub planes: [Vec4; 6],
+    /// The map's clip-from-world: the box narrowed across its axis to the
+    /// casters' rectangle (with a margin for the filter).
+    pub map_from_world: Mat4,
+    /// The map side this layer needs for the texel density `map_size`
+    /// texels across the whole box would give: at most `map_size`.
+    pub texels: u32,
+}
+
+/// Texels of margin around the casters' rectangle: the widest filter
+/// (5 × 5 taps of 2 × 2) reaches 3 texels out.
+pub const FIT_MARGIN_TEXELS: f32 = 4.0;
+
+/// The rectangle of the light's NDC (x, y in [−1, 1]) that the casters
+/// (`(centre, radius)`) inside its box cover, grown by `margin` (NDC units),
+/// clamped to the box; `None` when there is none.
+pub fn casters_rectangle(
+    clip_from_world: &Mat4,
+    box_half: (f32, f32),
+    casters: impl Iterator<Item = (glam::Vec3, f32)>,
+    margin: f32,
+) -> Option<[f32; 4]> {
+    let mut rect: Option<[f32; 4]> = None;
+    for (centre, radius) in casters {
+        let c = clip_from_world.project_point3(centre);
+        let (rx, ry) = (radius / box_half.0 + margin, radius / box_half.1 + margin);
+        let r = rect.get_or_insert([f32::MAX, f32::MAX, f32::MIN, f32::MIN]);
+        r[0] = r[0].min(c.x - rx);
+        r[1] = r[1].min(c.y - ry);
+        r[2] = r[2].max(c.x + rx);
+        r[3] = r[3].max(c.y + ry);
+    }
+    rect.map(|[x0, y0, x1, y1]| [x0.max(-1.0), y0.max(-1.0), x1.min(1.0), y1.min(1.0)])
+        .filter(|[x0, y0, x1, y1]| x0 < x1 && y0 < y1)
+}
+
+/// The matrix taking the NDC rectangle `[x0, y0, x1, y1]` onto [−1, 1]²
+/// (depth unchanged), applied after `clip_from_world`.
+pub fn fitted(clip_from_world: &Mat4, [x0, y0, x1, y1]: [f32; 4]) -> Mat4 {
+    let (sx, sy) = (2.0 / (x1 - x0), 2.0 / (y1 - y0));
+    let fit = Mat4::from_cols(
+        Vec4::new(sx, 0.0, 0.0, 0.0),
+        Vec4::new(0.0, sy, 0.0, 0.0),
+        Vec4::Z,
+        Vec4::new(-(x0 + x1) / (x1 - x0), -(y0 + y1) / (y1 - y0), 0.0, 1.0),
+    );
+    fit * *clip_from_world
 }
 
 impl ShadowLayer {
@@ -60,17 +114,27 @@ impl PreparedLights {
     }
 }
 
-/// Fills the lights uniform and assigns shadow layers.
+/// The settings the lights are prepared with.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct LightSettings<'w> {
+    ctx: Res<'w, GpuContext>,
+    settings: Res<'w, RenderSettings>,
+    shadow: Res<'w, ShadowSettings>,
+}
+
+/// Fills the lights uniform and assigns shadow layers, each fitted to the
+/// casters inside its box.
 pub fn prepare_lights(
-    ctx: Res<GpuContext>,
-    settings: Res<RenderSettings>,
+    inputs: LightSettings,
     lights: Query<(Entity, &PointLight, &GlobalTransform)>,
     draws: Res<DrawList>,
     mut prepared: ResMut<PreparedLights>,
     mut reported: Local<HashSet<Entity>>,
     mut work: MessageWriter<Work>,
 ) {
+    let LightSettings { ctx, settings, shadow } = inputs;
     let cull = !settings.skip.forced();
+    let full_size = shadow.map_size.max(16);
     let mut sorted: Vec<_> = lights
         .iter()
         .filter(|(entity, light, _)| match light.validate() {
@@ -94,12 +158,31 @@ pub fn prepare_lights(
         let position = global.translation();
         let mut layer = -1;
         let mut clip = Mat4::IDENTITY;
+        let mut map = Mat4::IDENTITY;
         if light.casts_shadow {
             clip = math::light_clip_from_world(position, &light.shadow_box);
-            let candidate = ShadowLayer {
+            map = clip;
+            let mut candidate = ShadowLayer {
                 clip_from_world: clip,
                 planes: math::frustum_planes(clip),
+                map_from_world: clip,
+                texels: full_size,
             };
+            let b = &light.shadow_box;
+            let margin = FIT_MARGIN_TEXELS * 2.0 / full_size as f32;
+            let casters = draws
+                .items
+                .iter()
+                .filter(|d| d.casts_shadow && candidate.holds(d))
+                .map(|d| (d.centre, d.radius));
+            if let Some(rect) = casters_rectangle(&clip, (b.half_width, b.half_height), casters, margin) {
+                // The map keeps the density of `full_size` texels across the
+                // box (or more, rounded up to a power of two) over the rectangle.
+                let across = ((rect[2] - rect[0]).max(rect[3] - rect[1]) / 2.0 * full_size as f32).ceil() as u32;
+                candidate.texels = across.next_power_of_two().clamp(16, full_size);
+                candidate.map_from_world = fitted(&clip, rect);
+                map = candidate.map_from_world;
+            }
             let needs_map = !cull
                 || (draws.items.iter().any(|d| d.casts_shadow && candidate.holds(d))
                     && draws.items.iter().any(|d| d.in_view && candidate.holds(d)));
@@ -113,6 +196,7 @@ pub fn prepare_lights(
         }
         uniform.items[slot] = GpuLight {
             clip_from_world: clip,
+            map_from_world: map,
             position: position.extend(1.0),
             radiance: (light.color * light.intensity).extend(0.0),
             ambient: (light.color * light.ambient).extend(0.0),
@@ -143,4 +227,44 @@ pub fn prepare_lights(
     done.lights_unshaded = unshaded;
     done.shadows_unmapped = unmapped;
     done.send(&mut work);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::components::ShadowBox;
+    use glam::Vec3;
+
+    #[test]
+    fn a_fitted_map_covers_its_casters_rectangle_exactly_and_keeps_depth() {
+        let b = ShadowBox::default();
+        let clip = math::light_clip_from_world(Vec3::new(5.0, 5.0, 0.0), &b);
+        let casters = [(Vec3::new(0.5, 1.0, 0.0), 1.0), (Vec3::new(-1.0, 0.0, 1.0), 0.5)];
+        let rect = casters_rectangle(&clip, (b.half_width, b.half_height), casters.into_iter(), 0.0)
+            .expect("two casters in the box");
+        let map = fitted(&clip, rect);
+        for (centre, radius) in casters {
+            // Each caster's projected disc, by hand: its centre in the box's
+            // NDC ± radius / half-extent, lands inside [−1, 1]² of the map.
+            let c = clip.project_point3(centre);
+            for (dx, dy) in [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+                let edge = Vec3::new(c.x + dx * radius / b.half_width, c.y + dy * radius / b.half_height, c.z);
+                let in_map = map * clip.inverse() * edge.extend(1.0);
+                assert!(in_map.x.abs() <= 1.0 + 1e-5 && in_map.y.abs() <= 1.0 + 1e-5, "{in_map}");
+                assert!((in_map.z - c.z).abs() < 1e-6, "depth is unchanged");
+            }
+        }
+        // The rectangle's corners are the map's corners.
+        let corner = map * clip.inverse() * Vec4::new(rect[0], rect[1], 0.5, 1.0);
+        assert!(
+            (corner.x + 1.0).abs() < 1e-5 && (corner.y + 1.0).abs() < 1e-5,
+            "{corner}"
+        );
+        // Nothing inside the box: no rectangle.
+        let far = [(Vec3::new(100.0, 0.0, 0.0), 1.0)];
+        assert_eq!(
+            casters_rectangle(&clip, (b.half_width, b.half_height), far.into_iter(), 0.0),
+            None
+        );
+    }
 }

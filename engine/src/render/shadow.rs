@@ -28,6 +28,9 @@ use super::upload::DirtyUpload;
 use crate::app::{App, Plugin, Render};
 use crate::core::components::ShadowSettings;
 
+/// Frames a smaller fitted map must suffice before the maps shrink.
+pub const SHRINK_AFTER: u32 = 30;
+
 /// Depth format of the shadow maps.
 pub const SHADOW_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 
@@ -56,6 +59,8 @@ pub struct ShadowMaps {
     pub layer_views: Vec<wgpu::TextureView>,
     /// Side in texels.
     pub size: u32,
+    /// Frames the layers have needed at most half of `size`.
+    smaller_for: u32,
     /// Layers in use this frame.
     pub active_layers: u32,
     /// The comparison sampler.
@@ -121,6 +126,7 @@ impl ShadowMaps {
             array_view,
             layer_views,
             size: 1,
+            smaller_for: 0,
             active_layers: 0,
             sampler,
             generation: 0,
@@ -301,12 +307,32 @@ pub fn prepare_shadow_maps(
     } = inputs;
     let mut done = Work::default();
     let layers = lights.shadow_layers.len() as u32;
+    let max_side = ctx.device.limits().max_texture_dimension_2d;
+    // The side the fitted layers need; grown at once, shrunk only after it
+    // has been at most half for SHRINK_AFTER frames, so a caster crossing a
+    // power of two does not recreate the maps every frame.
+    let needed = lights
+        .shadow_layers
+        .iter()
+        .map(|l| l.texels)
+        .max()
+        .unwrap_or(1)
+        .min(max_side);
     let size = if layers == 0 {
         1
+    } else if needed > maps.size || maps.size == 1 {
+        maps.smaller_for = 0;
+        needed
+    } else if needed * 2 <= maps.size {
+        maps.smaller_for += 1;
+        if maps.smaller_for >= SHRINK_AFTER {
+            needed
+        } else {
+            maps.size
+        }
     } else {
-        settings
-            .map_size
-            .clamp(16, ctx.device.limits().max_texture_dimension_2d)
+        maps.smaller_for = 0;
+        maps.size
     };
     // GL makes a one-layer texture a plain 2D texture, which a `D2Array`
     // view then samples as empty; two layers keep it an array there.
@@ -316,6 +342,7 @@ pub fn prepare_shadow_maps(
         let doing = format!("creating {want_layers} shadow maps of {size}²");
         match ctx.allocating(&doing, || ShadowMaps::create_texture(&ctx, size, want_layers)) {
             Ok((texture, array_view, layer_views)) => {
+                maps.smaller_for = 0;
                 maps.texture = texture;
                 maps.array_view = array_view;
                 maps.layer_views = layer_views;
@@ -337,7 +364,7 @@ pub fn prepare_shadow_maps(
         .iter()
         .map(|layer| GpuShadowViewSlot {
             view: GpuShadowView {
-                clip_from_world: layer.clip_from_world,
+                clip_from_world: layer.map_from_world,
             },
             ..GpuShadowViewSlot::zeroed()
         })
