@@ -269,7 +269,8 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 4, value_parser = clap::value_parser!(u32).range(4..=16))]
     pub spp: u32,
     /// `perf`: the targets to measure, `WxH,WxH` (default 1280x720,
-    /// 1920x1080, 3840x2160; 320x240 with `--quick`).
+    /// 1920x1080, 3840x2160; 320x240 with `--quick`); the sphere and band
+    /// scaling then run at the last one.
     #[arg(long, value_delimiter = ',', value_parser = parse_size)]
     pub sizes: Vec<Size>,
     /// `perf`: the peer engine's binary (`../shared/peers/bevy-sphere`),

@@ -154,10 +154,9 @@ fn parse_peer(text: &str) -> Option<PeerRun> {
             .find_map(|f| f.trim().strip_suffix(suffix))
             .and_then(|v| v.trim().parse::<f64>().ok())
     };
-    Some(PeerRun {
-        ms: field("ms/frame")?,
-        fps: field("fps")?,
-    })
+    // The peer rounds its fps to a whole number (0 below 0.5 fps): derive it from the time.
+    let ms = field("ms/frame")?;
+    (ms > 0.0).then(|| PeerRun { ms, fps: 1e3 / ms })
 }
 
 /// The series of a CSV written by [`run`], as plot lines.
@@ -267,11 +266,11 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     } else {
         vec![(1280, 720), (1920, 1080), (3840, 2160)]
     };
-    // Spheres scale at 1920 × 1080 (the 10 000-sphere target's size), bands at 1280 × 720.
-    let (sphere_size, band_size) = if args.quick {
-        (sizes[0], sizes[0])
-    } else {
-        ((1920, 1080), (1280, 720))
+    // Spheres scale at 1920 × 1080 (the 10 000-sphere target's size), bands
+    // at 1280 × 720; with `--sizes`, both at the last size given.
+    let (sphere_size, band_size) = match sizes.last() {
+        Some(&last) if args.quick || !args.sizes.is_empty() => (last, last),
+        _ => ((1920, 1080), (1280, 720)),
     };
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(

@@ -583,7 +583,7 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     let peer = dir.join("peer.sh");
     std::fs::write(
         &peer,
-        "#!/bin/sh\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 50.000 ms/frame, 20 fps\"\n",
+        "#!/bin/sh\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps\"\n",
     )
     .unwrap();
     std::fs::set_permissions(&peer, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
@@ -620,9 +620,9 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     };
     let draws: u32 = cell("| 10 spheres | cloud | mesh |", 4).parse().expect("a draw count");
     assert!(draws < 3 * 10, "{draws} draws for 10 spheres: {table}");
-    // The peer's 20 fps is in the peer column of the targets and of the cloud rows.
-    assert_eq!(cell("| 320×240 | exact |", 11), "20.0", "{table}");
-    assert_eq!(cell("| 10 spheres | cloud | mesh |", 9), "20.0", "{table}");
+    // The peer's 40 ms (25 fps) is in the peer column of the targets and of the cloud rows.
+    assert_eq!(cell("| 320×240 | exact |", 11), "25.0", "{table}");
+    assert_eq!(cell("| 10 spheres | cloud | mesh |", 9), "25.0", "{table}");
     assert_eq!(
         cell("| 10 spheres | field | mesh |", 9),
         "—",
