@@ -16,7 +16,7 @@
 // SHADER_EARLY_DEPTH_TEST), the written depth is declared greater or equal
 // to the quad's, so the depth test can still run before the shader.
 
-#import engine::object::{objects, VertexIn, normal_to_world}
+#import engine::object::{objects, VertexIn, QuadIn, normal_to_world, sphere_of}
 #import engine::lights::{MAX_LIGHTS, view, lights, shadow_visibility}
 #import engine::noise::ripple_noise
 #import engine::brdf::cook_torrance
@@ -90,12 +90,6 @@ fn fs_lit(in: VertexOut) -> @location(0) vec4<f32> {
     return vec4<f32>(shade(in.world, in.normal, in.base_color, in.roughness_metallic), 1.0);
 }
 
-struct SphereIn {
-    @builtin(vertex_index) index: u32,
-    // Per instance: the object's slot in `objects`.
-    @location(2) slot: u32,
-}
-
 struct SphereOut {
     @builtin(position) clip: vec4<f32>,
     // The point of the bounding quad: the ray from the eye goes through it.
@@ -109,15 +103,14 @@ struct SphereOut {
 // object's matrix is the sphere's: its translation the centre, its (uniform)
 // scale the radius.
 @vertex
-fn vs_lit_sphere(in: SphereIn) -> SphereOut {
+fn vs_lit_sphere(in: QuadIn) -> SphereOut {
     let object = objects[in.slot];
-    let centre = object.world_from_local[3].xyz;
-    let radius = length(object.world_from_local[0].xyz);
-    let world = perspective_quad_point(view.eye.xyz, centre, radius, quad_corner(in.index));
+    let sphere = sphere_of(object);
+    let world = perspective_quad_point(view.eye.xyz, sphere.xyz, sphere.w, quad_corner(in.index));
     var out: SphereOut;
     out.clip = view.clip_from_world * vec4<f32>(world, 1.0);
     out.world = world;
-    out.centre_radius = vec4<f32>(centre, radius);
+    out.centre_radius = sphere;
     out.base_color = object.base_color.rgb;
     out.roughness_metallic = vec2<f32>(object.roughness, object.metallic);
     return out;

@@ -18,6 +18,19 @@ struct Object {
 
 @group(1) @binding(0) var<storage, read> objects: array<Object>;
 
+// What an exact sphere's quad vertex reads: which corner (six a quad), and
+// per instance the object's slot.
+struct QuadIn {
+    @builtin(vertex_index) index: u32,
+    @location(2) slot: u32,
+}
+
+// An exact sphere's centre (xyz) and radius (w) from its object's matrix:
+// the translation, and the (uniform) scale of the unit sphere.
+fn sphere_of(object: Object) -> vec4<f32> {
+    return vec4<f32>(object.world_from_local[3].xyz, length(object.world_from_local[0].xyz));
+}
+
 struct VertexIn {
     @location(0) position: vec3<f32>,
     @location(1) normal: vec3<f32>,

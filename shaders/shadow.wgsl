@@ -8,7 +8,7 @@
 // written depth).
 // Rust twin: GpuShadowView.
 
-#import engine::object::{objects, VertexIn}
+#import engine::object::{objects, VertexIn, QuadIn, sphere_of}
 #import engine::sphere::quad_corner
 
 // Constant bias in units of the depth's resolution at its exponent (D32 float:
@@ -35,11 +35,6 @@ fn light_row(i: u32) -> vec3<f32> {
     return vec3<f32>(m[0][i], m[1][i], m[2][i]);
 }
 
-struct SphereIn {
-    @builtin(vertex_index) index: u32,
-    @location(2) slot: u32,
-}
-
 struct SphereOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world: vec3<f32>,
@@ -49,10 +44,10 @@ struct SphereOut {
 // A corner of the square of side 2r across the light's axis, at the sphere's
 // nearest depth (not before the box's near plane).
 @vertex
-fn vs_shadow_sphere(in: SphereIn) -> SphereOut {
-    let object = objects[in.slot];
-    let centre = object.world_from_local[3].xyz;
-    let radius = length(object.world_from_local[0].xyz);
+fn vs_shadow_sphere(in: QuadIn) -> SphereOut {
+    let sphere = sphere_of(objects[in.slot]);
+    let centre = sphere.xyz;
+    let radius = sphere.w;
     let corner = quad_corner(in.index);
     let world = centre + (normalize(light_row(0u)) * corner.x + normalize(light_row(1u)) * corner.y) * radius
         - normalize(light_row(2u)) * radius;
@@ -60,7 +55,7 @@ fn vs_shadow_sphere(in: SphereIn) -> SphereOut {
     out.clip = shadow_view.clip_from_world * vec4<f32>(world, 1.0);
     out.clip.z = max(out.clip.z, 0.0);
     out.world = world;
-    out.centre_radius = vec4<f32>(centre, radius);
+    out.centre_radius = sphere;
     return out;
 }
 

@@ -16,9 +16,8 @@ use engine::core::time::Time;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::capture::CapturePixels;
 use engine::render::context::GpuContext;
-use engine::render::shaders;
 use engine::{App, Update};
-use engine_tests::adapters;
+use engine_tests::{adapters, gpu_probe};
 use glam::{Mat3, Mat4, Vec2, Vec3};
 use proptest::prelude::*;
 
@@ -282,95 +281,27 @@ proptest! {
     }
 }
 
-/// The noise in `shaders/noise.wgsl`, evaluated on the GPU at `points`.
+/// The noise in `shaders/noise.wgsl`, evaluated on the GPU at `points`: the
+/// PCG hash of each point's cell, and (value noise, seed hash) at the point.
 fn gpu_noise(ctx: &GpuContext, points: &[[f32; 2]]) -> (Vec<u32>, Vec<[f32; 2]>) {
-    use wgpu::util::DeviceExt;
     let kernel = r"
 #import engine::noise::{pcg, value_noise, seed_hash}
-@group(0) @binding(0) var<storage, read> points: array<vec2<f32>>;
-@group(0) @binding(1) var<storage, read_write> hashes: array<u32>;
-@group(0) @binding(2) var<storage, read_write> values: array<vec2<f32>>;
+@group(0) @binding(0) var<storage, read> inputs: array<vec4<f32>>;
+@group(0) @binding(1) var<storage, read_write> outputs: array<vec4<f32>>;
 @compute @workgroup_size(64)
 fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
     let i = id.x;
-    if i >= arrayLength(&points) { return; }
-    let p = points[i];
-    hashes[i] = pcg(bitcast<u32>(i32(floor(p.x))) + pcg(bitcast<u32>(i32(floor(p.y)))));
-    values[i] = vec2<f32>(value_noise(p), seed_hash(p));
+    if i >= arrayLength(&inputs) { return; }
+    let p = inputs[i].xy;
+    let hash = pcg(bitcast<u32>(i32(floor(p.x))) + pcg(bitcast<u32>(i32(floor(p.y)))));
+    outputs[i] = vec4<f32>(bitcast<f32>(hash), value_noise(p), seed_hash(p), 0.0);
 }";
-    let probe = shaders::compose("noise probe", "tests/stability.rs", kernel).unwrap_or_else(|e| panic!("{e}"));
-    let d = &ctx.device;
-    let module = d.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("noise probe"),
-        source: wgpu::ShaderSource::Naga(std::borrow::Cow::Owned(probe)),
-    });
-    let pipeline = d.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-        label: Some("noise probe"),
-        layout: None,
-        module: &module,
-        entry_point: Some("probe"),
-        compilation_options: Default::default(),
-        cache: None,
-    });
-    let n = points.len() as u64;
-    let input = d.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: None,
-        contents: bytemuck::cast_slice(points),
-        usage: wgpu::BufferUsages::STORAGE,
-    });
-    let storage = |size| {
-        d.create_buffer(&wgpu::BufferDescriptor {
-            label: None,
-            size,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        })
-    };
-    let readback = |size| {
-        d.create_buffer(&wgpu::BufferDescriptor {
-            label: None,
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
-    };
-    let (hashes, values) = (storage(n * 4), storage(n * 8));
-    let (hashes_rb, values_rb) = (readback(n * 4), readback(n * 8));
-    let group = d.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &[
-            wgpu::BindGroupEntry {
-                binding: 0,
-                resource: input.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 1,
-                resource: hashes.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: 2,
-                resource: values.as_entire_binding(),
-            },
-        ],
-    });
-    let mut encoder = d.create_command_encoder(&Default::default());
-    {
-        let mut pass = encoder.begin_compute_pass(&Default::default());
-        pass.set_pipeline(&pipeline);
-        pass.set_bind_group(0, &group, &[]);
-        pass.dispatch_workgroups((n as u32).div_ceil(64), 1, 1);
-    }
-    encoder.copy_buffer_to_buffer(&hashes, 0, &hashes_rb, 0, n * 4);
-    encoder.copy_buffer_to_buffer(&values, 0, &values_rb, 0, n * 8);
-    ctx.queue.submit([encoder.finish()]);
-    hashes_rb.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
-    values_rb.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
-    d.poll(wgpu::PollType::wait_indefinitely()).unwrap();
-    let h = bytemuck::cast_slice::<u8, u32>(&hashes_rb.get_mapped_range(..).unwrap()).to_vec();
-    let v = bytemuck::cast_slice::<u8, [f32; 2]>(&values_rb.get_mapped_range(..).unwrap()).to_vec();
-    ctx.take_errors("probing the noise").unwrap();
-    (h, v)
+    let inputs: Vec<[f32; 4]> = points.iter().map(|p| [p[0], p[1], 0.0, 0.0]).collect();
+    let out = gpu_probe(ctx, kernel, &inputs, 1);
+    (
+        out.iter().map(|o| o[0].to_bits()).collect(),
+        out.iter().map(|o| [o[1], o[2]]).collect(),
+    )
 }
 
 #[test]
