@@ -170,6 +170,7 @@ fn exact_silhouettes_match_the_pinhole_prediction_close_far_and_beside_a_fallbac
                 }
             }
             let iou = f64::from(inter) / f64::from(union.max(1));
+            eprintln!("{name} on {}: IoU {iou:.5} over {union} pixels", ctx.describe());
             let folder = format!("exact-silhouette-{name}-{:?}", ctx.info.backend);
             if iou < 0.995 {
                 let a = save_failure_image(&folder, "actual.png", &capture.to_rgba8());
