@@ -345,3 +345,86 @@ fn the_schedule_order_lists_systems_in_run_order_under_their_sets() {
     struct Missing;
     assert!(app.schedule_order(Missing).is_err());
 }
+
+#[test]
+fn among_thousands_of_spheres_the_invalid_ones_are_refused_in_entity_order() {
+    // From 256 entities the check for changed components runs in parallel.
+    use engine::core::motion::Spin;
+    use engine::core::spawner::spawned_sphere;
+    use engine::core::validate::RejectedInput;
+    let mut app = App::new();
+    app.add_plugin(CorePlugin);
+    let mut bad = Vec::new();
+    for i in 0..3_000u32 {
+        let (sphere, material, wander, mut spin) = spawned_sphere(i);
+        if i % 997 == 5 {
+            spin.rate = f64::NAN;
+        }
+        let e = app
+            .world
+            .spawn((
+                sphere,
+                material,
+                wander,
+                spin,
+                Transform::default(),
+                GlobalTransform::default(),
+            ))
+            .id();
+        if spin.rate.is_nan() {
+            bad.push(e);
+        }
+    }
+    app.update();
+    let rejected = &app.world.resource::<RejectedInput>().0;
+    let refused: Vec<Entity> = rejected.iter().map(|(e, _, _)| *e).collect();
+    assert_eq!(refused, bad, "each invalid spin once, in entity order");
+    assert!(
+        rejected
+            .iter()
+            .all(|(_, c, e)| *c == "Spin" && e.to_string().contains("spin.rate"))
+    );
+    assert!(bad.iter().all(|e| app.world.get::<Spin>(*e).is_none()));
+    assert_eq!(app.world.query::<&Spin>().iter(&app.world).count(), 3_000 - bad.len());
+}
+
+#[test]
+fn spin_is_the_axis_angle_rotation_and_non_unit_quaternions_still_rotate_rigidly() {
+    use engine::core::motion::Spin;
+    let spin = Spin {
+        axis: Vec3::new(1.0, 2.0, -0.5),
+        rate: 1.37,
+        phase: 0.4,
+    };
+    for t in [0.0, 0.3, 2.0, 77.7, 1e6 + 0.25] {
+        let want = glam::DQuat::from_axis_angle(glam::DVec3::new(1.0, 2.0, -0.5).normalize(), 1.37 * t + 0.4);
+        let got = spin.rotation_at(t).as_dquat().normalize();
+        // Same rotation (q and −q are one), to f32 rounding (1e-12 is an angle of 3e-6 rad).
+        assert!(got.dot(want).abs() > 1.0 - 1e-12, "t = {t}: {got} vs {want}");
+    }
+    // A quaternion scaled by 3 (or left unnormalised by a user) is the same rotation.
+    let q = Quat::from_axis_angle(Vec3::new(0.0, 0.6, 0.8), 1.1);
+    let unit = Transform {
+        rotation: q,
+        ..Transform::from_translation(Vec3::new(1.0, 2.0, 3.0))
+    };
+    let scaled = Transform {
+        rotation: Quat::from_xyzw(q.x * 3.0, q.y * 3.0, q.z * 3.0, q.w * 3.0),
+        ..unit
+    };
+    let (a, b) = (unit.world_from_local(), scaled.world_from_local());
+    let expected = Mat4::from_rotation_translation(q, Vec3::new(1.0, 2.0, 3.0));
+    assert!(
+        a.abs_diff_eq(expected, 1e-6) && b.abs_diff_eq(expected, 1e-6),
+        "{a} {b} {expected}"
+    );
+    // A zero quaternion rotates nothing rather than collapsing the object.
+    let zero = Transform {
+        rotation: Quat::from_xyzw(0.0, 0.0, 0.0, 0.0),
+        ..unit
+    };
+    assert!(
+        zero.world_from_local()
+            .abs_diff_eq(Mat4::from_translation(Vec3::new(1.0, 2.0, 3.0)), 0.0)
+    );
+}

@@ -160,21 +160,42 @@ impl Transform {
 
     /// The matrix from local to world space.
     ///
-    /// Built in f64 from the quaternion renormalised in f64 and rounded to f32
-    /// once, so its rotation part is orthonormal to within f32 rounding of each
-    /// element (about 1e-7) instead of accumulating the f32 products' errors.
+    /// Built in f64 and rounded to f32 once, so its rotation part is
+    /// orthonormal to within f32 rounding of each element (about 1e-7)
+    /// instead of accumulating the f32 products' errors. The quaternion is
+    /// not normalised first: the rotation matrix of q with s = 2/|q|² in
+    /// place of 2 is that of q/|q| (no square root); a zero or non-finite
+    /// quaternion gives no rotation.
     pub fn world_from_local(&self) -> Mat4 {
-        let q = glam::DVec4::from(self.rotation.as_dquat()).normalize_or(glam::DVec4::W);
-        let q = glam::DQuat::from_vec4(q);
-        let mut m = glam::DMat4::from_quat(q);
+        let q = self.rotation.as_dquat();
+        let n = q.length_squared();
+        let (q, s) = if n > 0.0 && n.is_finite() {
+            (q, 2.0 / n)
+        } else {
+            (glam::DQuat::IDENTITY, 2.0)
+        };
+        let (x, y, z, w) = (q.x, q.y, q.z, q.w);
+        let (xs, ys, zs) = (x * s, y * s, z * s);
+        let (wx, wy, wz) = (w * xs, w * ys, w * zs);
+        let (xx, xy, xz) = (x * xs, x * ys, x * zs);
+        let (yy, yz, zz) = (y * ys, y * zs, z * zs);
+        let r = glam::DMat3::from_cols(
+            glam::DVec3::new(1.0 - (yy + zz), xy + wz, xz - wy),
+            glam::DVec3::new(xy - wz, 1.0 - (xx + zz), yz + wx),
+            glam::DVec3::new(xz + wy, yz - wx, 1.0 - (xx + yy)),
+        );
         let t = self.translation.as_dvec3();
         // T·R keeps R and puts t in the last column; R·T puts R·t there.
         let w = match self.pivot {
             Pivot::Local => t,
-            Pivot::WorldOrigin => m.transform_vector3(t),
+            Pivot::WorldOrigin => r * t,
         };
-        m.w_axis = w.extend(1.0);
-        m.as_mat4()
+        Mat4::from_cols(
+            r.x_axis.as_vec3().extend(0.0),
+            r.y_axis.as_vec3().extend(0.0),
+            r.z_axis.as_vec3().extend(0.0),
+            w.as_vec3().extend(1.0),
+        )
     }
 }
 
@@ -490,8 +511,11 @@ impl ShadowSettings {
 /// Computes [`GlobalTransform`] from [`Transform`] after motion has run, for
 /// transforms that changed (or were added) only.
 pub fn propagate_transforms(mut query: Query<(&Transform, &mut GlobalTransform), Changed<Transform>>) {
-    let changed = query.iter().count();
-    crate::for_each_item!(query, changed, |(transform, mut global)| {
+    // Counting the changed ones would be a pass of its own over every
+    // entity: the size hint's upper bound (all that match, changed or not)
+    // decides whether to go parallel.
+    let at_most = query.iter().size_hint().1.unwrap_or(usize::MAX);
+    crate::for_each_item!(query, at_most, |(transform, mut global)| {
         let m = transform.world_from_local();
         if global.world_from_local != m {
             global.world_from_local = m;

@@ -34,17 +34,42 @@ validate_by_method!(
 pub struct RejectedInput(pub Vec<(Entity, &'static str, SceneError)>);
 
 /// Removes `T` from every entity where it was added or changed with invalid values.
+///
+/// Finding the changed ones is a pass over every entity with a `T` (bevy
+/// compares each one's change tick): from [`super::motion::PARALLEL_FROM`]
+/// entities the pass is split over the compute pool.
 pub fn reject_invalid<T: Component + Validate>(
     query: Query<(Entity, &T), Changed<T>>,
     mut commands: Commands,
     mut rejected: ResMut<RejectedInput>,
 ) {
-    for (entity, component) in &query {
-        if let Err(e) = component.validate() {
-            let name = std::any::type_name::<T>().rsplit("::").next().unwrap_or("component");
-            log::error!("entity {entity}: {name} refused: {e}");
-            commands.entity(entity).remove::<T>();
-            rejected.0.push((entity, name, e));
+    let at_most = query.iter().size_hint().1.unwrap_or(usize::MAX);
+    let mut refused = Vec::new();
+    if at_most >= super::motion::PARALLEL_FROM {
+        let found = std::sync::Mutex::new(Vec::new());
+        query.par_iter().for_each(|(entity, component)| {
+            if let Err(e) = component.validate() {
+                found
+                    .lock()
+                    .unwrap_or_else(std::sync::PoisonError::into_inner)
+                    .push((entity, e));
+            }
+        });
+        refused = found.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+        // The pool's order is not the entities': report them by index, as
+        // the sequential pass over a table would.
+        refused.sort_by_key(|(entity, _)| entity.index());
+    } else {
+        for (entity, component) in &query {
+            if let Err(e) = component.validate() {
+                refused.push((entity, e));
+            }
         }
+    }
+    for (entity, e) in refused {
+        let name = std::any::type_name::<T>().rsplit("::").next().unwrap_or("component");
+        log::error!("entity {entity}: {name} refused: {e}");
+        commands.entity(entity).remove::<T>();
+        rejected.0.push((entity, name, e));
     }
 }
