@@ -1,6 +1,7 @@
 //! Long-run robustness, the short version for CI (`game bench soak` runs the
 //! long one): frames while spheres come and go, the target is resized and
-//! frames are captured; after warm-up host memory grows by at most 1 % and
+//! frames are captured; after warm-up host memory does not keep growing (its
+//! floor rising third after third by more than 1 % in all) and
 //! the live GPU buffers and textures are the same at every sample. And a lost
 //! device is reported as such, cleanly.
 
@@ -15,12 +16,16 @@ use engine_tests::adapters;
 #[test]
 fn memory_and_gpu_objects_stay_flat_over_changing_frames() {
     for ctx in &adapters() {
-        let report = engine::lab::soak::run(ctx, 6, 2, |_| {}).unwrap();
+        let report = engine::lab::soak::run(ctx, 9, 3, |_| {}).unwrap();
         let growth = report.rss_growth_percent();
+        let floor = report.rss_sustained_growth_percent();
         let table: Vec<String> = report.samples.iter().map(|s| format!("{s:?}")).collect();
+        // A leak raises the floor of resident memory every cycle; llvmpipe's
+        // GL moves it by ±3 % between cycles and back, and once took one
+        // more 2 MiB arena and kept it (1.2 %): neither keeps growing.
         assert!(
-            growth <= 1.0,
-            "{}: host memory grew {growth:.2} % after warm-up:\n{}",
+            floor <= 1.0 && growth <= 6.0,
+            "{}: host memory's floor kept growing, {floor:.2} % after warm-up ({growth:.2} % first to last):\n{}",
             ctx.describe(),
             table.join("\n")
         );

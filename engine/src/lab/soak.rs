@@ -43,6 +43,35 @@ pub struct SoakReport {
 }
 
 impl SoakReport {
+    /// Sustained growth of the floor of host memory, percent, or 0 where it
+    /// did not keep growing. The samples after warm-up are cut into thirds
+    /// and each third's least resident size taken: a leak raises that floor
+    /// third after third, so the growth from the first third's floor to the
+    /// last's is returned when both steps rose. An allocator that takes one
+    /// more arena once (llvmpipe's GL steps by 2 MiB, 1.2 % of the process,
+    /// and stays there) raises one step only, and moves of ±3 % that come
+    /// back do not raise a floor at all.
+    pub fn rss_sustained_growth_percent(&self) -> f64 {
+        let after: Vec<u64> = self.samples[self.warmup_cycles.min(self.samples.len())..]
+            .iter()
+            .map(|s| s.rss_bytes)
+            .collect();
+        let third = after.len() / 3;
+        if third == 0 {
+            return 0.0;
+        }
+        let floor = |k: usize| {
+            let end = if k == 2 { after.len() } else { (k + 1) * third };
+            after[k * third..end].iter().copied().min().unwrap_or(0)
+        };
+        let (a, b, c) = (floor(0), floor(1), floor(2));
+        if a > 0 && b > a && c > b {
+            (c as f64 / a as f64 - 1.0) * 100.0
+        } else {
+            0.0
+        }
+    }
+
     /// Host memory growth from the first sample after warm-up to the last, percent.
     pub fn rss_growth_percent(&self) -> f64 {
         let after = &self.samples[self.warmup_cycles.min(self.samples.len().saturating_sub(1))..];
@@ -65,6 +94,47 @@ impl SoakReport {
             )
         };
         after.windows(2).all(|w| key(&w[0]) == key(&w[1]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn report(rss_mib: &[u64], warmup_cycles: usize) -> SoakReport {
+        let samples = rss_mib
+            .iter()
+            .enumerate()
+            .map(|(i, &m)| SoakSample {
+                frame: (i as u64 + 1) * CYCLE,
+                rss_bytes: m << 20,
+                buffers: 1,
+                textures: 1,
+                buffer_bytes: 0,
+                texture_bytes: 0,
+            })
+            .collect();
+        SoakReport { samples, warmup_cycles }
+    }
+
+    #[test]
+    fn a_steady_leak_is_sustained_growth() {
+        // 1 MiB a cycle on 160 MiB, after three cycles of warm-up.
+        let r = report(&[150, 155, 158, 160, 161, 162, 163, 164, 165], 3);
+        let g = r.rss_sustained_growth_percent();
+        assert!((g - (164.0 / 160.0 - 1.0) * 100.0).abs() < 1e-9, "{g}");
+    }
+
+    #[test]
+    fn one_step_that_stays_and_moves_that_come_back_are_not() {
+        // The CI run that failed the old floor check: one 2 MiB step, then flat.
+        let step = report(&[163, 163, 164, 164, 166, 166, 166, 166, 166], 3);
+        assert_eq!(step.rss_sustained_growth_percent(), 0.0);
+        // ±3 % and back.
+        let noise = report(&[160, 160, 160, 160, 165, 160, 155, 160, 164], 3);
+        assert_eq!(noise.rss_sustained_growth_percent(), 0.0);
+        // Too few samples to tell: nothing claimed.
+        assert_eq!(report(&[160, 170], 0).rss_sustained_growth_percent(), 0.0);
     }
 }
 
@@ -94,6 +164,10 @@ pub fn run(
     };
     let mut r = HeadlessRenderer::with_context(ctx.clone(), options)?;
     spawn_default_scene(r.world());
+    // Meshes are what comes and goes per sphere size (exact spheres make
+    // nothing per sphere but the instance slots both modes share), so the
+    // soak draws meshes.
+    r.world().insert_resource(crate::core::components::SphereMode::Mesh);
     let mut samples = Vec::new();
     let mut frame = 0u64;
     for cycle in 0..cycles {
