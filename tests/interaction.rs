@@ -140,10 +140,12 @@ fn spawned_spheres_wander_and_are_drawn_then_removed() {
             50 * 3 - (grown.culled - base.culled),
             "{base:?} → {grown:?}"
         );
-        // ...in one instanced draw per mesh (LOD level) and pass, not one per sphere.
+        // ...in one instanced draw per mesh (LOD level) and pass, not one per
+        // sphere; exact spheres (the default) share one quad, so a pass gains at
+        // most a draw (the ripple and plain materials are separate draws).
         let meshes = r.world().resource::<MeshCache>().len() as u32;
         assert!(
-            grown.draws <= 3 * meshes && grown.draws - base.draws < 50,
+            grown.draws <= 3 * (meshes + 1) && grown.draws - base.draws <= 3,
             "{meshes} meshes: {base:?} → {grown:?}"
         );
         let p0 = r.world().get::<GlobalTransform>(spawned[7]).unwrap().translation();

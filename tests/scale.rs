@@ -158,6 +158,8 @@ fn far_spheres_are_drawn_with_fewer_bands_and_look_the_same() {
             let mut r = renderer(ctx, 4);
             let world = r.world();
             world.spawn(looking_at_origin(Vec3::new(0.0, 0.0, -40.0)));
+            // Level of detail is the meshes' (exact spheres have no bands to lower).
+            world.insert_resource(SphereMode::Mesh);
             world.insert_resource(lod);
             spawn_light(
                 world,

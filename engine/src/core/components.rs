@@ -397,12 +397,19 @@ impl Default for Ripple {
 /// of every pass over one bounding quad per sphere. A sphere the exact mode
 /// cannot draw from its quad (the camera inside it or close to it, a sphere
 /// crossing the near plane, a non-uniform scale) is drawn as its mesh.
+///
+/// The default is `Exact`, as the measured frontier says: against the CPU
+/// ground truth (`game bench accuracy --quick --width 640 --height 360`, on
+/// lavapipe) it took 10.4 ms a frame against the mesh default's 16.8, with
+/// FLIP 0.0036 against 0.0037, silhouette IoU 0.9962 against 0.9953, shadow
+/// IoU 0.9919 against 0.9879, and no mesh error (docs/accuracy.md).
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 pub enum SphereMode {
-    /// UV meshes of the sphere's bands (or fewer, with level of detail).
-    #[default]
+    /// UV meshes of the sphere's bands (or fewer, with level of detail): the
+    /// seed's 40 × 40 sphere.
     Mesh,
     /// Ray-cast: the exact silhouette, hit point, normal and depth.
+    #[default]
     Exact,
 }
 

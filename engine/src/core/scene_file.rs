@@ -312,7 +312,7 @@ pub struct SceneFile {
     /// Shadow parameters, default map 1024², factor 0.7.
     #[serde(default)]
     pub shadow: Validated<ShadowSettings>,
-    /// How spheres are drawn, default [`SphereMode::Mesh`].
+    /// How spheres are drawn, default [`SphereMode::Exact`] (`Mesh` is the seed's tessellation).
     #[serde(default)]
     pub sphere_mode: SphereMode,
 }

@@ -78,6 +78,21 @@ pub fn iou(a: &[bool], b: &[bool]) -> f64 {
     if union == 0 { 1.0 } else { inter as f64 / union as f64 }
 }
 
+/// IoU of two coverage maps (each pixel's covered fraction, 0 to 1) as
+/// areas: Σ min(a, b) / Σ max(a, b); 1 where both are empty. For masks of 0
+/// and 1 it is [`iou`]. Thresholding anti-aliased masks at one half instead
+/// would count a pixel two of whose four samples hit as wholly inside: that
+/// biases every 4-sample mask outward, and favours a mesh, whose inscribed
+/// polygon is a little smaller than the sphere, over the sphere itself.
+pub fn area_iou(a: &[f64], b: &[f64]) -> f64 {
+    let (mut inter, mut union) = (0.0, 0.0);
+    for (x, y) in a.iter().zip(b) {
+        inter += x.min(*y);
+        union += x.max(*y);
+    }
+    if union == 0.0 { 1.0 } else { inter / union }
+}
+
 /// The mesh's largest distance inside the true sphere, measured: every
 /// triangle sampled on a barycentric grid, the worst `r − |p|`.
 pub fn mesh_radial_error(sphere: &Sphere) -> Result<f64, SceneError> {
@@ -107,6 +122,10 @@ mod tests {
     fn iou_and_rmse_of_known_inputs() {
         assert_eq!(iou(&[true, true, false, false], &[true, false, true, false]), 1.0 / 3.0);
         assert_eq!(iou(&[false; 4], &[false; 4]), 1.0);
+        // Areas: hard masks agree with `iou`; a half-covered pixel counts half.
+        assert_eq!(area_iou(&[1.0, 1.0, 0.0, 0.0], &[1.0, 0.0, 1.0, 0.0]), 1.0 / 3.0);
+        assert_eq!(area_iou(&[1.0, 0.5], &[1.0, 0.25]), 1.25 / 1.5);
+        assert_eq!(area_iou(&[0.0; 3], &[0.0; 3]), 1.0);
         let r = [DVec3::ZERO, DVec3::ONE];
         let t = [[0.0, 0.0, 0.0, 1.0], [1.0, 1.0, 0.0, 1.0]];
         assert!((rmse(&r, &t) - (1.0f64 / 6.0).sqrt()).abs() < 1e-12);
