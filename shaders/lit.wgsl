@@ -117,8 +117,8 @@ fn vs_lit_sphere(in: QuadIn) -> SphereOut {
 }
 
 struct SphereFragment {
-    // Alpha: the fraction of samples whose ray hits (alpha to coverage where
-    // there is no sample mask).
+    // Alpha: 1 with a sample mask; without one, the fraction of samples whose
+    // ray hits (for alpha to coverage).
     @location(0) color: vec4<f32>,
     @builtin(frag_depth) depth: f32,
 #ifdef SAMPLE_MASK
@@ -165,11 +165,16 @@ fn fs_lit_sphere(in: SphereOut) -> SphereFragment {
     let hit = eye + dir * t;
     let clip = view.clip_from_world * vec4<f32>(hit, 1.0);
     var out: SphereFragment;
-    let coverage = f32(countOneBits(mask)) / f32(max(SAMPLES, 1u));
-    out.color = vec4<f32>(shade(hit, (hit - centre) / radius, in.base_color, in.roughness_metallic), coverage);
     out.depth = clip.z / clip.w;
+    let colour = shade(hit, (hit - centre) / radius, in.base_color, in.roughness_metallic);
 #ifdef SAMPLE_MASK
+    // The mask says which samples are covered; each of them is opaque.
     out.mask = mask;
+    out.color = vec4<f32>(colour, 1.0);
+#else
+    // Alpha to coverage turns the alpha into the mask (the pipeline writes
+    // colour only, so the target's alpha stays opaque).
+    out.color = vec4<f32>(colour, f32(countOneBits(mask)) / f32(max(SAMPLES, 1u)));
 #endif
     return out;
 }

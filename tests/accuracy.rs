@@ -7,6 +7,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+use engine::core::components::SphereMode;
 use engine::core::scene::spawn_default_scene;
 use engine::lab::accuracy::{Quality, compare, reference_frame};
 use engine::lab::reference::metrics;
@@ -82,9 +83,10 @@ fn quality_knobs_move_their_metrics() {
     let ctx = &adapters()[0];
     let t = 1.3;
     let truth = reference_frame(ctx, SIZE, t, 4, &setup).unwrap();
-    // LOD off, so the bands asked for are the bands drawn.
+    // Meshes with LOD off, so the bands asked for are the bands drawn.
     let d = Quality {
         lod: false,
+        mode: SphereMode::Mesh,
         ..Quality::engine_default()
     };
     let run = |q: Quality| compare(ctx, &truth, t, &q, &setup).unwrap().0;
@@ -119,6 +121,54 @@ fn quality_knobs_move_their_metrics() {
             "{} vs {}",
             smooth.flip_mean,
             aliased.flip_mean
+        );
+    }
+}
+
+/// What made exact spheres the default: on each adapter, averaged over the
+/// three scene times, they beat the seed's mesh (40 bands, LOD) on
+/// silhouette IoU and mesh error, and match its FLIP.
+#[test]
+fn exact_spheres_beat_the_mesh_on_silhouette_and_mesh_error_and_match_its_flip() {
+    for ctx in &adapters() {
+        let mean = |mode: SphereMode| {
+            let q = Quality {
+                mode,
+                ..Quality::engine_default()
+            };
+            let runs: Vec<_> = TIMES
+                .iter()
+                .map(|&t| {
+                    let truth = reference_frame(ctx, SIZE, t, 4, &setup).unwrap();
+                    compare(ctx, &truth, t, &q, &setup).unwrap().0
+                })
+                .collect();
+            let avg = |f: fn(&engine::lab::accuracy::Comparison) -> f64| runs.iter().map(f).sum::<f64>() / 3.0;
+            (avg(|c| c.silhouette_iou), avg(|c| c.mesh_error), avg(|c| c.flip_mean))
+        };
+        let (exact, mesh) = (mean(SphereMode::Exact), mean(SphereMode::Mesh));
+        eprintln!(
+            "{}: silhouette IoU {:.5} exact, {:.5} mesh; mesh error {:.2e} / {:.2e}; FLIP {:.5} / {:.5}",
+            ctx.describe(),
+            exact.0,
+            mesh.0,
+            exact.1,
+            mesh.1,
+            exact.2,
+            mesh.2
+        );
+        assert!(
+            exact.0 > mesh.0,
+            "silhouette IoU {} exact against {} mesh",
+            exact.0,
+            mesh.0
+        );
+        assert!(exact.1 == 0.0 && mesh.1 > 0.0, "mesh error {} / {}", exact.1, mesh.1);
+        assert!(
+            exact.2 <= mesh.2 * 1.05,
+            "FLIP {} exact against {} mesh",
+            exact.2,
+            mesh.2
         );
     }
 }

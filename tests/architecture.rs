@@ -132,6 +132,8 @@ fn allowed_roots(file: &str) -> Option<&'static [&'static str]> {
         Some(&["core", "error", "app"])
     } else if file.starts_with("render/") || file == "headless.rs" {
         Some(&["core", "error", "app", "render", "headless"])
+    } else if file.starts_with("budget/") {
+        Some(&["core", "error", "app", "render", "budget"])
     } else if file == "app.rs" || file == "error.rs" || file == "schedule_order.rs" {
         Some(&["app", "error"])
     } else {

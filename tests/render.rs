@@ -73,26 +73,32 @@ fn matte(color: Vec3) -> Material {
     }
 }
 
+/// One grey sphere off centre under a light with strong ambient (every
+/// visible point of it is non-black), seen from 8 units: its camera, centre
+/// and radius.
+fn lone_sphere(world: &mut World) -> (Camera, Vec3, f32) {
+    let cam = camera(Vec3::new(0.0, 1.0, -8.0), Vec3::ZERO);
+    let (centre, radius) = (Vec3::new(0.7, 0.3, 0.5), 1.3);
+    world.spawn(cam);
+    spawn_sphere(world, centre, radius, 64, matte(Vec3::splat(0.8)));
+    spawn_light(
+        world,
+        Vec3::new(-4.0, 5.0, -6.0),
+        PointLight {
+            ambient: 0.5,
+            casts_shadow: false,
+            ..default_light()
+        },
+    );
+    (cam, centre, radius)
+}
+
 #[test]
 fn sphere_covers_exactly_the_pixels_its_projection_predicts() {
     for ctx in &adapters() {
         // One sample per pixel, at its centre, like the prediction's rays.
         let mut r = renderer_msaa(ctx, wgpu::TextureFormat::Rgba16Float, 1);
-        let cam = camera(Vec3::new(0.0, 1.0, -8.0), Vec3::ZERO);
-        let (centre, radius) = (Vec3::new(0.7, 0.3, 0.5), 1.3);
-        let world = r.world();
-        world.spawn(cam);
-        spawn_sphere(world, centre, radius, 64, matte(Vec3::splat(0.8)));
-        // Strong ambient: every visible point of the sphere is non-black.
-        spawn_light(
-            world,
-            Vec3::new(-4.0, 5.0, -6.0),
-            PointLight {
-                ambient: 0.5,
-                casts_shadow: false,
-                ..default_light()
-            },
-        );
+        let (cam, centre, radius) = lone_sphere(r.world());
         let capture = r.render_at(0.0).unwrap();
         let px = linear(&capture);
         let ph = pinhole(&cam);
@@ -555,28 +561,39 @@ fn a_target_of_zero_size_is_an_error_naming_the_field() {
 #[test]
 fn a_sphere_spawned_by_the_user_is_drawn_in_every_pass() {
     for ctx in &adapters() {
-        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
-        r.render_at(1.0).unwrap();
-        let before = r.stats();
-        // Two casting lights: the default scene draws its sphere into both maps and
-        // the sphere and plane in the lit pass.
-        assert_eq!(before.draws, 2 + 2, "default scene draws");
-        assert_eq!(
-            before.passes,
-            2 + 1 + 1,
-            "two shadow passes, the lit pass and the first compute dispatch"
-        );
-        let mine = spawn_sphere(r.world(), Vec3::new(2.0, -3.0, 0.0), 0.5, 16, matte(Vec3::X));
-        let without = r.render_at(1.0).unwrap().to_rgba8();
-        assert_eq!(
-            r.stats().draws,
-            before.draws + 3,
-            "one more draw in each shadow pass and in the lit pass"
-        );
-        r.world().despawn(mine);
-        let gone = r.render_at(1.0).unwrap().to_rgba8();
-        assert_eq!(r.stats().draws, before.draws, "removing it removes its draws");
-        assert!(without != gone, "the user's sphere is visible in the frame");
+        for mode in SphereMode::ALL {
+            let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+            r.world().insert_resource(mode);
+            r.render_at(1.0).unwrap();
+            let before = r.stats();
+            // Two casting lights: the default scene draws its sphere into both maps and
+            // the sphere and plane in the lit pass.
+            assert_eq!(before.instances, 2 + 2, "{mode:?}: default scene instances");
+            if mode == SphereMode::Mesh {
+                assert_eq!(before.draws, 2 + 2, "default scene draws");
+            }
+            assert_eq!(
+                before.passes,
+                2 + 1 + 1,
+                "two shadow passes, the lit pass and the first compute dispatch"
+            );
+            let mine = spawn_sphere(r.world(), Vec3::new(2.0, -3.0, 0.0), 0.5, 16, matte(Vec3::X));
+            let without = r.render_at(1.0).unwrap().to_rgba8();
+            assert_eq!(
+                r.stats().instances,
+                before.instances + 3,
+                "{mode:?}: drawn once more in each shadow pass and in the lit pass"
+            );
+            if mode == SphereMode::Mesh {
+                // Its own mesh (16 bands): a draw of its own in each pass.
+                assert_eq!(r.stats().draws, before.draws + 3, "one more draw in each pass");
+            }
+            r.world().despawn(mine);
+            let gone = r.render_at(1.0).unwrap().to_rgba8();
+            assert_eq!(r.stats().draws, before.draws, "removing it removes its draws");
+            assert_eq!(r.stats().instances, before.instances, "and its instances");
+            assert!(without != gone, "{mode:?}: the user's sphere is visible in the frame");
+        }
     }
 }
 
@@ -629,5 +646,73 @@ fn a_target_the_adapter_cannot_hold_is_refused_with_its_limits_before_anything_i
         let made = DeviceCounts::read(&ctx).since(&before);
         assert!(made.nothing_new(), "refusing created nothing on the device: {made:?}");
         check_offscreen_fits(&ctx, 320, 240, srgb, 4).expect("a small target fits");
+    }
+}
+
+/// Render scale: at 0.5 the lit pass draws a quarter of the pixels into a
+/// smaller target and the upscale stretches it over the output. The
+/// silhouette then still follows the projection to within the blur of one
+/// lit pixel (two output pixels), the frame differs from the full-scale one,
+/// and back at 1 the smaller target is gone and the frame is the full-scale
+/// one again, bit for bit.
+#[test]
+fn at_half_render_scale_the_upscaled_sphere_still_follows_its_projection() {
+    use engine::render::RenderSettings;
+    use engine::render::data::ScaledTarget;
+    for ctx in &adapters() {
+        let mut r = renderer_msaa(ctx, wgpu::TextureFormat::Rgba16Float, 1);
+        let (cam, centre, radius) = lone_sphere(r.world());
+        let full = linear(&r.render_at(0.0).unwrap()).to_vec();
+        // A second frame: the compute job does not run again, as in the next.
+        r.world().resource_mut::<ClearColor>().0 = Vec3::ZERO;
+        let full = {
+            let again = linear(&r.render_at(0.0).unwrap()).to_vec();
+            assert!(again == full, "the clear colour was already black");
+            again
+        };
+        let full_passes = r.stats().passes;
+        assert!(r.world().resource::<ScaledTarget>().view.is_none());
+
+        r.world().resource_mut::<RenderSettings>().render_scale = 0.5;
+        let capture = r.render_at(0.0).unwrap();
+        let half = linear(&capture).to_vec();
+        assert_eq!(r.world().resource::<ScaledTarget>().size, (W / 2, H / 2));
+        assert_eq!(r.stats().passes, full_passes + 1, "the upscale is one more pass");
+        assert_eq!((capture.width, capture.height), (W, H), "the output keeps its size");
+        let ph = pinhole(&cam);
+        let (mut inter, mut union, mut wrong) = (0u32, 0u32, 0u32);
+        for y in 0..H {
+            for x in 0..W {
+                let covered = half[(y * W + x) as usize][..3].iter().any(|c| *c > 0.01);
+                let margin = silhouette_margin_px(&ph, ph.ray(x, y), centre, radius);
+                inter += u32::from(covered && margin > 0.0);
+                union += u32::from(covered || margin > 0.0);
+                wrong += u32::from((margin > 2.0 && !covered) || (margin < -2.0 && covered));
+            }
+        }
+        let iou = f64::from(inter) / f64::from(union);
+        // Any non-black pixel counts as covered, so the bilinear edge (one
+        // output pixel outward) costs a ring of about 2 / radius ≈ 3 % of IoU.
+        if wrong > 0 || iou < 0.95 {
+            let a = save_failure_image(
+                &format!("render-scale-{:?}", ctx.info.backend),
+                "actual.png",
+                &capture.to_rgba8(),
+            );
+            panic!(
+                "{wrong} pixels off the projection by more than 2 px; IoU {iou:.4}; see {}",
+                a.display()
+            );
+        }
+        let changed = full.iter().zip(&half).filter(|(a, b)| a != b).count();
+        assert!(changed > 100, "only {changed} pixels differ from the full-scale frame");
+
+        r.world().resource_mut::<RenderSettings>().render_scale = 1.0;
+        let again = linear(&r.render_at(0.0).unwrap()).to_vec();
+        assert!(
+            r.world().resource::<ScaledTarget>().view.is_none(),
+            "the smaller target is dropped"
+        );
+        assert!(again == full, "back at full scale the frame is the full-scale one");
     }
 }

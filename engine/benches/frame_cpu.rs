@@ -1,10 +1,14 @@
 //! CPU time of one frame of the default scene at 1920 × 1080, 4× MSAA, two
 //! 2048² shadow maps: the render schedule alone (prepare + encode + submit)
 //! and with the update schedule before it; also with 1 000 extra wandering
-//! spheres, and with 99 999 drawn exactly (the prepare at scale, into a
-//! 320 × 180 target: exact spheres' CPU work does not depend on its size, and a
-//! software adapter's GPU wait, outside the timing, stays short). The GPU is waited for between iterations, outside the timing,
-//! so only CPU work is measured: `cargo bench -p engine --bench frame_cpu`.
+//! spheres. The GPU is waited for between iterations, outside the timing, so
+//! only CPU work is measured: `cargo bench -p engine --bench frame_cpu`.
+//! And the prepare at scale: 100 000 exact spheres, the update and the render
+//! schedule up to the submit (uploads, batches, encoding), timed by marker
+//! systems around those sets — the submit itself is left out, because a
+//! software adapter rasterises inside it; the target is 64 × 36 with 64²
+//! maps, since none of that CPU work depends on sizes, to keep that
+//! rasterising short.
 //! Beside them, the floor of any frame on this driver: an encoder, one render
 //! pass that only clears the same 1920 × 1080 target, and a submit.
 
@@ -12,41 +16,63 @@
 
 use std::time::{Duration, Instant};
 
+use bevy_ecs::prelude::*;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use engine::Render;
 use engine::core::components::{ShadowSettings, SphereMode};
 use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
+use engine::render::schedule::RenderSet;
 
-fn renderer(ctx: &GpuContext, extra: u32, mode: SphereMode) -> HeadlessRenderer {
-    // The exact spheres' CPU work does not depend on the target's size (no
-    // level of detail): a small one keeps a software adapter's GPU wait,
-    // outside the timing, short.
-    let (width, height) = if mode == SphereMode::Exact {
-        (320, 180)
-    } else {
-        (1920, 1080)
-    };
+/// The default scene with `extra` spawned spheres drawn in `mode`, into a
+/// `size` target with `msaa` and shadow maps of `map` texels a side, after
+/// `warm` frames.
+struct Setup {
+    extra: u32,
+    mode: SphereMode,
+    size: (u32, u32),
+    msaa: u32,
+    map: u32,
+    warm: u32,
+}
+
+fn renderer_with(ctx: &GpuContext, s: Setup) -> HeadlessRenderer {
     let mut r = HeadlessRenderer::with_context(
         ctx.clone(),
         HeadlessOptions {
-            width,
-            height,
+            width: s.size.0,
+            height: s.size.1,
             format: wgpu::TextureFormat::Rgba8UnormSrgb,
-            msaa: 4,
+            msaa: s.msaa,
         },
     )
     .unwrap();
     spawn_default_scene(r.world());
-    r.world().insert_resource(mode);
-    r.world().resource_mut::<ShadowSettings>().map_size = 2048;
-    r.world().resource_mut::<SphereSpawner>().spawn = extra;
-    for i in 0..20 {
+    r.world().insert_resource(s.mode);
+    r.world().resource_mut::<ShadowSettings>().map_size = s.map;
+    r.world().resource_mut::<SphereSpawner>().spawn = s.extra;
+    for i in 0..s.warm {
         r.set_time(1.0 + f64::from(i) / 60.0).unwrap();
         r.render().unwrap();
     }
     r
+}
+
+/// 1920 × 1080, 4× MSAA, 2048² maps, 20 warm-up frames.
+fn renderer(ctx: &GpuContext, extra: u32, mode: SphereMode) -> HeadlessRenderer {
+    renderer_with(
+        ctx,
+        Setup {
+            extra,
+            mode,
+            size: (1920, 1080),
+            msaa: 4,
+            map: 2048,
+            warm: 20,
+        },
+    )
 }
 
 fn frame_cpu(c: &mut Criterion) {
@@ -54,20 +80,11 @@ fn frame_cpu(c: &mut Criterion) {
     eprintln!("adapter: {}", ctx.describe());
     let mut group = c.benchmark_group("frame_cpu");
     group.sample_size(20).measurement_time(Duration::from_secs(3));
-    for (extra, mode) in [
-        (0u32, SphereMode::Mesh),
-        (1_000, SphereMode::Mesh),
-        (99_999, SphereMode::Exact),
-    ] {
+    for (extra, mode) in [(0u32, SphereMode::Mesh), (1_000, SphereMode::Mesh)] {
         let mut r = renderer(&ctx, extra, mode);
         let mut t = 2.0;
         for with_update in [false, true] {
-            let name = match (with_update, mode) {
-                (false, SphereMode::Mesh) => "render",
-                (true, SphereMode::Mesh) => "update+render",
-                (false, SphereMode::Exact) => "render exact",
-                (true, SphereMode::Exact) => "update+render exact",
-            };
+            let name = if with_update { "update+render" } else { "render" };
             group.bench_with_input(BenchmarkId::new(name, 1 + extra), &extra, |b, _| {
                 b.iter_custom(|iters| {
                     let mut spent = Duration::ZERO;
@@ -102,6 +119,73 @@ fn frame_cpu(c: &mut Criterion) {
         })
     });
     group.finish();
+    // A software adapter takes seconds to rasterise each of these frames:
+    // ten samples of one frame each.
+    let mut group = c.benchmark_group("frame_cpu");
+    group
+        .sample_size(10)
+        .sampling_mode(criterion::SamplingMode::Flat)
+        .warm_up_time(Duration::from_millis(1))
+        .measurement_time(Duration::from_secs(1));
+    record_at_scale(&ctx, &mut group);
+    group.finish();
+}
+
+/// When this frame's render schedule started, and when it had recorded
+/// everything it submits.
+#[derive(Resource, Default)]
+struct Marks {
+    start: Option<Instant>,
+    recorded: Option<Instant>,
+}
+
+fn mark_start(mut m: ResMut<Marks>) {
+    m.start = Some(Instant::now());
+}
+
+fn mark_recorded(mut m: ResMut<Marks>) {
+    m.recorded = Some(Instant::now());
+}
+
+/// The update and the render schedule up to the submit, 100 000 exact spheres.
+fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
+    let mut r = renderer_with(
+        ctx,
+        Setup {
+            extra: 99_999,
+            mode: SphereMode::Exact,
+            size: (64, 36),
+            msaa: 1,
+            map: 64,
+            warm: 5,
+        },
+    );
+    let world = r.world();
+    world.init_resource::<Marks>();
+    world.schedule_scope(Render, |_, s| {
+        s.add_systems((
+            mark_start.before(RenderSet::Need),
+            mark_recorded.after(RenderSet::Copy).before(RenderSet::Submit),
+        ));
+    });
+    let mut t = 2.0;
+    r.render().unwrap();
+    group.bench_function(BenchmarkId::new("update+record exact", 100_000), |b| {
+        b.iter_custom(|iters| {
+            let mut spent = Duration::ZERO;
+            for _ in 0..iters {
+                t += 1.0 / 60.0;
+                let start = Instant::now();
+                r.set_time(t).unwrap();
+                spent += start.elapsed();
+                r.render().unwrap();
+                let m = r.world().resource::<Marks>();
+                spent += m.recorded.unwrap() - m.start.unwrap();
+                let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
+            }
+            spent
+        })
+    });
 }
 
 /// The least a frame can do: record a pass that clears `view`, submit it.

@@ -144,6 +144,9 @@ pub enum EngineError {
     /// A readback did not complete.
     #[error("GPU readback failed: {0}")]
     Readback(String),
+    /// A calibration measured nothing usable (a time or an error not finite).
+    #[error("calibration: {0}")]
+    Calibration(String),
     /// A file could not be written or read.
     #[error("{path}: {source}")]
     Io {

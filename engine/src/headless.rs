@@ -13,7 +13,7 @@ use crate::error::{EngineError, SceneError};
 use crate::render::capture::{Capture, CaptureRequest, CapturedFrame};
 use crate::render::compute::{ComputeJob, ComputeResult};
 use crate::render::context::GpuContext;
-use crate::render::data::{FrameStats, FrameTarget};
+use crate::render::data::{FrameStats, FrameTarget, LastSubmission};
 use crate::render::target_memory::check_offscreen_fits;
 use crate::render::{RenderPlugin, RenderSettings};
 
@@ -83,6 +83,8 @@ pub struct HeadlessRenderer {
     pub app: App,
     ctx: GpuContext,
     frames: u64,
+    /// Submitted frames [`HeadlessRenderer::wait_for_queue`] has not seen finish.
+    in_flight: std::collections::VecDeque<wgpu::SubmissionIndex>,
 }
 
 impl HeadlessRenderer {
@@ -106,7 +108,12 @@ impl HeadlessRenderer {
             });
         app.add_plugin(CorePlugin).add_plugin(RenderPlugin);
         ctx.take_errors("creating the renderer")?;
-        Ok(Self { app, ctx, frames: 0 })
+        Ok(Self {
+            app,
+            ctx,
+            frames: 0,
+            in_flight: Default::default(),
+        })
     }
 
     /// A renderer with the default scene spawned.
@@ -182,6 +189,23 @@ impl HeadlessRenderer {
             });
         }
         world.get_resource::<ComputeResult>().and_then(|r| r.values.clone())
+    }
+
+    /// Waits until at most `frames` submitted frames are unfinished, as a
+    /// swapchain of `frames + 1` images would make a window wait. Call it
+    /// after each [`render`](Self::render) to time frames as a window shows
+    /// them: without it a fast CPU queues every frame before the GPU has
+    /// finished the first, and the timestamp readbacks stay in flight.
+    pub fn wait_for_queue(&mut self, frames: usize) {
+        self.in_flight
+            .extend(self.app.world.resource_mut::<LastSubmission>().0.take());
+        while self.in_flight.len() > frames {
+            let submission_index = self.in_flight.pop_front();
+            let _ = self.ctx.device.poll(wgpu::PollType::Wait {
+                submission_index,
+                timeout: None,
+            });
+        }
     }
 
     /// Counters of the last frame.

@@ -128,6 +128,7 @@
 )]
 
 pub mod app;
+pub mod budget;
 pub mod core;
 pub mod error;
 pub mod headless;

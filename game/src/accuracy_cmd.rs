@@ -1,5 +1,6 @@
 //! `game bench accuracy`: run time against error. Every configuration of the
-//! quality knobs (sphere mode and bands, shadow map size, shadow filter, MSAA) renders
+//! quality knobs (sphere mode and bands, shadow map size, shadow filter, MSAA,
+//! render scale) renders
 //! the default scene; its GPU time per frame comes from timestamp queries
 //! (CPU wall time where the adapter has none, labelled so), the fastest of
 //! three rounds timed back to back before any comparison, and its error from
@@ -7,12 +8,11 @@
 //! Markdown table, a CSV and a plot of time against FLIP with the Pareto
 //! frontier marked.
 
-use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use engine::core::components::{ShadowFilter, SphereMode};
 use engine::core::scene::spawn_default_scene;
-use engine::lab::accuracy::{Comparison, Quality, TimeSource, compare, gpu_time, reference_frame};
+use engine::lab::accuracy::{Comparison, Quality, TimeSource, as_run, compare, gpu_time, reference_frame};
 use engine::render::context::GpuContext;
 use engine::render::lit::effective_samples;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -51,13 +51,16 @@ pub fn configurations(ctx: &GpuContext, quick: bool) -> Vec<Quality> {
     let mut list = vec![default, Quality::ORIGINAL];
     if quick {
         list.extend([Quality { bands: 8, ..d }, Quality { msaa: 1, ..d }, d.exact()]);
-        return effective(ctx, list);
+        return as_run(ctx, list);
     }
     // Exact spheres beside the defaults, and with each MSAA and shadow setting.
     list.push(d.exact());
     list.extend([1, 2, 4, 8].map(|msaa| Quality { msaa, ..d }.exact()));
     list.extend([512, 1024, 2048].map(|map_size| Quality { map_size, ..d }.exact()));
     list.extend(ShadowFilter::ALL.map(|filter| Quality { filter, ..d }.exact()));
+    // Render scale: the lit pass at a fraction of the output, upscaled.
+    list.extend([25, 50, 75].map(|scale| Quality { scale, ..d }.exact()));
+    list.extend([50, 75].map(|scale| Quality { scale, msaa: 1, ..d }.exact()));
     list.extend([d, Quality { bands: 256, ..default }]);
     list.extend([8, 16, 24, 32, 48, 64, 96, 128, 192, 256].map(|bands| Quality { bands, ..d }));
     list.extend([256, 512, 1024, 2048, 4096].map(|map_size| Quality { map_size, ..d }));
@@ -74,26 +77,13 @@ pub fn configurations(ctx: &GpuContext, quick: bool) -> Vec<Quality> {
                         msaa,
                         lod: false,
                         mode: SphereMode::Mesh,
+                        scale: 100,
                     });
                 }
             }
         }
     }
-    effective(ctx, list)
-}
-
-/// What the adapter really runs: unsupported sample counts fall back, so
-/// configurations that become equal are measured once.
-fn effective(ctx: &GpuContext, list: Vec<Quality>) -> Vec<Quality> {
-    let format = wgpu::TextureFormat::Rgba16Float;
-    let mut seen = HashSet::new();
-    list.into_iter()
-        .map(|q| Quality {
-            msaa: effective_samples(ctx, format, q.msaa),
-            ..q
-        })
-        .filter(|q| seen.insert(*q))
-        .collect()
+    as_run(ctx, list)
 }
 
 /// The default's and the original's configurations as this adapter runs them.

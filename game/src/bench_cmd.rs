@@ -143,6 +143,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         BenchKind::Soak => run_soak(args),
         BenchKind::Accuracy => crate::accuracy_cmd::run(args),
         BenchKind::Perf => crate::perf_cmd::run(args),
+        BenchKind::Budget => crate::budget_cmd::run(args),
     }
 }
 

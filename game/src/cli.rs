@@ -33,6 +33,45 @@ pub enum Command {
     /// Print both schedules' systems in run order with their sets (the
     /// window's frame, or `render`'s with --headless).
     Schedule(ScheduleArgs),
+    /// Measure this adapter's time-against-error frontier for `--budget-ms`
+    /// (a shortened accuracy sweep) and store it.
+    Calibrate(CalibrateArgs),
+}
+
+/// `--budget-ms` and where its frontier comes from (window and `render`).
+#[derive(Args, Debug, Clone, Default)]
+pub struct BudgetArgs {
+    /// Keep each frame's GPU time (CPU time without timestamp queries) within
+    /// this many milliseconds by running the most accurate configuration of
+    /// the adapter's measured frontier that fits; overrides --msaa and --spheres.
+    #[arg(long, value_parser = parse_budget, allow_hyphen_values = true)]
+    pub budget_ms: Option<f64>,
+    /// The frontier file for --budget-ms (written there when calibrating);
+    /// default: the user's cache directory, one file per adapter, driver and size.
+    #[arg(long)]
+    pub frontier: Option<PathBuf>,
+    /// Where no frontier file exists, use the built-in one instead of
+    /// calibrating first (about half a minute on the software adapter).
+    #[arg(long)]
+    pub no_calibrate: bool,
+}
+
+/// Options of `game calibrate`.
+#[derive(Args, Debug, Clone)]
+pub struct CalibrateArgs {
+    /// Output width the frontier is for.
+    #[arg(long, default_value_t = 1280, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub width: u32,
+    /// Output height the frontier is for.
+    #[arg(long, default_value_t = 720, value_parser = clap::value_parser!(u32).range(1..=16384))]
+    pub height: u32,
+    /// Where to write it; default: the user's cache directory (where
+    /// --budget-ms looks), one file per adapter, driver and size.
+    #[arg(long)]
+    pub frontier: Option<PathBuf>,
+    /// Timed frames per configuration.
+    #[arg(long, default_value_t = 20, value_parser = clap::value_parser!(u32).range(1..=10_000))]
+    pub frames: u32,
 }
 
 /// Options of `game schedule`.
@@ -94,7 +133,7 @@ pub struct WindowArgs {
     #[arg(long, default_value_t = 4, value_parser = parse_msaa)]
     pub msaa: u32,
     /// How spheres are drawn: `mesh` (UV meshes with level of detail) or
-    /// `exact` (ray-cast); default the scene file's `sphere_mode` (mesh).
+    /// `exact` (ray-cast); default the scene file's `sphere_mode` (exact).
     #[arg(long, value_enum)]
     pub spheres: Option<SpheresArg>,
     /// How frames are presented.
@@ -127,6 +166,9 @@ pub struct WindowArgs {
     /// `screenshot`, `spawn`, `remove`, `panel`, `reset-camera`, `fullscreen`, `quit`.
     #[arg(long, value_parser = parse_script)]
     pub script: Option<crate::script::Script>,
+    /// A frame budget and its frontier.
+    #[command(flatten)]
+    pub budget: BudgetArgs,
 }
 
 fn parse_script(s: &str) -> Result<crate::script::Script, String> {
@@ -155,7 +197,7 @@ pub struct RenderArgs {
     #[arg(long, default_value_t = 4, value_parser = parse_msaa)]
     pub msaa: u32,
     /// How spheres are drawn: `mesh` (UV meshes with level of detail) or
-    /// `exact` (ray-cast); default the scene file's `sphere_mode` (mesh).
+    /// `exact` (ray-cast); default the scene file's `sphere_mode` (exact).
     #[arg(long, value_enum)]
     pub spheres: Option<SpheresArg>,
     /// Where to write the PNG.
@@ -164,7 +206,8 @@ pub struct RenderArgs {
     /// Where to write the exact scene state of the last frame, as JSON.
     #[arg(long)]
     pub state: Option<PathBuf>,
-    /// Print the frame counters (passes, draws, dispatches, uploads, waits, …) of each frame.
+    /// Print the frame counters (passes, draws, dispatches, uploads, waits, …)
+    /// of each frame; with --budget-ms also the configuration and frame time.
     #[arg(long)]
     pub stats: bool,
     /// A RON scene file instead of the default scene (see assets/scenes/).
@@ -173,6 +216,9 @@ pub struct RenderArgs {
     /// Testing: destroy the GPU device after this many frames, to exercise device-loss handling.
     #[arg(long, hide = true)]
     pub lose_device_after: Option<u64>,
+    /// A frame budget and its frontier.
+    #[command(flatten)]
+    pub budget: BudgetArgs,
 }
 
 /// `--spheres`: how spheres are drawn.
@@ -212,10 +258,25 @@ fn parse_size(s: &str) -> Result<Size, String> {
     Ok(Size(side(w).ok_or_else(bad)?, side(h).ok_or_else(bad)?))
 }
 
+fn parse_budget(s: &str) -> Result<f64, String> {
+    let ms = s.parse::<f64>().map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    engine::budget::FrameBudget::new(ms)
+        .map(|b| b.ms())
+        .map_err(|e| e.to_string())
+}
+
 fn parse_time(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(t) if t.is_finite() && t >= 0.0 => Ok(t),
         Ok(t) => Err(format!("{t} is not a time: use a finite number of seconds ≥ 0")),
+        Err(e) => Err(format!("{s:?} is not a number: {e}")),
+    }
+}
+
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 && t <= 86_400.0 => Ok(t),
+        Ok(t) => Err(format!("{t} is not a time limit: use seconds above 0, at most 86400")),
         Err(e) => Err(format!("{s:?} is not a number: {e}")),
     }
 }
@@ -233,6 +294,9 @@ pub enum BenchKind {
     /// Frame cost: GPU time per pass, CPU time and fps at 720p, 1080p and
     /// 4K against the clear-and-resolve floor, and scaling with spheres and bands.
     Perf,
+    /// Frame budgets: per `--budgets` value, the frame time the controller
+    /// reaches, the configuration it settles on and that configuration's error.
+    Budget,
 }
 
 /// Options of `game bench`.
@@ -277,6 +341,16 @@ pub struct BenchArgs {
     /// run after the engine on each target and cloud size, for a side-by-side column.
     #[arg(long)]
     pub peer: Option<PathBuf>,
+    /// `perf`: seconds one run of the peer may take before it is stopped
+    /// (its cell then reads "—" and the run goes on).
+    #[arg(long, default_value_t = 120.0, value_parser = parse_seconds)]
+    pub peer_timeout: f64,
+    /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
+    #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
+    pub budgets: Vec<f64>,
+    /// `budget`: the frontier file (default: as `--budget-ms`, calibrating where there is none).
+    #[arg(long)]
+    pub frontier: Option<PathBuf>,
     /// `perf`: measure nothing; redraw the scaling plot (`--out`'s PNG) from
     /// this CSV of an earlier run, e.g. one made on another machine.
     #[arg(long)]

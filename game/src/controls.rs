@@ -17,7 +17,7 @@ use engine::render::RenderSettings;
 pub const STEP_SECONDS: f64 = 1.0 / 60.0;
 
 /// An action from a key, a button or a script line.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Command {
     /// Space: stop or restart time.
     TogglePause,
@@ -37,6 +37,8 @@ pub enum Command {
     SpawnSphere,
     /// Delete (or −): remove the newest spawned sphere.
     RemoveSphere,
+    /// The panel's budget field: a new frame budget, milliseconds.
+    SetBudget(f64),
 }
 
 impl Command {
@@ -91,6 +93,16 @@ pub fn apply(world: &mut World, command: Command) -> bool {
         Command::ResetCamera => world.resource_mut::<CameraInput>().reset = true,
         Command::SpawnSphere => world.resource_mut::<SphereSpawner>().spawn += 1,
         Command::RemoveSphere => world.resource_mut::<SphereSpawner>().remove += 1,
+        Command::SetBudget(ms) => match world.get_resource_mut::<engine::budget::FrameBudget>() {
+            Some(mut budget) => {
+                if let Err(e) = budget.set(ms) {
+                    log::warn!("{e}");
+                    return false;
+                }
+                log::info!("frame budget {ms:.2} ms");
+            }
+            None => return false,
+        },
         Command::Screenshot | Command::Quit | Command::ToggleFullscreen | Command::TogglePanel => return false,
     }
     true

@@ -1,11 +1,14 @@
 //! `game`: the seed scene in a window (the default), or rendered headless
 //! with `game render`; `game stress` reports numerical stability; `game
-//! schedule` prints the order of a frame's systems. Exit codes:
+//! schedule` prints the order of a frame's systems; `game calibrate`
+//! measures the frontier `--budget-ms` runs on. Exit codes:
 //! 0 success, 1 a `stress --check` over its limits, 2 invalid input (bad flags
 //! or values, no display), 3 a failure at run time (no adapter, GPU error, I/O).
 
 mod accuracy_cmd;
 mod bench_cmd;
+mod budget_cmd;
+mod calibrate_cmd;
 mod cli;
 mod controls;
 mod fonts;
@@ -36,6 +39,7 @@ fn main() -> ExitCode {
         Some(cli::Command::Bench(args)) => bench_cmd::run(&args),
         Some(cli::Command::Scene(args)) => scene_cmd::run(&args),
         Some(cli::Command::Schedule(args)) => schedule_cmd::run(&args),
+        Some(cli::Command::Calibrate(args)) => calibrate_cmd::run(&args),
         None => window::run(&cli.window),
     };
     match result {

@@ -1,12 +1,13 @@
 //! The egui side panel: sliders and pickers over a [`SceneControls`]
 //! snapshot, buttons that queue [`Command`]s, and the stats (frame rate, CPU
 //! and per-pass GPU time, counters, adapter) with a frame-time plot drawn by
-//! egui_plot.
+//! egui_plot, and under `--budget-ms` the frame budget with the frontier plotted.
 
 use std::collections::VecDeque;
 
 use egui::{Color32, ComboBox, Slider, Ui};
-use egui_plot::{HLine, Line, Plot, PlotPoints};
+use egui_plot::{HLine, Line, Plot, PlotPoints, Points, VLine};
+use engine::budget::{BudgetStatus, FrameTimeSource, Frontier};
 use engine::core::components::{NoiseKind, ShadowFilter};
 use engine::render::data::FrameStats;
 use engine::render::timing::GpuTimings;
@@ -33,6 +34,10 @@ pub struct PanelStats {
     pub surface: String,
     /// Frame-to-frame times, milliseconds, oldest first.
     pub history: VecDeque<f32>,
+    /// The frame budget's controller, when `--budget-ms` is given.
+    pub budget: Option<BudgetStatus>,
+    /// The frontier it moves along.
+    pub frontier: Option<Frontier>,
 }
 
 impl PanelStats {
@@ -51,6 +56,10 @@ pub fn show(root: &mut Ui, controls: &mut SceneControls, stats: &PanelStats, com
         egui::ScrollArea::vertical().show(ui, |ui| {
             stats_section(ui, stats);
             ui.separator();
+            if let (Some(status), Some(frontier)) = (&stats.budget, &stats.frontier) {
+                budget_section(ui, status, frontier, commands);
+                ui.separator();
+            }
             time_section(ui, controls, commands);
             egui::CollapsingHeader::new("Ripple").default_open(true).show(ui, |ui| ripple_section(ui, controls));
             egui::CollapsingHeader::new("Lights").default_open(false).show(ui, |ui| lights_section(ui, controls));
@@ -74,7 +83,7 @@ fn stats_section(ui: &mut Ui, stats: &PanelStats) {
                 stats.gpu.total_ms(),
                 stats.gpu.frame
             ));
-            for label in ["shadow", "lit", "overlay", "compute"] {
+            for label in ["shadow", "lit", "upscale", "overlay", "compute"] {
                 let n = stats.gpu.passes.iter().filter(|p| p.label == label).count();
                 if n > 0 {
                     ui.label(format!(
@@ -130,6 +139,73 @@ fn frame_time_plot(ui: &mut Ui, history: &VecDeque<f32>) {
         .show(ui, |plot| {
             plot.hline(HLine::new("60 fps", 1000.0 / 60.0).color(Color32::DARK_GRAY));
             plot.line(Line::new("frame time", points).color(Color32::LIGHT_GREEN));
+        });
+}
+
+/// The frame budget: the budget (editable), the measured frame time, the
+/// configuration in use, and the frontier as calibrated time against FLIP
+/// with the current point marked and the budget less the overlay as a
+/// vertical line.
+fn budget_section(ui: &mut Ui, status: &BudgetStatus, frontier: &Frontier, commands: &mut Vec<Command>) {
+    ui.heading("Frame budget");
+    let mut budget = status.budget_ms;
+    ui.horizontal(|ui| {
+        ui.label("budget");
+        let drag = egui::DragValue::new(&mut budget)
+            .range(0.1..=1000.0)
+            .speed(0.1)
+            .suffix(" ms");
+        if ui.add(drag).changed() {
+            commands.push(Command::SetBudget(budget));
+        }
+    });
+    let measured = status.frame_ms.map_or("—".to_owned(), |ms| format!("{ms:.2} ms"));
+    ui.label(format!(
+        "frame {measured} ({}) · {} switches",
+        match status.source {
+            FrameTimeSource::GpuTimestamps => "GPU",
+            FrameTimeSource::CpuWall => "CPU wall",
+            FrameTimeSource::None => "not yet measured",
+        },
+        status.switches
+    ));
+    ui.label(format!("#{} {}", status.index, status.label));
+    if status.fixed_ms > 0.0 {
+        ui.label(format!("overlay {:.2} ms off the budget", status.fixed_ms));
+    }
+    if status.unreachable {
+        ui.colored_label(Color32::LIGHT_RED, "over budget even at the cheapest configuration");
+    }
+    let points: Vec<[f64; 2]> = frontier.points.iter().map(|p| [p.ms, p.flip]).collect();
+    let current = frontier.points.get(status.index).map(|p| [p.ms, p.flip]);
+    Plot::new("frontier")
+        .height(140.0)
+        .include_x(status.budget_ms - status.fixed_ms)
+        .allow_zoom(false)
+        .allow_drag(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .allow_double_click_reset(false)
+        .x_axis_label(format!("calibrated ms ({})", frontier.time_source))
+        .y_axis_label("FLIP")
+        .show(ui, |plot| {
+            plot.line(Line::new("frontier", PlotPoints::from(points.clone())).color(Color32::GRAY));
+            plot.points(
+                Points::new("configurations", PlotPoints::from(points))
+                    .radius(2.5)
+                    .color(Color32::LIGHT_BLUE),
+            );
+            if let Some(p) = current {
+                plot.points(
+                    Points::new("in use", PlotPoints::from(vec![p]))
+                        .radius(6.0)
+                        .color(Color32::RED),
+                );
+            }
+            // The knobs' share of the budget, comparable with the calibrated times.
+            plot.vline(
+                VLine::new("budget less the overlay", status.budget_ms - status.fixed_ms).color(Color32::DARK_GRAY),
+            );
         });
 }
 

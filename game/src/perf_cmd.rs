@@ -24,7 +24,7 @@ use bevy_ecs::world::World;
 use engine::core::components::{Camera, Material, Plane, ShadowSettings, Sphere, SphereMode};
 use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
-use engine::lab::perf::{FrameCost, measure, spawn_field};
+use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
 use engine::render::lod::LodSettings;
 use engine::render::{RenderSettings, SkipMode};
@@ -99,6 +99,26 @@ struct Line {
     cost: FrameCost,
 }
 
+/// [`engine::lab::perf::measure`], with its result printed as it comes, so a
+/// long run shows its figures (and keeps them in a log) before the table.
+fn measured(
+    ctx: &GpuContext,
+    size: (u32, u32),
+    msaa: u32,
+    frames: u32,
+    setup: &dyn Fn(&mut bevy_ecs::world::World),
+) -> Result<FrameCost, engine::EngineError> {
+    let c = engine::lab::perf::measure(ctx, size, msaa, frames, setup)?;
+    eprintln!(
+        "  → GPU {} ms, CPU {:.3} ms, {:.1} fps, {} triangles",
+        ms(c.gpu_ms),
+        c.cpu_ms,
+        c.fps,
+        c.stats.triangles
+    );
+    Ok(c)
+}
+
 fn ms(v: Option<f64>) -> String {
     v.map_or("—".into(), |v| format!("{v:.3}"))
 }
@@ -107,6 +127,8 @@ fn ms(v: Option<f64>) -> String {
 /// run as `PEER WIDTH HEIGHT FRAMES MAP` with `PEER_N` extra cloud spheres.
 struct Peer {
     binary: PathBuf,
+    /// How long one run may take.
+    timeout: std::time::Duration,
 }
 
 /// What one run of the peer reported.
@@ -117,30 +139,69 @@ struct PeerRun {
 }
 
 impl Peer {
-    /// Runs the peer; `None` (and a message) when it fails or prints no timing.
+    /// Runs the peer; `None` (and a message) when it fails, prints no timing
+    /// or takes longer than the time limit (it is then killed).
     fn run(&self, (width, height): (u32, u32), frames: u32, extra: u32) -> Option<PeerRun> {
-        let out = std::process::Command::new(&self.binary)
+        use std::io::Read;
+        let spawned = std::process::Command::new(&self.binary)
             .args([width, height, frames, MAP].map(|v| v.to_string()))
             .env("PEER_N", extra.to_string())
-            .output();
-        let text = match out {
-            Ok(o) if o.status.success() => String::from_utf8_lossy(&o.stdout).into_owned(),
-            Ok(o) => {
-                eprintln!(
-                    "peer failed ({}): {}",
-                    o.status,
-                    String::from_utf8_lossy(&o.stderr).trim()
-                );
-                return None;
-            }
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn();
+        let mut child = match spawned {
+            Ok(c) => c,
             Err(e) => {
                 eprintln!("peer {}: {e}", self.binary.display());
                 return None;
             }
         };
+        // Drain both pipes on threads so a chatty peer cannot block on a full pipe.
+        let drain = |pipe: Option<Box<dyn Read + Send>>| {
+            std::thread::spawn(move || {
+                let mut text = String::new();
+                if let Some(mut p) = pipe {
+                    let _ = p.read_to_string(&mut text);
+                }
+                text
+            })
+        };
+        let stdout = drain(child.stdout.take().map(|p| Box::new(p) as Box<dyn Read + Send>));
+        let stderr = drain(child.stderr.take().map(|p| Box::new(p) as Box<dyn Read + Send>));
+        let deadline = std::time::Instant::now() + self.timeout;
+        let status = loop {
+            match child.try_wait() {
+                Ok(Some(status)) => break Some(status),
+                Ok(None) if std::time::Instant::now() < deadline => {
+                    std::thread::sleep(std::time::Duration::from_millis(20));
+                }
+                Ok(None) | Err(_) => {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    break None;
+                }
+            }
+        };
+        let (text, errors) = (stdout.join().unwrap_or_default(), stderr.join().unwrap_or_default());
+        match status {
+            None => {
+                eprintln!(
+                    "peer stopped after {:.0} s ({extra} extra spheres, {width}×{height})",
+                    self.timeout.as_secs_f64()
+                );
+                return None;
+            }
+            Some(s) if !s.success() => {
+                eprintln!("peer failed ({s}): {}", errors.trim());
+                return None;
+            }
+            Some(_) => {}
+        }
         let run = parse_peer(&text);
-        if run.is_none() {
-            eprintln!("peer printed no timing: {}", text.trim());
+        match run {
+            Some(r) => eprintln!("  → peer {:.3} ms / frame, {:.1} fps", r.ms, r.fps),
+            None => eprintln!("peer printed no timing: {}", text.trim()),
         }
         run
     }
@@ -254,7 +315,10 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         Some(p) if !p.is_file() => {
             return Err(AppError::Usage(format!("--peer {}: no such file", p.display())));
         }
-        Some(p) => Some(Peer { binary: p.clone() }),
+        Some(p) => Some(Peer {
+            binary: p.clone(),
+            timeout: std::time::Duration::from_secs_f64(args.peer_timeout),
+        }),
         None => None,
     };
     let ctx = GpuContext::new_headless()?;
@@ -289,7 +353,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let mut csv_text = String::from("series,work,gpu_ms,cpu_ms,fps,draws,triangles\n");
     for &(w, h) in &sizes {
         eprintln!("{w}×{h}");
-        let mut f = measure(&ctx, (w, h), MSAA, frames, &floor)?;
+        let mut f = measured(&ctx, (w, h), MSAA, frames, &floor)?;
         // The forced mode also dispatches the compute job each frame; the
         // floor is the clears and the resolve only.
         if let Some(compute) = f.gpu_passes.remove("compute") {
@@ -297,7 +361,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         }
         let mut costs = Vec::new();
         for mode in SphereMode::ALL {
-            costs.push((mode, measure(&ctx, (w, h), MSAA, frames, &scene(mode, 0, None, true))?));
+            costs.push((mode, measured(&ctx, (w, h), MSAA, frames, &scene(mode, 0, None, true))?));
         }
         let peer_run = peer.as_ref().and_then(|p| p.run((w, h), frames, 0));
         for (mode, c) in costs {
@@ -350,7 +414,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     for &n in &counts {
         for mode in SphereMode::ALL {
             eprintln!("{n} spheres, cloud, {}", mode.label());
-            let cost = measure(&ctx, sphere_size, MSAA, frames, &scene(mode, n - 1, None, true))?;
+            let cost = measured(&ctx, sphere_size, MSAA, frames, &scene(mode, n - 1, None, true))?;
             scaling.push(Line {
                 series: format!("cloud {}", mode.label()),
                 what: format!("{n} spheres"),
@@ -364,7 +428,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         }
         for mode in SphereMode::ALL {
             eprintln!("{n} spheres, field, {}", mode.label());
-            let cost = measure(&ctx, sphere_size, MSAA, frames, &field(mode, n, aspect))?;
+            let cost = measured(&ctx, sphere_size, MSAA, frames, &field(mode, n, aspect))?;
             scaling.push(Line {
                 series: format!("field {}", mode.label()),
                 what: format!("{n} spheres"),
@@ -378,7 +442,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         series: "cloud mesh without LOD".into(),
         what: format!("{max} spheres, LOD off"),
         work: f64::from(max),
-        cost: measure(
+        cost: measured(
             &ctx,
             sphere_size,
             MSAA,
@@ -389,7 +453,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let mut bands = Vec::new();
     for b in [8u32, 16, 32, 64, 128, 256] {
         eprintln!("{b} bands");
-        let cost = measure(
+        let cost = measured(
             &ctx,
             band_size,
             MSAA,

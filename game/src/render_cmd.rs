@@ -1,7 +1,9 @@
-//! `game render`: the default scene (or `--scene FILE`) headless, at a given time, to PNG and JSON.
+//! `game render`: the default scene (or `--scene FILE`) headless, at a given
+//! time, to PNG and JSON; with `--budget-ms`, under the frame-budget controller.
 
 use std::time::Instant;
 
+use engine::budget::{BudgetPlugin, BudgetStatus, FrameBudget};
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::lab::state::SceneState;
 
@@ -10,6 +12,9 @@ use crate::output::{AppError, check_writable, load_scene, write_atomic, write_pn
 
 const STATS_HEADER: &str =
     " frame shadow    lit disp  draws culled   uploaded pipelines resources readbacks gpu_waits submits";
+/// The columns `--budget-ms` adds: the last measured frame time, the median
+/// at the current point, the point's index on the frontier and its knobs.
+const BUDGET_HEADER: &str = "  last_ms  median   #  configuration";
 
 /// Renders `args.frames` frames and writes the last.
 pub fn run(args: &RenderArgs) -> Result<(), AppError> {
@@ -28,8 +33,15 @@ pub fn run(args: &RenderArgs) -> Result<(), AppError> {
         ..HeadlessOptions::default()
     };
     let mut renderer = HeadlessRenderer::new(options)?;
-    scene.spawn(renderer.world());
     eprintln!("adapter: {}", renderer.context().describe());
+    if let Some(ms) = args.budget.budget_ms {
+        let ctx = renderer.context().clone();
+        let frontier = crate::calibrate_cmd::frontier_for(&ctx, (args.width, args.height), &args.budget)?;
+        let budget = FrameBudget::new(ms).map_err(|e| AppError::Usage(e.to_string()))?;
+        renderer.app.add_plugin(BudgetPlugin);
+        renderer.app.insert_resource(frontier).insert_resource(budget);
+    }
+    scene.spawn(renderer.world());
 
     let mut last = None;
     let mut times = Vec::with_capacity(args.frames as usize);
@@ -47,13 +59,29 @@ pub fn run(args: &RenderArgs) -> Result<(), AppError> {
             renderer.render()?;
         }
         times.push(start.elapsed().as_secs_f64());
-        if args.stats && (args.frames <= 20 || k < 5 || k + 5 >= args.frames) {
+        if args.budget.budget_ms.is_some() {
+            // Under a budget at most two frames are queued, as a swapchain
+            // allows, so the frames timed are the frames a window would show.
+            renderer.wait_for_queue(2);
+        }
+        // Under a budget every frame's line is printed: it names the configuration.
+        let budget = renderer.world().get_resource::<BudgetStatus>().cloned();
+        if args.stats && (budget.is_some() || args.frames <= 20 || k < 5 || k + 5 >= args.frames) {
             let s = renderer.stats();
             if k == 0 {
-                println!("{}", STATS_HEADER);
+                println!("{}{}", STATS_HEADER, if budget.is_some() { BUDGET_HEADER } else { "" });
             }
+            let budget = budget.map_or_else(String::new, |b| {
+                format!(
+                    " {:>8} {:>8} {:>3}  {}",
+                    b.last_ms.map_or("—".to_owned(), |ms| format!("{ms:.3}")),
+                    b.frame_ms.map_or("—".to_owned(), |ms| format!("{ms:.3}")),
+                    b.index,
+                    b.label
+                )
+            });
             println!(
-                "{:>6} {:>6} {:>6} {:>4} {:>6} {:>6} {:>10} {:>9} {:>9} {:>9} {:>9} {:>5}",
+                "{:>6} {:>6} {:>6} {:>4} {:>6} {:>6} {:>10} {:>9} {:>9} {:>9} {:>9} {:>5}{budget}",
                 k + 1,
                 s.shadow_passes,
                 s.lit_passes,

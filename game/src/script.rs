@@ -6,7 +6,7 @@
 use crate::controls::Command;
 
 /// One step of a script.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Step {
     /// A key's command.
     Command(Command),
@@ -21,7 +21,7 @@ pub enum Step {
 }
 
 /// A parsed script (one command-line value).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Script(pub Vec<Step>);
 
 /// Parses `;`-separated steps.

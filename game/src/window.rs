@@ -12,6 +12,7 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use bevy_ecs::prelude::*;
+use engine::budget::{BudgetPlugin, BudgetStatus, FrameBudget};
 use engine::core::CorePlugin;
 use engine::core::camera_control::{CameraInput, OrbitController};
 use engine::core::components::Camera;
@@ -170,6 +171,16 @@ impl Running {
                 ..RenderSettings::default()
             });
         add_plugins(&mut app);
+        let frontier = match args.budget.budget_ms {
+            Some(ms) => {
+                let frontier = crate::calibrate_cmd::frontier_for(&ctx, (size.width, size.height), &args.budget)?;
+                let budget = FrameBudget::new(ms).map_err(|e| AppError::Usage(e.to_string()))?;
+                app.add_plugin(BudgetPlugin);
+                app.insert_resource(frontier.clone()).insert_resource(budget);
+                Some(frontier)
+            }
+            None => None,
+        };
         app.world.resource_mut::<Time>().set_seconds(args.time);
         scene.spawn(&mut app.world);
         // Every camera of the scene gets the orbit controller.
@@ -202,6 +213,7 @@ impl Running {
             dirty: true,
             stats: PanelStats {
                 adapter: ctx.describe(),
+                frontier,
                 ..PanelStats::default()
             },
         };
@@ -345,6 +357,7 @@ impl Running {
         }
         self.gui.dirty = false;
         self.gui.stats.gpu = self.app.world.resource::<GpuTimings>().clone();
+        self.gui.stats.budget = self.app.world.get_resource::<BudgetStatus>().cloned();
         let config = &self.surface().state.config;
         self.gui.stats.surface = format!(
             "{}×{} {:?}, {:?}",

@@ -583,12 +583,14 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     let peer = dir.join("peer.sh");
     std::fs::write(
         &peer,
-        "#!/bin/sh\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps\"\n",
+        // With 9 extra spheres it hangs: `--peer-timeout` must stop it and go on.
+        "#!/bin/sh\n[ \"$PEER_N\" = 9 ] && exec sleep 60\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps\"\n",
     )
     .unwrap();
     std::fs::set_permissions(&peer, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     let o = game()
         .args(["bench", "perf", "--quick", "--frames", "2", "--max-spheres", "10"])
+        .args(["--peer-timeout", "3"])
         .arg("--peer")
         .arg(&peer)
         .arg("--out")
@@ -620,9 +622,12 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     };
     let draws: u32 = cell("| 10 spheres | cloud | mesh |", 4).parse().expect("a draw count");
     assert!(draws < 3 * 10, "{draws} draws for 10 spheres: {table}");
-    // The peer's 40 ms (25 fps) is in the peer column of the targets and of the cloud rows.
+    // The peer's 40 ms (25 fps) is in the peer column of the targets and of the cloud rows,
+    // except where it hung and was stopped.
     assert_eq!(cell("| 320×240 | exact |", 11), "25.0", "{table}");
-    assert_eq!(cell("| 10 spheres | cloud | mesh |", 9), "25.0", "{table}");
+    assert_eq!(cell("| 1 spheres | cloud | mesh |", 9), "25.0", "{table}");
+    assert_eq!(cell("| 10 spheres | cloud | mesh |", 9), "—", "{table}");
+    assert!(stderr(&o).contains("peer stopped after 3 s"), "{}", stderr(&o));
     assert_eq!(
         cell("| 10 spheres | field | mesh |", 9),
         "—",
@@ -630,8 +635,8 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     );
     let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
     // Header, two targets and the peer's, four series of two counts, the
-    // cloud without LOD, six band counts, the peer's two cloud counts.
-    assert_eq!(csv.lines().count(), 1 + 3 + 8 + 1 + 6 + 2, "{csv}");
+    // cloud without LOD, six band counts, the peer's one cloud count that finished.
+    assert_eq!(csv.lines().count(), 1 + 3 + 8 + 1 + 6 + 1, "{csv}");
     assert!(image::open(md.with_extension("png")).is_ok());
     // The plot can be redrawn from the CSV alone (a run made on another machine).
     let again = dir.join("replot.md");
@@ -721,4 +726,134 @@ fn game_schedule_lists_both_schedules_as_the_readme_shows_them() {
         !headless.contains("overlay_pass") && !headless.contains("present_surface"),
         "{headless}"
     );
+}
+
+#[test]
+fn a_budget_that_is_not_one_is_refused_with_exit_2() {
+    for bad in ["0", "-1", "NaN", "inf", "fast"] {
+        for args in [vec!["render", "--budget-ms", bad], vec!["--budget-ms", bad]] {
+            let o = game().args(&args).output().unwrap();
+            assert_eq!(o.status.code(), Some(2), "{args:?} was accepted: {}", stderr(&o));
+            let err = stderr(&o);
+            assert!(
+                err.contains("not a frame budget") || err.contains("not a number"),
+                "{args:?}: {err}"
+            );
+        }
+    }
+}
+
+#[test]
+fn render_under_a_budget_calibrates_once_reuses_the_frontier_and_reports_each_frame() {
+    let dir = out_dir("budget");
+    let frontier = dir.join("frontier.json");
+    let _ = std::fs::remove_file(&frontier);
+    let (png, json) = (dir.join("f.png"), dir.join("s.json"));
+    let run = |extra: &[&str]| {
+        game()
+            .args([
+                "render", "--width", "160", "--height", "120", "--frames", "30", "--stats",
+            ])
+            .args(["--budget-ms", "40"])
+            .arg("--frontier")
+            .arg(&frontier)
+            .arg("--out")
+            .arg(&png)
+            .arg("--state")
+            .arg(&json)
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = run(&[]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("a short calibration first") && err.contains("calibrated in"),
+        "{err}"
+    );
+    let text = std::fs::read_to_string(&frontier).expect("the frontier was written");
+    let saved: serde_json::Value = serde_json::from_str(&text).expect("JSON");
+    let points = saved["points"].as_array().expect("points");
+    assert!(!points.is_empty());
+    assert_eq!(saved["key"]["width"], 160);
+    // Every frame's line names the configuration it ran.
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.lines().next().is_some_and(|h| h.contains("configuration")), "{out}");
+    let frames: Vec<&str> = out.lines().skip(1).collect();
+    assert_eq!(frames.len(), 30, "{out}");
+    assert!(frames.iter().all(|l| l.contains("MSAA")), "{out}");
+    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(state["budget"]["budget_ms"], 40.0);
+    let label = state["budget"]["label"].as_str().expect("a label");
+    assert!(
+        out.lines().last().is_some_and(|l| l.ends_with(label)),
+        "{label} vs {out}"
+    );
+
+    // The second run reads the file instead of calibrating.
+    let o = run(&[]);
+    let err = stderr(&o);
+    assert!(
+        o.status.success() && !err.contains("calibration") && err.contains("frontier: "),
+        "{err}"
+    );
+
+    // A broken file is refused with its path and reason, exit 2.
+    std::fs::write(&frontier, "{ not json").unwrap();
+    let o = run(&[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not a frontier file"), "{}", stderr(&o));
+
+    // With no file and --no-calibrate, the built-in frontier.
+    std::fs::remove_file(&frontier).unwrap();
+    let o = run(&["--no-calibrate"]);
+    assert!(o.status.success() && stderr(&o).contains("built in"), "{}", stderr(&o));
+    assert!(
+        !frontier.exists(),
+        "the built-in frontier is not written as if measured"
+    );
+}
+
+#[test]
+fn bench_budget_writes_the_table_the_step_the_csv_and_the_plot() {
+    let dir = out_dir("bench-budget");
+    let out = dir.join("budget.md");
+    for f in ["budget.md", "budget.csv", "budget.png", "frontier.json"] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
+    let o = game()
+        .args([
+            "bench",
+            "budget",
+            "--width",
+            "96",
+            "--height",
+            "64",
+            "--frames",
+            "20",
+            "--budgets",
+            "50,100",
+        ])
+        .arg("--frontier")
+        .arg(dir.join("frontier.json"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let md = std::fs::read_to_string(&out).unwrap();
+    assert!(md.contains("| budget ms | reached ms (median)"), "{md}");
+    assert_eq!(
+        md.lines()
+            .filter(|l| l.starts_with("| 50 |") || l.starts_with("| 100 |"))
+            .count(),
+        2,
+        "{md}"
+    );
+    assert!(md.contains("1000 spheres spawned, quality lowered after"), "{md}");
+    let csv = std::fs::read_to_string(dir.join("budget.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    let png = image::open(dir.join("budget.png")).expect("a plot").to_rgba8();
+    assert_eq!(png.dimensions(), (1100, 480));
 }

@@ -6,7 +6,7 @@
 //! The masks come from extra renders of the same scene, not from the frame's
 //! colours: the silhouette from a render where every sphere is white and
 //! lit only by ambient 1 and everything else is black (its pixels are the MSAA
-//! coverage), the cast shadows from one render per light with ambient 0 and
+//! coverage, compared with the truth's as areas, [`metrics::area_iou`]), the cast shadows from one render per light with ambient 0 and
 //! shadow factor 0, with and without the casters (a pixel the casters darken
 //! below half is in their shadow).
 
@@ -20,101 +20,10 @@ use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::lab::reference::metrics::{self, Flip};
 use crate::lab::reference::{ReferenceFrame, ReferenceScene};
-use crate::render::RenderSettings;
 use crate::render::capture::CapturePixels;
 use crate::render::context::GpuContext;
 use crate::render::draw_list::{DrawList, MeshKey};
-use crate::render::lod::LodSettings;
-
-/// The knobs the sweep turns.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
-pub struct Quality {
-    /// Latitude and longitude bands of every sphere.
-    pub bands: u32,
-    /// Shadow map side.
-    pub map_size: u32,
-    /// Shadow filter.
-    pub filter: ShadowFilter,
-    /// MSAA samples requested.
-    pub msaa: u32,
-    /// Level of detail at its default 0.5 px: `bands` is then the most a
-    /// sphere gets, and fewer are drawn where they are within the budget.
-    pub lod: bool,
-    /// How spheres are drawn: meshes of `bands` (with `lod`), or exactly
-    /// (`bands` and `lod` then only matter for a sphere that falls back to its mesh).
-    pub mode: SphereMode,
-}
-
-impl Quality {
-    /// The original program's settings: 40 × 40 bands, 8× MSAA, a 1024² map (one hardware tap).
-    pub const ORIGINAL: Quality = Quality {
-        bands: 40,
-        map_size: 1024,
-        filter: ShadowFilter::Hardware2x2,
-        msaa: 8,
-        lod: false,
-        mode: SphereMode::Mesh,
-    };
-
-    /// The engine's defaults: the scene's bands and the default shadow and render settings.
-    pub fn engine_default() -> Self {
-        Quality {
-            bands: crate::core::scene::DEFAULT_SPHERE_BANDS,
-            map_size: ShadowSettings::default().map_size,
-            filter: ShadowSettings::default().filter,
-            msaa: RenderSettings::default().msaa,
-            lod: LodSettings::default().enabled(),
-            mode: SphereMode::default(),
-        }
-    }
-
-    /// Exact spheres, with the other knobs of `self`.
-    pub fn exact(self) -> Self {
-        Quality {
-            mode: SphereMode::Exact,
-            ..self
-        }
-    }
-
-    /// Sets the knobs in `world`: every sphere's bands, the shadow settings,
-    /// MSAA, level of detail, the sphere mode.
-    pub fn apply(&self, world: &mut World) {
-        for mut sphere in world.query::<&mut Sphere>().iter_mut(world) {
-            sphere.lat_bands = self.bands;
-            sphere.lon_bands = self.bands;
-        }
-        let mut shadow = world.resource_mut::<ShadowSettings>();
-        shadow.map_size = self.map_size;
-        shadow.filter = self.filter;
-        world.resource_mut::<RenderSettings>().msaa = self.msaa;
-        world.insert_resource(if self.lod {
-            LodSettings::default()
-        } else {
-            LodSettings::OFF
-        });
-        world.insert_resource(self.mode);
-    }
-
-    /// A compact label: `bands 40 · map 1024 · hardware 2×2 · 4× MSAA`,
-    /// `… · LOD` with LOD; `exact · map 1024 · …` for exact spheres.
-    pub fn label(&self) -> String {
-        let geometry = match self.mode {
-            SphereMode::Mesh => format!("bands {}", self.bands),
-            SphereMode::Exact => "exact".to_owned(),
-        };
-        format!(
-            "{geometry} · map {} · {} · {}× MSAA{}",
-            self.map_size,
-            self.filter.label(),
-            self.msaa,
-            if self.lod && self.mode == SphereMode::Mesh {
-                " · LOD"
-            } else {
-                ""
-            }
-        )
-    }
-}
+pub use crate::render::quality::Quality;
 
 /// Every error metric of one frame against the truth.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
@@ -125,7 +34,8 @@ pub struct Comparison {
     pub flip_p99: f64,
     /// RMSE of linear RGB.
     pub rmse: f64,
-    /// IoU of the sphere silhouettes.
+    /// IoU of the sphere silhouettes as areas: Σ min / Σ max of each pixel's
+    /// coverage (the GPU's MSAA samples, the truth's stratified ones).
     pub silhouette_iou: f64,
     /// IoU of the cast-shadow regions on the receivers.
     pub shadow_iou: f64,
@@ -193,7 +103,8 @@ struct GpuFrame {
     /// How the first sphere was drawn: the latitude bands of its mesh (LOD
     /// may lower them), or `None` when it was drawn exactly.
     drawn_bands: Option<Option<u32>>,
-    silhouette: Vec<bool>,
+    /// Each pixel's sphere coverage, 0 to 1 (the MSAA samples that hit).
+    coverage: Vec<f64>,
     shadow: Vec<bool>,
 }
 
@@ -238,7 +149,11 @@ fn gpu_frame(
         }
         *w.resource_mut::<ClearColor>() = ClearColor(Vec3::ZERO);
     }
-    let silhouette: Vec<bool> = linear(r.render_at(time)?.pixels)?.iter().map(|p| p[0] >= 0.5).collect();
+    let coverage: Vec<f64> = linear(r.render_at(time)?.pixels)?
+        .iter()
+        .map(|p| f64::from(p[0]).clamp(0.0, 1.0))
+        .collect();
+    let silhouette: Vec<bool> = coverage.iter().map(|c| *c >= 0.5).collect();
 
     // Cast shadows: per light, alone, ambient 0, factor 0; with and without casters.
     let mut shadow = vec![false; silhouette.len()];
@@ -284,7 +199,7 @@ fn gpu_frame(
     Ok(GpuFrame {
         linear: frame,
         drawn_bands,
-        silhouette,
+        coverage,
         shadow,
     })
 }
@@ -317,7 +232,7 @@ pub fn compare(
     let GpuFrame {
         linear: frame,
         drawn_bands,
-        silhouette,
+        coverage,
         shadow,
     } = gpu_frame(ctx, (w, h), time, quality, setup)?;
     let reference_srgb = metrics::srgb_image(w, h, &truth.color);
@@ -327,7 +242,7 @@ pub fn compare(
         .collect();
     let gpu_srgb = metrics::srgb_image(w, h, &gpu_linear);
     let Flip { mean, p99, map } = metrics::flip(&reference_srgb, &gpu_srgb);
-    let truth_silhouette: Vec<bool> = truth.info.iter().map(|i| i.sphere >= 0.5).collect();
+    let truth_coverage: Vec<f64> = truth.info.iter().map(|i| i.sphere).collect();
     let truth_shadow: Vec<bool> = truth.info.iter().map(|i| i.cast_shadow >= 0.5).collect();
     let radius = {
         let mut r = renderer(ctx, 16, 16, quality, setup)?;
@@ -349,7 +264,7 @@ pub fn compare(
             flip_mean: mean,
             flip_p99: p99,
             rmse: metrics::rmse(&truth.color, &frame),
-            silhouette_iou: metrics::iou(&truth_silhouette, &silhouette),
+            silhouette_iou: metrics::area_iou(&truth_coverage, &coverage),
             shadow_iou: metrics::iou(&truth_shadow, &shadow),
             mesh_error,
             mesh_bound,
@@ -360,6 +275,42 @@ pub fn compare(
             flip: map,
         },
     ))
+}
+
+/// FLIP mean of one GPU frame of `setup` at `time` with `quality` against
+/// `truth` (same size and time): the one metric a calibration needs, from
+/// one render instead of [`compare`]'s masks.
+pub fn flip_mean(
+    ctx: &GpuContext,
+    truth: &ReferenceFrame,
+    time: f64,
+    quality: &Quality,
+    setup: SceneSetup,
+) -> Result<f64, EngineError> {
+    let (w, h) = (truth.width, truth.height);
+    let mut r = renderer(ctx, w, h, quality, setup)?;
+    let frame = linear(r.render_at(time)?.pixels)?;
+    let gpu: Vec<DVec3> = frame
+        .iter()
+        .map(|p| DVec3::new(f64::from(p[0]), f64::from(p[1]), f64::from(p[2])))
+        .collect();
+    let reference_srgb = metrics::srgb_image(w, h, &truth.color);
+    Ok(metrics::flip(&reference_srgb, &metrics::srgb_image(w, h, &gpu)).mean)
+}
+
+/// The configurations as this adapter runs them: a sample count it lacks
+/// falls back to the next lower one (for the float target the metrics read),
+/// and configurations that become equal are kept once, in their first place.
+pub fn as_run(ctx: &GpuContext, list: impl IntoIterator<Item = Quality>) -> Vec<Quality> {
+    let format = wgpu::TextureFormat::Rgba16Float;
+    let mut seen = std::collections::HashSet::new();
+    list.into_iter()
+        .map(|q| Quality {
+            msaa: crate::render::lit::effective_samples(ctx, format, q.msaa),
+            ..q
+        })
+        .filter(|q| seen.insert(*q))
+        .collect()
 }
 
 /// How a frame time was measured.

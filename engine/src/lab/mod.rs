@@ -6,6 +6,7 @@
 //!   same World. It reads `core` only, never `render`, so agreement between
 //!   the two means something.
 //! * [`accuracy`]: run time against error over the quality knobs.
+//! * [`calibrate`]: the shortened sweep that measures a frame-budget frontier.
 //! * [`perf`]: frame cost (GPU per pass, CPU, fps) of a configuration.
 //! * [`soak`]: long runs that watch memory and device health.
 //! * [`stress`]: numerical stability of the motion at extreme times (GPU-free).
@@ -15,6 +16,7 @@
 //! use everything below it, nothing below uses the lab.
 
 pub mod accuracy;
+pub mod calibrate;
 pub mod perf;
 pub mod reference;
 pub mod soak;

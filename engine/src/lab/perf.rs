@@ -4,7 +4,7 @@
 //! `game bench accuracy`. Also the benchmark's second layout of many spheres,
 //! the [`spawn_field`], beside the spawner's crowded cloud.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 use bevy_ecs::prelude::*;
@@ -15,7 +15,7 @@ use crate::core::motion::{SineTerm, Wander, WanderTerms};
 use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::render::context::GpuContext;
-use crate::render::data::{FrameStats, LastSubmission};
+use crate::render::data::FrameStats;
 use crate::render::timing::GpuTimings;
 
 /// Warm-up frames before timing (pipelines, caches, first uploads).
@@ -91,20 +91,12 @@ pub fn measure(
     // Timings of warm-up frames may still arrive: count only frames after this one.
     let mut last_frame = r.stats().frame;
     let started = Instant::now();
-    let mut in_flight = VecDeque::new();
     for i in 0..frames {
         let t0 = Instant::now();
         r.set_time(1.0 + f64::from(k + i) / 60.0)?;
         r.render()?;
         cpu += t0.elapsed().as_secs_f64() * 1e3;
-        in_flight.extend(r.world().resource_mut::<LastSubmission>().0.take());
-        while in_flight.len() > FRAMES_IN_FLIGHT {
-            let submission_index = in_flight.pop_front();
-            let _ = ctx.device.poll(wgpu::PollType::Wait {
-                submission_index,
-                timeout: None,
-            });
-        }
+        r.wait_for_queue(FRAMES_IN_FLIGHT);
         let t = r.world().resource::<GpuTimings>();
         // Timings arrive a few frames late: count each measured frame once.
         if t.frame > last_frame && !t.passes.is_empty() {

@@ -7,6 +7,7 @@ use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3};
 use serde::Serialize;
 
+use crate::budget::BudgetStatus;
 use crate::core::camera::active_camera_in;
 use crate::core::components::*;
 use crate::core::math;
@@ -112,6 +113,8 @@ pub struct TargetState {
     pub msaa_requested: u32,
     /// MSAA samples used.
     pub msaa_used: u32,
+    /// The lit pass's size as a fraction of the output's (render scale).
+    pub render_scale: f32,
 }
 
 /// Everything about a frame.
@@ -139,6 +142,9 @@ pub struct SceneState {
     pub shadow: Option<ShadowSettings>,
     /// Compute result, if read back.
     pub compute: Option<ComputeState>,
+    /// The frame budget's controller: the budget, the chosen configuration,
+    /// the measured frame time (`None` without a budget).
+    pub budget: Option<BudgetStatus>,
 }
 
 impl SceneState {
@@ -267,10 +273,13 @@ impl SceneState {
             format: format!("{:?}", t.format),
             msaa_requested: world.get_resource::<RenderSettings>().map_or(1, |s| s.msaa),
             msaa_used: world.get_resource::<LitTargets>().map_or(1, |l| l.samples),
+            render_scale: world
+                .get_resource::<RenderSettings>()
+                .map_or(1.0, |s| s.effective_scale()),
         });
 
         Self {
-            version: 2,
+            version: 3,
             time: world.get_resource::<Time>().copied().unwrap_or_default(),
             adapter: world.get_resource::<GpuContext>().map(|c| c.describe()),
             target,
@@ -281,6 +290,7 @@ impl SceneState {
             ripple: world.get_resource::<Ripple>().copied(),
             shadow: world.get_resource::<ShadowSettings>().copied(),
             compute,
+            budget: world.get_resource::<BudgetStatus>().cloned(),
         }
     }
 

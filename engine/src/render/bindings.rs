@@ -44,6 +44,14 @@ pub mod compute {
     pub const RESULT: u32 = 0;
 }
 
+/// Bindings of the render-scale upscale (group 0).
+pub mod upscale {
+    /// The lit pass's smaller image.
+    pub const SOURCE: u32 = 0;
+    /// Its bilinear sampler.
+    pub const SAMPLER: u32 = 1;
+}
+
 /// One resource variable of a shader module.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Binding {
@@ -95,4 +103,6 @@ pub const TABLE: &[Binding] = &[
     entry("shadow", None, "shadow_view", group::VIEW, shadow_view::SHADOW_VIEW),
     entry("shadow", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
     entry("compute", None, "result", group::COMPUTE, compute::RESULT),
+    entry("upscale", None, "source", 0, upscale::SOURCE),
+    entry("upscale", None, "source_sampler", 0, upscale::SAMPLER),
 ];

@@ -39,6 +39,15 @@ pub struct RenderSettings {
     pub msaa: u32,
     /// Whether unneeded work is skipped.
     pub skip: SkipMode,
+    /// The lit pass's size as a fraction of the output's, per side: below 1
+    /// it renders into a smaller target that [`super::scale`] upscales.
+    /// Clamped to [`RenderSettings::MIN_RENDER_SCALE`]..=1; NaN means 1.
+    #[serde(default = "full_scale")]
+    pub render_scale: f32,
+}
+
+fn full_scale() -> f32 {
+    1.0
 }
 
 impl Default for RenderSettings {
@@ -46,7 +55,33 @@ impl Default for RenderSettings {
         Self {
             msaa: 4,
             skip: SkipMode::WhenUnneeded,
+            render_scale: 1.0,
         }
+    }
+}
+
+impl RenderSettings {
+    /// The smallest render scale used: a quarter of each side.
+    pub const MIN_RENDER_SCALE: f32 = 0.25;
+
+    /// The render scale in use: clamped, NaN as 1.
+    pub fn effective_scale(&self) -> f32 {
+        if self.render_scale.is_nan() {
+            1.0
+        } else {
+            self.render_scale.clamp(Self::MIN_RENDER_SCALE, 1.0)
+        }
+    }
+
+    /// The lit pass's size for an output of `width × height`: each side
+    /// scaled and rounded, at least 1.
+    pub fn lit_size(&self, width: u32, height: u32) -> (u32, u32) {
+        let s = self.effective_scale();
+        if s >= 1.0 {
+            return (width, height);
+        }
+        let side = |v: u32| ((v as f32 * s).round() as u32).clamp(1, v.max(1));
+        (side(width), side(height))
     }
 }
 
@@ -130,6 +165,20 @@ impl FrameTarget {
     pub fn same_shape(&self, width: u32, height: u32, format: wgpu::TextureFormat) -> bool {
         (self.width, self.height, self.format) == (width, height, format)
     }
+}
+
+/// The lit pass's output when the render scale is below 1: a texture of the
+/// scaled size that [`super::scale`] creates and upscales into the output.
+#[derive(Resource, Default)]
+pub struct ScaledTarget {
+    /// The view the lit pass renders (or resolves) into; `None` at scale 1.
+    pub view: Option<wgpu::TextureView>,
+    /// The upscale's bind group over it.
+    pub group: Option<wgpu::BindGroup>,
+    /// Its size, pixels.
+    pub size: (u32, u32),
+    /// Its format (the output's).
+    pub format: Option<wgpu::TextureFormat>,
 }
 
 /// The command encoder of the frame being recorded.

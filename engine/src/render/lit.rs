@@ -13,7 +13,7 @@ use bevy_ecs::prelude::*;
 use super::batches::InstancedDraws;
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, FrameTarget, RenderSettings, Work};
+use super::data::{FrameEncoder, FrameTarget, RenderSettings, ScaledTarget, Work};
 use super::draw_list::{DrawItem, DrawList};
 use super::exact;
 use super::lights::PreparedLights;
@@ -226,7 +226,8 @@ impl LitPipelines {
     }
 }
 
-/// The multisampled colour and depth targets, sized to the frame's output.
+/// The multisampled colour and depth targets, sized to the frame's output
+/// scaled by the render scale ([`super::scale`]).
 #[derive(Resource, Default)]
 pub struct LitTargets {
     color: Option<wgpu::TextureView>,
@@ -255,7 +256,7 @@ pub fn effective_samples(ctx: &GpuContext, format: wgpu::TextureFormat, requeste
         .unwrap_or(1)
 }
 
-/// Sizes the multisampled colour and depth targets to the frame's output.
+/// Sizes the multisampled colour and depth targets to the frame's output at the render scale.
 pub fn prepare_lit_targets(
     ctx: Res<GpuContext>,
     target: Res<FrameTarget>,
@@ -274,7 +275,7 @@ pub fn prepare_lit_targets(
             target.format
         );
     }
-    let size = (target.width, target.height);
+    let size = settings.lit_size(target.width, target.height);
     if targets.size == size && targets.samples == samples && targets.format == Some(target.format) {
         return;
     }
@@ -407,6 +408,7 @@ pub struct LitState<'w> {
     view: Res<'w, PreparedView>,
     pipelines: Res<'w, LitPipelines>,
     bind_group: Res<'w, LitBindGroup>,
+    scaled: Res<'w, ScaledTarget>,
 }
 
 /// Records the lit pass: clear, one instanced draw per (variant, mesh) of
@@ -424,11 +426,13 @@ pub fn lit_pass(
         view,
         pipelines,
         bind_group,
+        scaled,
     } = state;
     let (target, targets) = (&keys.target, &keys.targets);
     let (Some(encoder), Some(output), Some(depth), Some(group)) = (
         encoder.get(),
-        target.view.as_ref(),
+        // At a render scale below 1, the smaller image that is upscaled after.
+        scaled.view.as_ref().or(target.view.as_ref()),
         targets.depth.as_ref(),
         bind_group.group.as_ref(),
     ) else {

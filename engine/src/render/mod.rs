@@ -10,9 +10,10 @@
 //! ([`context`]) at the bottom; [`upload`], [`gpu_types`], [`bindings`],
 //! [`shaders`], [`exact`] (the exact spheres' pipeline pieces) beside them; then the prepare steps in their order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
-//! passes ([`shadow`], [`lit`], [`overlay`], [`compute`]) and the frame's
+//! passes ([`shadow`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
 //! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
-//! checks a size against the adapter before any target is created. This
+//! checks a size against the adapter before any target is created;
+//! [`quality`] bundles the knobs that trade time for error. This
 //! file sits on top and nothing imports it.
 
 pub mod batches;
@@ -30,6 +31,8 @@ pub mod lod;
 pub mod meshes;
 pub mod objects;
 pub mod overlay;
+pub mod quality;
+pub mod scale;
 pub mod schedule;
 pub mod shaders;
 pub mod shadow;
@@ -81,6 +84,7 @@ impl Plugin for RenderPlugin {
         app.add_systems(Render, batches::prepare_batches.in_set(PrepareSet::Batches));
         app.add_plugin(shadow::ShadowPlugin)
             .add_plugin(lit::LitPlugin)
+            .add_plugin(scale::ScalePlugin)
             .add_plugin(compute::ComputePlugin);
     }
 }

@@ -70,8 +70,14 @@ pub const COMPUTE_MODULE: ShaderEntry = ShaderEntry {
     file: shader_file!("compute.wgsl"),
 };
 
+/// The render-scale upscale: one full-screen triangle.
+pub const UPSCALE_MODULE: ShaderEntry = ShaderEntry {
+    name: "upscale",
+    file: shader_file!("upscale.wgsl"),
+};
+
 /// Every module.
-pub const MODULES: &[ShaderEntry] = &[SHADOW_MODULE, LIT_MODULE, COMPUTE_MODULE];
+pub const MODULES: &[ShaderEntry] = &[SHADOW_MODULE, LIT_MODULE, COMPUTE_MODULE, UPSCALE_MODULE];
 
 /// A shader that does not compose, with naga_oil's report (file, line, what is wrong).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

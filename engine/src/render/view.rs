@@ -62,6 +62,7 @@ impl ViewUniform {
 /// reported once.
 pub fn prepare_view(
     target: Res<FrameTarget>,
+    settings: Res<RenderSettings>,
     cameras: Query<(Entity, &Camera)>,
     mut view: ResMut<PreparedView>,
     mut reported: Local<HashSet<Entity>>,
@@ -78,7 +79,9 @@ pub fn prepare_view(
     let camera = view.camera.map_or_else(crate::core::scene::default_camera, |(_, c)| c);
     view.clip_from_world = math::camera_clip_from_world(&camera, target.aspect());
     view.frustum = math::frustum_planes(view.clip_from_world);
-    view.pixels_per_unit_at_one = lod::pixels_per_unit_at_one(&camera, target.height);
+    // Level of detail counts the lit pass's pixels, fewer at a render scale below 1.
+    let (_, lit_height) = settings.lit_size(target.width, target.height);
+    view.pixels_per_unit_at_one = lod::pixels_per_unit_at_one(&camera, lit_height);
 }
 
 /// What the `View` uniform is made of.
