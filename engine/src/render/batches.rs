@@ -3,7 +3,11 @@
 //! variant), one draw per group per pass: the objects in view for the lit
 //! pass, the casters inside each shadow layer's box for that layer. Each
 //! group's instances are a run of object slots in one instance-rate vertex
-//! buffer (`@location(2) slot`), rewritten only when the lists change.
+//! buffer (`@location(2) slot`). The groups are rebuilt only when what they
+//! are made of changed ([`DrawList::membership_changed`],
+//! [`PreparedLights::holds_changed`]), by bucketing — the few distinct keys
+//! are found and ordered, each item's slot appended to its key's run in
+//! the draw list's order — with no sort over the items.
 
 use bevy_ecs::prelude::*;
 
@@ -55,25 +59,63 @@ impl Batches {
     }
 }
 
-/// Appends the runs of equal keys in `sorted` ((key, ripple, slot) triples) as batches.
-fn group(sorted: &[(MeshKey, bool, u32)], slots: &mut Vec<u32>, out: &mut Vec<Batch>) {
-    for &(mesh, ripple, slot) in sorted {
-        match out.last_mut() {
-            Some(b) if b.mesh == mesh && b.ripple == ripple => b.count += 1,
-            _ => out.push(Batch {
-                mesh,
-                ripple,
-                first: slots.len() as u32,
-                count: 1,
-            }),
+/// Appends one batch per distinct key of `items` ((key, slot) pairs), in
+/// the keys' order, each holding its items' slots in the order they come.
+/// No sort over the items: the distinct keys (a handful: meshes and
+/// variants) are found by a short search that remembers the last hit.
+fn group<K: Copy + Ord>(
+    items: impl Iterator<Item = (K, u32)> + Clone,
+    batch: impl Fn(K) -> (MeshKey, bool),
+    slots: &mut Vec<GpuInstance>,
+    out: &mut Vec<Batch>,
+) {
+    let mut keys: Vec<(K, u32)> = Vec::new();
+    let mut last = 0;
+    let mut index_of = |key: K, keys: &mut Vec<(K, u32)>| -> usize {
+        if keys.get(last).is_some_and(|(k, _)| *k == key) {
+            return last;
         }
-        slots.push(slot);
+        last = match keys.iter().position(|(k, _)| *k == key) {
+            Some(i) => i,
+            None => {
+                keys.push((key, 0));
+                keys.len() - 1
+            }
+        };
+        last
+    };
+    for (key, _) in items.clone() {
+        let i = index_of(key, &mut keys);
+        keys[i].1 += 1;
+    }
+    let mut order: Vec<usize> = (0..keys.len()).collect();
+    order.sort_unstable_by_key(|&i| keys[i].0);
+    let base = slots.len();
+    let mut start = vec![0u32; keys.len()];
+    let mut next = base as u32;
+    for &i in &order {
+        start[i] = next;
+        let (mesh, ripple) = batch(keys[i].0);
+        out.push(Batch {
+            mesh,
+            ripple,
+            first: next,
+            count: keys[i].1,
+        });
+        next += keys[i].1;
+    }
+    slots.resize(next as usize, 0);
+    for (key, slot) in items {
+        let i = index_of(key, &mut keys);
+        slots[start[i] as usize] = slot;
+        start[i] += 1;
     }
 }
 
 /// Groups the draw list into batches for the lit pass (objects in view) and
 /// each shadow layer (casters inside its box; every caster when nothing is
-/// skipped), and uploads the instance slots when they differ from the last upload.
+/// skipped), when what they are made of changed, and uploads the instance
+/// slots when they differ from the last upload.
 pub fn prepare_batches(
     ctx: Res<GpuContext>,
     settings: Res<RenderSettings>,
@@ -84,30 +126,29 @@ pub fn prepare_batches(
 ) {
     let batches = &mut *batches;
     let forced = settings.skip.forced();
+    let layers = &lights.shadow_layers;
+    if !forced && !draws.membership_changed && !lights.holds_changed && batches.shadow.len() == layers.len() {
+        return;
+    }
     let mut slots = std::mem::take(&mut batches.slots);
     slots.clear();
     batches.lit.clear();
-    let mut keys: Vec<(MeshKey, bool, u32)> = draws
+    let lit = draws
         .items
         .iter()
         .filter(|d| d.in_view)
-        .map(|d| (d.mesh, d.ripple, d.slot))
-        .collect();
-    keys.sort_unstable_by_key(|&(mesh, ripple, slot)| (ripple, mesh, slot));
-    group(&keys, &mut slots, &mut batches.lit);
-    batches.shadow.resize_with(lights.shadow_layers.len(), Vec::new);
-    for (layer, out) in lights.shadow_layers.iter().zip(batches.shadow.iter_mut()) {
+        .map(|d| ((d.ripple, d.mesh), d.slot));
+    group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut batches.lit);
+    batches.shadow.resize_with(layers.len(), Vec::new);
+    for (layer, out) in layers.iter().zip(batches.shadow.iter_mut()) {
         out.clear();
-        keys.clear();
-        keys.extend(
-            draws
-                .items
-                .iter()
-                .filter(|d| d.casts_shadow && (forced || layer.holds(d)))
-                .map(|d| (d.mesh, false, d.slot)),
-        );
-        keys.sort_unstable_by_key(|&(mesh, _, slot)| (mesh, slot));
-        group(&keys, &mut slots, out);
+        let held = draws
+            .items
+            .iter()
+            .zip(&lights.holds)
+            .filter(|(d, holds)| d.casts_shadow && (forced || *holds & layer.light_bit != 0))
+            .map(|(d, _)| (d.mesh, d.slot));
+        group(held, |mesh| (mesh, false), &mut slots, out);
     }
     batches.instances.write(&ctx, &slots, forced).send(&mut work);
     batches.slots = slots;
@@ -191,18 +232,28 @@ mod tests {
     }
 
     #[test]
-    fn equal_keys_become_one_batch_with_contiguous_slots() {
-        let sorted = [
-            (sphere(8), false, 4),
-            (sphere(8), false, 9),
-            (sphere(16), false, 1),
-            (sphere(16), true, 2),
-            (sphere(16), true, 3),
+    fn equal_keys_become_one_batch_each_in_key_order_with_slots_in_item_order() {
+        // Unsorted, interleaved keys: a bucket per key, keys ordered, each
+        // key's slots in the order the items came.
+        let items = [
+            ((true, sphere(16)), 2),
+            ((false, sphere(8)), 4),
+            ((false, sphere(16)), 1),
+            ((false, sphere(8)), 9),
+            ((true, sphere(16)), 3),
+            ((false, sphere(8)), 0),
         ];
         let (mut slots, mut out) = (vec![7], Vec::new());
-        group(&sorted, &mut slots, &mut out);
-        assert_eq!(slots, [7, 4, 9, 1, 2, 3]);
-        let spans: Vec<_> = out.iter().map(|b| (b.first, b.count, b.ripple)).collect();
-        assert_eq!(spans, [(1, 2, false), (3, 1, false), (4, 2, true)]);
+        group(items.into_iter(), |(ripple, mesh)| (mesh, ripple), &mut slots, &mut out);
+        assert_eq!(slots, [7, 4, 9, 0, 1, 2, 3]);
+        let spans: Vec<_> = out.iter().map(|b| (b.mesh, b.first, b.count, b.ripple)).collect();
+        assert_eq!(
+            spans,
+            [
+                (sphere(8), 1, 3, false),
+                (sphere(16), 4, 1, false),
+                (sphere(16), 5, 2, true)
+            ]
+        );
     }
 }

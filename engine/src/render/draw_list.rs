@@ -58,9 +58,14 @@ pub struct DrawItem {
     pub entity: Entity,
 }
 
-/// This frame's objects, in a stable order (by entity).
+/// This frame's objects, in slot order (the query's order, which stays the
+/// same until an entity comes or goes).
 #[derive(Resource, Debug, Default)]
 pub struct DrawList {
     /// Objects to draw.
     pub items: Vec<DrawItem>,
+    /// Whether the slots, meshes, variants, visibility or casting of the
+    /// items differ from the last frame's: what the batches are built from
+    /// (a shadow box's contents aside, which the lights tell).
+    pub membership_changed: bool,
 }

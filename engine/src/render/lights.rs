@@ -22,6 +22,7 @@ use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawItem, DrawList};
 use super::gpu_types::{GpuLight, GpuLights, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
+use super::parallel;
 use super::upload::DirtyUpload;
 use crate::core::components::{GlobalTransform, PointLight, ShadowSettings};
 use crate::core::math::{self, sphere_in_frustum};
@@ -40,6 +41,8 @@ pub struct ShadowLayer {
     /// The map side this layer needs for the texel density `map_size`
     /// texels across the whole box would give: at most `map_size`.
     pub texels: u32,
+    /// Its light's bit in [`PreparedLights::holds`].
+    pub light_bit: u16,
 }
 
 /// Texels of margin around the casters' rectangle: the widest filter
@@ -55,18 +58,112 @@ pub fn casters_rectangle(
     casters: impl Iterator<Item = (glam::Vec3, f32)>,
     margin: f32,
 ) -> Option<[f32; 4]> {
-    let mut rect: Option<[f32; 4]> = None;
+    let mut rect = Rect::EMPTY;
     for (centre, radius) in casters {
+        rect.grow(clip_from_world, box_half, centre, radius, margin);
+    }
+    rect.clamped()
+}
+
+/// A rectangle of a light's NDC being grown caster by caster; empty at first.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Rect([f32; 4]);
+
+impl Rect {
+    const EMPTY: Self = Self([f32::MAX, f32::MAX, f32::MIN, f32::MIN]);
+
+    /// Grown to hold the caster at `centre` of `radius`, plus `margin`.
+    fn grow(&mut self, clip_from_world: &Mat4, box_half: (f32, f32), centre: glam::Vec3, radius: f32, margin: f32) {
         let c = clip_from_world.project_point3(centre);
         let (rx, ry) = (radius / box_half.0 + margin, radius / box_half.1 + margin);
-        let r = rect.get_or_insert([f32::MAX, f32::MAX, f32::MIN, f32::MIN]);
+        let r = &mut self.0;
         r[0] = r[0].min(c.x - rx);
         r[1] = r[1].min(c.y - ry);
         r[2] = r[2].max(c.x + rx);
         r[3] = r[3].max(c.y + ry);
     }
-    rect.map(|[x0, y0, x1, y1]| [x0.max(-1.0), y0.max(-1.0), x1.min(1.0), y1.min(1.0)])
-        .filter(|[x0, y0, x1, y1]| x0 < x1 && y0 < y1)
+
+    /// The union of two.
+    fn union(self, other: Self) -> Self {
+        let (a, b) = (self.0, other.0);
+        Self([a[0].min(b[0]), a[1].min(b[1]), a[2].max(b[2]), a[3].max(b[3])])
+    }
+
+    /// Clamped to the box; `None` when empty or outside it.
+    fn clamped(self) -> Option<[f32; 4]> {
+        let [x0, y0, x1, y1] = self.0;
+        let r = [x0.max(-1.0), y0.max(-1.0), x1.min(1.0), y1.min(1.0)];
+        (r[0] < r[2] && r[1] < r[3]).then_some(r)
+    }
+}
+
+/// What one casting light's box holds this frame, gathered over the draw list.
+#[derive(Debug, Clone, Copy)]
+struct BoxContents {
+    /// The casters' rectangle.
+    rect: Rect,
+    /// A caster is inside.
+    caster: bool,
+    /// An object in view is inside.
+    in_view: bool,
+}
+
+impl BoxContents {
+    const EMPTY: Self = Self {
+        rect: Rect::EMPTY,
+        caster: false,
+        in_view: false,
+    };
+
+    fn merge(self, other: Self) -> Self {
+        Self {
+            rect: self.rect.union(other.rect),
+            caster: self.caster || other.caster,
+            in_view: self.in_view || other.in_view,
+        }
+    }
+}
+
+/// For every item, the bits of the `boxes` (indexed by bit) that hold it;
+/// and per box, what it holds. One pass over the items, on the compute pool.
+fn fill_boxes(
+    items: &[DrawItem],
+    boxes: &[Option<(ShadowLayer, (f32, f32))>],
+    margin: f32,
+) -> (Vec<u16>, Vec<BoxContents>) {
+    let per_chunk = parallel::map_chunks(items, |_, chunk| {
+        let mut contents = vec![BoxContents::EMPTY; boxes.len()];
+        let holds: Vec<u16> = chunk
+            .iter()
+            .map(|d| {
+                let mut bits = 0u16;
+                for (bit, b) in boxes.iter().enumerate() {
+                    let Some((layer, half)) = b else { continue };
+                    if !layer.holds(d) {
+                        continue;
+                    }
+                    bits |= 1 << bit;
+                    let c = &mut contents[bit];
+                    c.in_view |= d.in_view;
+                    if d.casts_shadow {
+                        c.caster = true;
+                        c.rect.grow(&layer.clip_from_world, *half, d.centre, d.radius, margin);
+                    }
+                }
+                bits
+            })
+            .collect();
+        (holds, contents)
+    });
+    let mut holds = Vec::with_capacity(items.len());
+    let mut contents = vec![BoxContents::EMPTY; boxes.len()];
+    for (h, c) in per_chunk {
+        holds.extend(h);
+        for (all, one) in contents.iter_mut().zip(c) {
+            *all = all.merge(one);
+        }
+    }
+    (holds, contents)
 }
 
 /// The matrix taking the NDC rectangle `[x0, y0, x1, y1]` onto [−1, 1]²
@@ -98,6 +195,13 @@ pub struct PreparedLights {
     pub count: u32,
     /// The `Lights` uniform (lit pass, group 0).
     pub uniform: DirtyUpload<GpuLights>,
+    /// Per draw item, a bit per shaded light (its index in the uniform)
+    /// whose shadow box holds it.
+    pub holds: Vec<u16>,
+    /// Whether the layers or the items their boxes hold differ from the
+    /// last frame's: with the draw list's own change, what decides whether
+    /// the batches are rebuilt.
+    pub holds_changed: bool,
     /// The limits' excess last reported, so the log speaks only when it changes.
     reported: (u32, u32),
 }
@@ -109,6 +213,8 @@ impl PreparedLights {
             shadow_layers: Vec::new(),
             count: 0,
             uniform: DirtyUpload::new(ctx, "lights", wgpu::BufferUsages::UNIFORM, 1),
+            holds: Vec::new(),
+            holds_changed: true,
             reported: (0, 0),
         }
     }
@@ -153,29 +259,39 @@ pub fn prepare_lights(
     let mut unmapped = 0u32;
     let mut uniform = GpuLights::zeroed();
     let prepared = &mut *prepared;
-    prepared.shadow_layers.clear();
+    let before = std::mem::take(&mut prepared.shadow_layers);
+    // Each casting light's whole box, then what each box holds: one pass
+    // over the draw list for all of them.
+    let margin = FIT_MARGIN_TEXELS * 2.0 / full_size as f32;
+    let boxes: Vec<Option<(ShadowLayer, (f32, f32))>> = sorted
+        .iter()
+        .take(MAX_LIGHTS)
+        .enumerate()
+        .map(|(bit, (_, light, global))| {
+            light.casts_shadow.then(|| {
+                let clip = math::light_clip_from_world(global.translation(), &light.shadow_box);
+                let layer = ShadowLayer {
+                    clip_from_world: clip,
+                    planes: math::frustum_planes(clip),
+                    map_from_world: clip,
+                    texels: full_size,
+                    light_bit: 1 << bit,
+                };
+                (layer, (light.shadow_box.half_width, light.shadow_box.half_height))
+            })
+        })
+        .collect();
+    let (holds, contents) = fill_boxes(&draws.items, &boxes, margin);
     for (slot, (_, light, global)) in sorted.iter().take(MAX_LIGHTS).enumerate() {
         let position = global.translation();
         let mut layer = -1;
         let mut clip = Mat4::IDENTITY;
         let mut map = Mat4::IDENTITY;
-        if light.casts_shadow {
-            clip = math::light_clip_from_world(position, &light.shadow_box);
+        if let Some((mut candidate, _)) = boxes[slot] {
+            clip = candidate.clip_from_world;
             map = clip;
-            let mut candidate = ShadowLayer {
-                clip_from_world: clip,
-                planes: math::frustum_planes(clip),
-                map_from_world: clip,
-                texels: full_size,
-            };
-            let b = &light.shadow_box;
-            let margin = FIT_MARGIN_TEXELS * 2.0 / full_size as f32;
-            let casters = draws
-                .items
-                .iter()
-                .filter(|d| d.casts_shadow && candidate.holds(d))
-                .map(|d| (d.centre, d.radius));
-            if let Some(rect) = casters_rectangle(&clip, (b.half_width, b.half_height), casters, margin) {
+            let held = contents[slot];
+            if let Some(rect) = held.rect.clamped() {
                 // The map keeps the density of `full_size` texels across the
                 // box (or more, rounded up to a power of two) over the rectangle.
                 let across = ((rect[2] - rect[0]).max(rect[3] - rect[1]) / 2.0 * full_size as f32).ceil() as u32;
@@ -183,9 +299,7 @@ pub fn prepare_lights(
                 candidate.map_from_world = fitted(&clip, rect);
                 map = candidate.map_from_world;
             }
-            let needs_map = !cull
-                || (draws.items.iter().any(|d| d.casts_shadow && candidate.holds(d))
-                    && draws.items.iter().any(|d| d.in_view && candidate.holds(d)));
+            let needs_map = !cull || (held.caster && held.in_view);
             layer = -2;
             if needs_map && prepared.shadow_layers.len() == MAX_SHADOW_LIGHTS {
                 unmapped += 1;
@@ -194,6 +308,7 @@ pub fn prepare_lights(
                 prepared.shadow_layers.push(candidate);
             }
         }
+        debug_assert!(light.casts_shadow || boxes[slot].is_none());
         uniform.items[slot] = GpuLight {
             clip_from_world: clip,
             map_from_world: map,
@@ -206,6 +321,10 @@ pub fn prepare_lights(
             pad_c: 0,
         };
     }
+    let bits_of = |layers: &[ShadowLayer]| layers.iter().map(|l| l.light_bit).collect::<Vec<_>>();
+    prepared.holds_changed =
+        draws.membership_changed || holds != prepared.holds || bits_of(&before) != bits_of(&prepared.shadow_layers);
+    prepared.holds = holds;
     prepared.count = sorted.len().min(MAX_LIGHTS) as u32;
     if (unshaded, unmapped) != prepared.reported {
         prepared.reported = (unshaded, unmapped);

@@ -8,7 +8,8 @@
 //! The modules depend on each other one way (a test checks there is no
 //! cycle): [`data`] (settings, target, encoder, need, work) and the device
 //! ([`context`]) at the bottom; [`upload`], [`gpu_types`], [`bindings`],
-//! [`shaders`], [`exact`] (the exact spheres' pipeline pieces) beside them; then the prepare steps in their order —
+//! [`shaders`], [`exact`] (the exact spheres' pipeline pieces) and
+//! [`parallel`] (per-object work over the compute pool) beside them; then the prepare steps in their order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
 //! passes ([`shadow`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
 //! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
@@ -31,6 +32,7 @@ pub mod lod;
 pub mod meshes;
 pub mod objects;
 pub mod overlay;
+pub mod parallel;
 pub mod quality;
 pub mod scale;
 pub mod schedule;

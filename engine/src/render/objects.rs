@@ -1,14 +1,20 @@
 //! [`PrepareSet::Objects`](super::PrepareSet::Objects): the frame's
 //! [`DrawList`] — every valid sphere and plane with its mesh (level of detail
-//! chosen; none for a sphere drawn exactly), its bounds and whether it is in view — and every drawn object's
-//! [`GpuObject`] in one storage buffer (group 1 of the shadow and lit
-//! pipelines), at a slot that stays the object's for as long as it is drawn.
+//! chosen; none for a sphere drawn exactly), its bounds and whether it is in
+//! view — and every drawn object's [`GpuObject`] in one storage buffer
+//! (group 1 of the shadow and lit pipelines).
 //!
-//! Every drawable is prepared in parallel (bounds, culling, level of detail
-//! or the exact mode, its `GpuObject`); slots are then claimed by entity
-//! index, with no hashing. Only the objects that changed are written, as few
-//! writes as there are runs of adjacent changed slots; slots of despawned
-//! objects are reused. A CPU mirror keeps the buffer rebuildable when it grows.
+//! An object's slot is its position in the query's order (planes, then
+//! spheres), which stays the same from frame to frame until an entity comes
+//! or goes: no table, no hashing, no sorting. Every drawable is prepared in
+//! parallel (bounds, culling, level of detail or the exact mode, whether it
+//! changed); the changed slots' objects are then computed again, in
+//! parallel, straight into wgpu's staging memory (`write_buffer_with`), as
+//! one write per run of adjacent changed slots (a slot changes with its
+//! object, or when it holds another entity than last frame) — one write
+//! for all of them when most changed.
+//! [`DrawList::membership_changed`] tells the batches whether what is drawn,
+//! with which mesh and where, differs from the last frame.
 
 use std::collections::HashSet;
 
@@ -17,10 +23,11 @@ use glam::{Mat4, Vec3};
 
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameCount, RenderSettings, Work};
+use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawItem, DrawList, MeshKey};
 use super::gpu_types::GpuObject;
 use super::lod::{self, LodSettings};
+use super::parallel::{self, CHUNK};
 use super::upload;
 use super::view::PreparedView;
 use crate::core::components::*;
@@ -67,7 +74,6 @@ type Drawable<S> = (
 #[derive(bevy_ecs::system::SystemParam)]
 pub struct ObjectInputs<'w> {
     ctx: Res<'w, GpuContext>,
-    frame: Res<'w, FrameCount>,
     ripple: Res<'w, Ripple>,
     settings: Res<'w, RenderSettings>,
     lod: Res<'w, LodSettings>,
@@ -75,44 +81,89 @@ pub struct ObjectInputs<'w> {
     view: Res<'w, PreparedView>,
 }
 
-/// One drawable's part of the frame, computed in parallel: its draw item
-/// (all but the slot), its GPU object, whether that changed, or why it is
-/// not drawn.
+/// One drawable's part of the frame, computed in parallel: its draw item,
+/// whether its object changed, or why it is not drawn.
 enum Prepared {
-    Drawn {
-        item: DrawItem,
-        object: GpuObject,
-        changed: bool,
-    },
+    Drawn { item: DrawItem, changed: bool },
     Invalid(Entity, crate::error::SceneError),
 }
 
-/// Drawables per parallel task.
-const CHUNK: usize = 2048;
+/// What of a slot the batches group by: the slot is drawn, with this mesh
+/// and variant, in view or not, casting or not. Compared with the last
+/// frame's to tell whether the batches must be rebuilt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Membership {
+    drawn: bool,
+    mesh: MeshKey,
+    ripple: bool,
+    in_view: bool,
+    casts_shadow: bool,
+}
 
-/// Maps `f` over `items`, in parallel (chunks of [`CHUNK`]) when there are
-/// more than one chunk's worth, in order.
-fn map_in_parallel<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(&T) -> U + Sync) -> Vec<U> {
-    if items.len() <= CHUNK {
-        return items.iter().map(f).collect();
+impl Membership {
+    const NOT_DRAWN: Self = Self {
+        drawn: false,
+        mesh: MeshKey::SphereExact,
+        ripple: false,
+        in_view: false,
+        casts_shadow: false,
+    };
+
+    fn of(p: &Prepared) -> Self {
+        match p {
+            Prepared::Drawn { item, .. } => Self {
+                drawn: true,
+                mesh: item.mesh,
+                ripple: item.ripple,
+                in_view: item.in_view,
+                casts_shadow: item.casts_shadow,
+            },
+            Prepared::Invalid(..) => Self::NOT_DRAWN,
+        }
     }
-    let f = &f;
-    bevy_tasks::ComputeTaskPool::get()
-        .scope(|scope| {
-            for chunk in items.chunks(CHUNK) {
-                scope.spawn(async move { chunk.iter().map(f).collect::<Vec<U>>() });
-            }
-        })
-        .into_iter()
-        .flatten()
-        .collect()
+}
+
+/// Writes the objects of slots `first..first + count` into `bytes` (their
+/// place in the staging memory), `object_at(slot)` each, in parallel
+/// chunks of [`CHUNK`] slots when there are more.
+fn fill_in_parallel(
+    bytes: wgpu::WriteOnly<'_, [u8]>,
+    first: usize,
+    count: usize,
+    object_at: &(impl Fn(usize) -> GpuObject + Sync),
+) {
+    const STRIDE: usize = std::mem::size_of::<GpuObject>();
+    fn fill(mut w: wgpu::WriteOnly<'_, [u8]>, slots: std::ops::Range<usize>, object_at: &impl Fn(usize) -> GpuObject) {
+        for slot in slots {
+            let (one, rest) = w.split_at(STRIDE);
+            let mut one = one;
+            one.copy_from_slice(bytemuck::bytes_of(&object_at(slot)));
+            w = rest;
+        }
+    }
+    if count <= CHUNK {
+        fill(bytes, first..first + count, object_at);
+        return;
+    }
+    // Whole chunks as arrays (a sized write-only view can go to another
+    // thread; a slice's cannot), the remainder here.
+    let (whole, rest) = bytes.into_chunks::<{ CHUNK * STRIDE }>();
+    let tail = first + whole.len() * CHUNK;
+    bevy_tasks::ComputeTaskPool::get().scope(|scope| {
+        for (k, piece) in whole.into_iter().enumerate() {
+            let start = first + k * CHUNK;
+            scope.spawn(async move { fill(piece.into(), start..start + CHUNK, object_at) });
+        }
+        fill(rest, tail..first + count, object_at);
+    });
 }
 
 /// Builds the draw list (frustum culling against the camera, LOD bands or
-/// the exact mode for spheres) and stores every object in [`ObjectBuffer`],
-/// uploading only those that changed (all of them when nothing is skipped).
-/// Each drawable is prepared in parallel; slots are then claimed in one pass,
-/// by entity index (no hashing). Invalid entities are skipped and reported once.
+/// the exact mode for spheres) and writes the objects that changed into
+/// [`ObjectBuffer`] (all of them when nothing is skipped, and those of the
+/// slots that hold another entity than last frame). Slots are positions in
+/// the query order; invalid entities keep theirs, are not drawn, and are
+/// reported once.
 pub fn prepare_objects(
     inputs: ObjectInputs,
     spheres: Query<Drawable<Sphere>>,
@@ -127,12 +178,11 @@ pub fn prepare_objects(
     let view = &inputs.view;
     let camera = view.camera.map(|(_, c)| c);
     let exact_mode = *inputs.mode == SphereMode::Exact;
-    let frame = inputs.frame.0;
-    let item = |entity, mesh, world_from_local: Mat4, material: &Material, caster, radius| {
+    let item = |slot: usize, entity, mesh, world_from_local: &Mat4, material: &Material, caster, radius| {
         let centre = world_from_local.w_axis.truncate();
         DrawItem {
             mesh,
-            slot: 0,
+            slot: slot as u32,
             ripple: material.ripple && ripple_on,
             casts_shadow: caster,
             in_view: !cull || camera.is_none() || sphere_in_frustum(&view.frustum, centre, radius),
@@ -141,58 +191,112 @@ pub fn prepare_objects(
             entity,
         }
     };
+    // Planes first (few, and seldom coming or going), so a sphere spawned
+    // or despawned moves no plane's slot.
+    let plane_list: Vec<_> = planes.iter().collect();
     let sphere_list: Vec<_> = spheres.iter().collect();
-    let mut prepared = map_in_parallel(&sphere_list, |(entity, sphere, material, global, caster)| {
-        if let Err(e) = material.validate().and_then(|()| sphere.validate()) {
-            return Prepared::Invalid(*entity, e);
-        }
-        let m = &global.world_from_local;
-        let radius = sphere.radius * max_scale(m);
-        let exact = exact_mode
-            && camera.is_some_and(|c| sphere_quad_clears_near_plane(&c, global.translation(), radius))
-            && uniform_scale(m);
-        let mesh = if exact {
-            MeshKey::SphereExact
+    let first_sphere = plane_list.len();
+    let objects = &mut *objects;
+    let old_layout = std::mem::take(&mut objects.layout_of_slots);
+    // A slot's object is written when it changed, or when the slot now
+    // holds another entity (one came or went; a despawn moves the table's
+    // last entity into the hole).
+    let moved = |slot: usize, entity: Entity| old_layout.get(slot) != Some(&entity);
+    let mut prepared: Vec<Prepared> = plane_list
+        .iter()
+        .enumerate()
+        .map(|(slot, (entity, plane, material, global, caster))| {
+            if let Err(e) = material.validate().and_then(|()| plane.validate()) {
+                return Prepared::Invalid(*entity, e);
+            }
+            let m = &global.world_from_local;
+            let mesh = MeshKey::Plane {
+                x_bits: plane.half_extent.x.to_bits(),
+                z_bits: plane.half_extent.y.to_bits(),
+            };
+            let radius = plane.half_extent.length() * max_scale(m);
+            Prepared::Drawn {
+                item: item(slot, *entity, mesh, m, material, *caster, radius),
+                changed: moved(slot, *entity) || plane.is_changed() || global.is_changed() || material.is_changed(),
+            }
+        })
+        .collect();
+    prepared.extend(parallel::map_items(
+        &sphere_list,
+        |i, (entity, sphere, material, global, caster)| {
+            if let Err(e) = material.validate().and_then(|()| sphere.validate()) {
+                return Prepared::Invalid(*entity, e);
+            }
+            let slot = first_sphere + i;
+            let m = &global.world_from_local;
+            let radius = sphere.radius * max_scale(m);
+            let exact = exact_mode
+                && camera.is_some_and(|c| sphere_quad_clears_near_plane(&c, global.translation(), radius))
+                && uniform_scale(m);
+            let mesh = if exact {
+                MeshKey::SphereExact
+            } else {
+                let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
+                let (lat, lon) = lod::bands_for(sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
+                MeshKey::Sphere { lat, lon }
+            };
+            Prepared::Drawn {
+                item: item(slot, *entity, mesh, m, material, *caster, radius),
+                changed: moved(slot, *entity) || sphere.is_changed() || global.is_changed() || material.is_changed(),
+            }
+        },
+    ));
+    objects.layout_of_slots = plane_list
+        .iter()
+        .map(|p| p.0)
+        .chain(sphere_list.iter().map(|s| s.0))
+        .collect();
+    let same_layout = old_layout == objects.layout_of_slots;
+
+    // Which slots to write: all of them into a bigger buffer or with
+    // nothing skipped; else the runs of changed ones.
+    let mut done = Work::default();
+    let n = prepared.len() as u32;
+    let mut all = !cull;
+    if n > objects.capacity {
+        objects.grow(&inputs.ctx, n.next_power_of_two());
+        done.resources_created += 1;
+        all = true;
+    }
+    let changed: Vec<bool> = prepared
+        .iter()
+        .map(|p| all || matches!(p, Prepared::Drawn { changed: true, .. }))
+        .collect();
+    let object_at = |slot: usize| -> GpuObject {
+        if slot < first_sphere {
+            let (_, _, material, global, _) = &plane_list[slot];
+            gpu_object(global.world_from_local, material)
         } else {
-            let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
-            let (lat, lon) = lod::bands_for(sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
-            MeshKey::Sphere { lat, lon }
-        };
-        let world_from_local = *m * Mat4::from_scale(Vec3::splat(sphere.radius));
-        Prepared::Drawn {
-            item: item(*entity, mesh, world_from_local, material, *caster, radius),
-            object: gpu_object(world_from_local, material),
-            changed: sphere.is_changed() || global.is_changed() || material.is_changed(),
+            let (_, sphere, material, global, _) = &sphere_list[slot - first_sphere];
+            gpu_object(
+                global.world_from_local * Mat4::from_scale(Vec3::splat(sphere.radius)),
+                material,
+            )
         }
-    });
-    prepared.extend(planes.iter().map(|(entity, plane, material, global, caster)| {
-        if let Err(e) = material.validate().and_then(|()| plane.validate()) {
-            return Prepared::Invalid(entity, e);
-        }
-        let m = global.world_from_local;
-        let mesh = MeshKey::Plane {
-            x_bits: plane.half_extent.x.to_bits(),
-            z_bits: plane.half_extent.y.to_bits(),
-        };
-        let radius = plane.half_extent.length() * max_scale(&m);
-        Prepared::Drawn {
-            item: item(entity, mesh, m, &material, caster, radius),
-            object: gpu_object(m, &material),
-            changed: plane.is_changed() || global.is_changed() || material.is_changed(),
-        }
-    }));
+    };
+    for run in changed_runs(&changed) {
+        done += upload::write_with::<GpuObject>(
+            &inputs.ctx,
+            &objects.buffer,
+            run.start as u64,
+            run.len() as u64,
+            |bytes| fill_in_parallel(bytes, run.start, run.len(), &object_at),
+        );
+    }
+
+    let membership: Vec<Membership> = prepared.iter().map(Membership::of).collect();
+    draws.membership_changed = !same_layout || membership != objects.membership;
+    objects.membership = membership;
     draws.items.clear();
     draws.items.reserve(prepared.len());
     for p in prepared {
         match p {
-            Prepared::Drawn {
-                mut item,
-                object,
-                changed,
-            } => {
-                item.slot = objects.claim(item.entity, frame, || object, changed);
-                draws.items.push(item);
-            }
+            Prepared::Drawn { item, .. } => draws.items.push(item),
             Prepared::Invalid(entity, e) => {
                 if reported.insert(entity) {
                     log::error!("entity {entity} is not drawn: {e}");
@@ -200,16 +304,44 @@ pub fn prepare_objects(
             }
         }
     }
-    draws.items.sort_unstable_by_key(|d| d.entity);
-    let mut done = objects.finish_frame(&inputs.ctx, frame, !cull);
     done.culled = draws.items.iter().filter(|d| !d.in_view).count() as u32;
     done.send(&mut work);
+}
+
+/// The runs of adjacent `true`s in `changed`, as slot ranges; one run over
+/// them all when more than half changed (one staging allocation instead of
+/// many, the unchanged ones written with what they hold).
+fn changed_runs(changed: &[bool]) -> Vec<std::ops::Range<usize>> {
+    let count = changed.iter().filter(|&&c| c).count();
+    if count == 0 {
+        return Vec::new();
+    }
+    if count * 2 > changed.len() {
+        return vec![0..changed.len()];
+    }
+    let mut runs = Vec::new();
+    let mut start = None;
+    for (slot, &c) in changed.iter().enumerate() {
+        match (c, start) {
+            (true, None) => start = Some(slot),
+            (false, Some(s)) => {
+                runs.push(s..slot);
+                start = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(s) = start {
+        runs.push(s..changed.len());
+    }
+    runs
 }
 
 /// Slots the buffer starts with.
 const INITIAL_CAPACITY: u32 = 64;
 
-/// The objects storage buffer and the slot of each entity in it.
+/// The objects storage buffer: slot `i` holds the object of the `i`-th
+/// drawable in the query's order.
 #[derive(Resource)]
 pub struct ObjectBuffer {
     /// Layout of group 1, shared by the shadow and lit pipelines.
@@ -220,19 +352,10 @@ pub struct ObjectBuffer {
     pub bind_group: wgpu::BindGroup,
     /// How many objects fit.
     pub capacity: u32,
-    /// Per entity index, its slot + 1 (0: none).
-    slot_of_index: Vec<u32>,
-    /// Per slot, the entity holding it (`None` when free).
-    owner: Vec<Option<Entity>>,
-    /// Slots held.
-    held: usize,
-    free: Vec<u32>,
-    /// CPU copy of every slot.
-    mirror: Vec<GpuObject>,
-    /// Frame each slot was last claimed in.
-    claimed: Vec<u64>,
-    /// Slots written this frame, not yet uploaded.
-    dirty: Vec<u32>,
+    /// The entity of each slot, as last written.
+    layout_of_slots: Vec<Entity>,
+    /// What the batches group each slot by, as last prepared.
+    membership: Vec<Membership>,
 }
 
 impl ObjectBuffer {
@@ -257,13 +380,8 @@ impl ObjectBuffer {
             buffer,
             bind_group,
             capacity: INITIAL_CAPACITY,
-            slot_of_index: Vec::new(),
-            owner: Vec::new(),
-            held: 0,
-            free: Vec::new(),
-            mirror: Vec::new(),
-            claimed: Vec::new(),
-            dirty: Vec::new(),
+            layout_of_slots: Vec::new(),
+            membership: Vec::new(),
         }
     }
 
@@ -285,101 +403,39 @@ impl ObjectBuffer {
         (buffer, bind_group)
     }
 
-    /// Objects held.
+    /// A buffer of `capacity` objects in place of the current one. Every
+    /// slot must then be written again (the caller does: a bigger buffer
+    /// comes with a change of layout).
+    fn grow(&mut self, ctx: &GpuContext, capacity: u32) {
+        let (buffer, bind_group) = Self::allocate(ctx, &self.layout, capacity);
+        self.buffer = buffer;
+        self.bind_group = bind_group;
+        self.capacity = capacity;
+    }
+
+    /// Slots held (drawables of the last frame, valid or not).
     pub fn len(&self) -> usize {
-        self.held
+        self.layout_of_slots.len()
     }
 
     /// Whether none is held.
     pub fn is_empty(&self) -> bool {
-        self.held == 0
+        self.layout_of_slots.is_empty()
     }
+}
 
-    /// The slot `entity` holds, if any.
-    fn slot_of(&self, entity: Entity) -> Option<u32> {
-        let plus_one = *self.slot_of_index.get(entity.index_u32() as usize)?;
-        let slot = plus_one.checked_sub(1)?;
-        (self.owner[slot as usize] == Some(entity)).then_some(slot)
-    }
+#[cfg(test)]
+mod tests {
+    use super::changed_runs;
 
-    /// The slot of `entity` for `frame`, with `object` stored there when the
-    /// slot is new or `changed`. Each entity should be claimed once a frame.
-    pub fn claim(&mut self, entity: Entity, frame: u64, object: impl FnOnce() -> GpuObject, changed: bool) -> u32 {
-        let (slot, fresh) = match self.slot_of(entity) {
-            Some(slot) => (slot, false),
-            None => {
-                let slot = self.free.pop().unwrap_or_else(|| {
-                    self.mirror.push(bytemuck::Zeroable::zeroed());
-                    self.claimed.push(0);
-                    self.owner.push(None);
-                    (self.mirror.len() - 1) as u32
-                });
-                let index = entity.index_u32() as usize;
-                if self.slot_of_index.len() <= index {
-                    self.slot_of_index.resize(index + 1, 0);
-                }
-                self.slot_of_index[index] = slot + 1;
-                self.owner[slot as usize] = Some(entity);
-                self.held += 1;
-                (slot, true)
-            }
-        };
-        self.claimed[slot as usize] = frame;
-        if fresh || changed {
-            self.mirror[slot as usize] = object();
-            self.dirty.push(slot);
-        }
-        slot
-    }
-
-    /// Frees the slots not claimed in `frame`, grows the buffer if needed,
-    /// and uploads the changed slots (all of them with `upload_all`).
-    pub fn finish_frame(&mut self, ctx: &GpuContext, frame: u64, upload_all: bool) -> Work {
-        for (slot, owner) in self.owner.iter_mut().enumerate() {
-            if let Some(entity) = *owner
-                && self.claimed[slot] != frame
-            {
-                *owner = None;
-                let index = entity.index_u32() as usize;
-                if self.slot_of_index[index] == slot as u32 + 1 {
-                    self.slot_of_index[index] = 0;
-                }
-                self.free.push(slot as u32);
-                self.held -= 1;
-            }
-        }
-        let mut work = Work::default();
-        let mut upload_all = upload_all;
-        let needed = self.mirror.len() as u32;
-        if needed > self.capacity {
-            let capacity = needed.next_power_of_two();
-            let (buffer, bind_group) = Self::allocate(ctx, &self.layout, capacity);
-            self.buffer = buffer;
-            self.bind_group = bind_group;
-            self.capacity = capacity;
-            work.resources_created += 1;
-            upload_all = true;
-        }
-        let size = std::mem::size_of::<GpuObject>() as u64;
-        if upload_all {
-            work += upload::write_range(ctx, &self.buffer, 0, &self.mirror);
-        } else {
-            self.dirty.sort_unstable();
-            self.dirty.dedup();
-            let mut i = 0;
-            while i < self.dirty.len() {
-                let start = self.dirty[i];
-                let mut end = start + 1;
-                while i + 1 < self.dirty.len() && self.dirty[i + 1] == end {
-                    end += 1;
-                    i += 1;
-                }
-                let run = &self.mirror[start as usize..end as usize];
-                work += upload::write_range(ctx, &self.buffer, u64::from(start) * size, run);
-                i += 1;
-            }
-        }
-        self.dirty.clear();
-        work
+    #[test]
+    fn changed_slots_are_written_in_runs_or_all_at_once() {
+        let t = true;
+        let f = false;
+        assert!(changed_runs(&[f, f, f]).is_empty());
+        assert_eq!(changed_runs(&[t, f, f, t, t, f, f, f]), [0..1, 3..5]);
+        assert_eq!(changed_runs(&[f, f, f, f, f, t, t]), [5..7]);
+        // More than half: one write over every slot.
+        assert_eq!(changed_runs(&[t, f, t, t]), [0..4]);
     }
 }

@@ -107,6 +107,29 @@ pub fn write_range<T: Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, offset: u64,
     Work::upload(std::mem::size_of_val(data) as u64)
 }
 
+/// Writes `count` elements of `T` from element `first` of `buffer` straight
+/// into wgpu's staging memory: `fill` receives those bytes (write-only) and
+/// must fill them all, e.g. split among tasks. Nothing is written for
+/// `count` 0, or when wgpu refuses the range (its validation error is
+/// reported on the device's error scope, like any write).
+pub fn write_with<T: Pod>(
+    ctx: &GpuContext,
+    buffer: &wgpu::Buffer,
+    first: u64,
+    count: u64,
+    fill: impl FnOnce(wgpu::WriteOnly<'_, [u8]>),
+) -> Work {
+    let stride = std::mem::size_of::<T>() as u64;
+    let Some(size) = wgpu::BufferSize::new(count * stride) else {
+        return Work::default();
+    };
+    let Some(mut view) = ctx.queue.write_buffer_with(buffer, first * stride, size) else {
+        return Work::default();
+    };
+    fill(view.slice(..));
+    Work::upload(size.get())
+}
+
 /// A new buffer holding `data`, and the work of making it (one buffer, its bytes).
 pub fn buffer_with<T: Pod>(
     ctx: &GpuContext,

@@ -1,0 +1,64 @@
+//! Work over many drawables split across the compute pool: [`map_chunks`]
+//! runs a function on each chunk of a slice and returns the chunks' results
+//! in order, on the pool when there is more than one chunk. The prepare
+//! steps build their per-object passes on it (objects, lights).
+
+/// Items per task.
+pub const CHUNK: usize = 2048;
+
+/// `f(first_index, chunk)` for each [`CHUNK`]-sized chunk of `items`, in
+/// order; on the compute pool when there is more than one chunk, else on
+/// this thread. An empty slice gives no result.
+pub fn map_chunks<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &[T]) -> U + Sync) -> Vec<U> {
+    if items.len() <= CHUNK {
+        return if items.is_empty() {
+            Vec::new()
+        } else {
+            vec![f(0, items)]
+        };
+    }
+    let f = &f;
+    bevy_tasks::ComputeTaskPool::get().scope(|scope| {
+        for (k, chunk) in items.chunks(CHUNK).enumerate() {
+            scope.spawn(async move { f(k * CHUNK, chunk) });
+        }
+    })
+}
+
+/// `f(index, item)` for every item, in order, computed by [`map_chunks`].
+pub fn map_items<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &T) -> U + Sync) -> Vec<U> {
+    map_chunks(items, |first, chunk| {
+        chunk
+            .iter()
+            .enumerate()
+            .map(|(i, t)| f(first + i, t))
+            .collect::<Vec<U>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_come_back_in_order_with_their_first_index() {
+        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        let items: Vec<u32> = (0..5 * CHUNK as u32 + 17).collect();
+        let firsts = map_chunks(&items, |first, chunk| (first, chunk.len()));
+        assert_eq!(firsts.len(), 6);
+        for (k, (first, len)) in firsts.iter().enumerate() {
+            assert_eq!(*first, k * CHUNK);
+            assert_eq!(*len, if k == 5 { 17 } else { CHUNK });
+        }
+        let doubled = map_items(&items, |i, v| (i as u32 == *v, v * 2));
+        assert!(doubled.iter().all(|(same, _)| *same));
+        assert_eq!(
+            doubled.iter().map(|d| d.1).sum::<u32>(),
+            items.iter().map(|v| v * 2).sum::<u32>()
+        );
+        assert!(map_chunks(&[] as &[u32], |_, _| 1).is_empty());
+    }
+}
