@@ -24,7 +24,7 @@ use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
-use engine::render::schedule::RenderSet;
+use engine::render::schedule::{PrepareSet, RenderSet};
 
 /// The default scene with `extra` spawned spheres drawn in `mode`, into a
 /// `size` target with `msaa` and shadow maps of `map` texels a side, after
@@ -147,6 +147,30 @@ fn mark_recorded(mut m: ResMut<Marks>) {
     m.recorded = Some(Instant::now());
 }
 
+/// Time spent in each step of the render schedule at scale, summed over
+/// the measured frames: where the 100 000 spheres' frame goes.
+#[derive(Resource, Default)]
+struct Steps {
+    last: Option<Instant>,
+    spent: Vec<(&'static str, Duration)>,
+    frames: u32,
+}
+
+/// A system that books the time since the last mark to `step` (nothing
+/// for `""`, which only starts the clock).
+fn mark_step(step: &'static str) -> impl FnMut(ResMut<Steps>) {
+    move |mut s: ResMut<Steps>| {
+        let now = Instant::now();
+        if let Some(last) = s.last.filter(|_| !step.is_empty()) {
+            match s.spent.iter_mut().find(|(n, _)| *n == step) {
+                Some((_, d)) => *d += now - last,
+                None => s.spent.push((step, now - last)),
+            }
+        }
+        s.last = Some(now);
+    }
+}
+
 /// The update and the render schedule up to the submit, 100 000 exact spheres.
 fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
     let mut r = renderer_with(
@@ -162,14 +186,47 @@ fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, c
     );
     let world = r.world();
     world.init_resource::<Marks>();
+    world.init_resource::<Steps>();
     world.schedule_scope(Render, |_, s| {
         s.add_systems((
             mark_start.before(RenderSet::Need),
             mark_recorded.after(RenderSet::Copy).before(RenderSet::Submit),
         ));
+        // Marks between the steps, each after the one it closes.
+        s.add_systems(mark_step("").before(RenderSet::Need));
+        let prepare = [
+            (PrepareSet::Camera, "camera"),
+            (PrepareSet::Objects, "objects"),
+            (PrepareSet::Lights, "lights"),
+            (PrepareSet::Batches, "batches"),
+            (PrepareSet::Targets, "targets"),
+            (PrepareSet::BindGroups, "bind groups"),
+        ];
+        s.add_systems(
+            mark_step("need + begin")
+                .after(RenderSet::Begin)
+                .before(PrepareSet::Camera),
+        );
+        for pair in prepare.windows(2) {
+            let ((done, name), (next, _)) = (pair[0], pair[1]);
+            s.add_systems(mark_step(name).after(done).before(next));
+        }
+        s.add_systems(
+            mark_step("bind groups")
+                .after(PrepareSet::BindGroups)
+                .before(RenderSet::Shadow),
+        );
+        s.add_systems(mark_step("shadow").after(RenderSet::Shadow).before(RenderSet::Lit));
+        s.add_systems(mark_step("lit").after(RenderSet::Lit).before(RenderSet::Overlay));
+        s.add_systems(
+            mark_step("overlay, compute, copy")
+                .after(RenderSet::Copy)
+                .before(RenderSet::Submit),
+        );
     });
     let mut t = 2.0;
     r.render().unwrap();
+    *r.world().resource_mut::<Steps>() = Steps::default();
     group.bench_function(BenchmarkId::new("update+record exact", 100_000), |b| {
         b.iter_custom(|iters| {
             let mut spent = Duration::ZERO;
@@ -181,11 +238,23 @@ fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, c
                 r.render().unwrap();
                 let m = r.world().resource::<Marks>();
                 spent += m.recorded.unwrap() - m.start.unwrap();
+                r.world().resource_mut::<Steps>().frames += 1;
                 let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
             }
             spent
         })
     });
+    let steps = r.world().resource::<Steps>();
+    let frames = steps.frames.max(1);
+    let line: Vec<String> = steps
+        .spent
+        .iter()
+        .map(|(name, d)| format!("{name} {:.2}", d.as_secs_f64() * 1e3 / f64::from(frames)))
+        .collect();
+    eprintln!(
+        "update+record exact/100000, ms a frame by step over {frames} frames: {}",
+        line.join(", ")
+    );
 }
 
 /// The least a frame can do: record a pass that clears `view`, submit it.
