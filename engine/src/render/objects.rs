@@ -317,7 +317,7 @@ fn changed_runs(changed: &[bool]) -> Vec<std::ops::Range<usize>> {
         return Vec::new();
     }
     if count * 2 > changed.len() {
-        return vec![0..changed.len()];
+        return std::iter::once(0..changed.len()).collect();
     }
     let mut runs = Vec::new();
     let mut start = None;
@@ -434,8 +434,8 @@ mod tests {
         let f = false;
         assert!(changed_runs(&[f, f, f]).is_empty());
         assert_eq!(changed_runs(&[t, f, f, t, t, f, f, f]), [0..1, 3..5]);
-        assert_eq!(changed_runs(&[f, f, f, f, f, t, t]), [5..7]);
+        assert_eq!(changed_runs(&[f, f, f, f, f, t, t]), vec![(5..7)]);
         // More than half: one write over every slot.
-        assert_eq!(changed_runs(&[t, f, t, t]), [0..4]);
+        assert_eq!(changed_runs(&[t, f, t, t]), vec![(0..4)]);
     }
 }
