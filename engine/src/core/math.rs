@@ -94,17 +94,44 @@ pub fn sphere_in_frustum(planes: &[Vec4; 6], centre: Vec3, radius: f32) -> bool 
 /// (d − r)·r / √(d² − r²), d the eye's distance; the test asks that ball to
 /// clear the near plane, with a margin. A sphere that fails is drawn as its mesh.
 pub fn sphere_quad_clears_near_plane(camera: &Camera, centre: Vec3, radius: f32) -> bool {
-    let (centre, radius) = (centre.as_dvec3(), f64::from(radius));
-    let eye = camera.eye.as_dvec3();
-    let forward = (camera.target.as_dvec3() - eye).normalize_or_zero();
-    let d = (centre - eye).length();
-    let outside = d.is_finite() && d > radius * 1.001;
-    if !outside || !radius.is_finite() || forward == glam::DVec3::ZERO {
-        return false;
+    QuadNearTest::new(camera).is_some_and(|t| t.clears(centre, radius))
+}
+
+/// [`sphere_quad_clears_near_plane`] for many spheres seen through one
+/// camera: the camera's part (eye, unit view direction, near distance)
+/// computed once, the same arithmetic per sphere.
+#[derive(Debug, Clone, Copy)]
+pub struct QuadNearTest {
+    eye: glam::DVec3,
+    forward: glam::DVec3,
+    near: f64,
+}
+
+impl QuadNearTest {
+    /// The test for `camera`; none when it has no view direction (eye on
+    /// its target), where no sphere can be drawn exactly.
+    pub fn new(camera: &Camera) -> Option<Self> {
+        let eye = camera.eye.as_dvec3();
+        let forward = (camera.target.as_dvec3() - eye).normalize_or_zero();
+        (forward != glam::DVec3::ZERO).then_some(Self {
+            eye,
+            forward,
+            near: f64::from(camera.near),
+        })
     }
-    let half = (d - radius) * radius / ((d - radius) * (d + radius)).sqrt();
-    let reach = (radius * radius + 2.0 * half * half).sqrt() * 1.01;
-    (centre - eye).dot(forward) - reach > f64::from(camera.near) * 1.01
+
+    /// Whether the sphere's quad lies wholly beyond the near plane.
+    pub fn clears(&self, centre: Vec3, radius: f32) -> bool {
+        let (centre, radius) = (centre.as_dvec3(), f64::from(radius));
+        let d = (centre - self.eye).length();
+        let outside = d.is_finite() && d > radius * 1.001;
+        if !outside || !radius.is_finite() {
+            return false;
+        }
+        let half = (d - radius) * radius / ((d - radius) * (d + radius)).sqrt();
+        let reach = (radius * radius + 2.0 * half * half).sqrt() * 1.01;
+        (centre - self.eye).dot(self.forward) - reach > self.near * 1.01
+    }
 }
 
 #[cfg(test)]

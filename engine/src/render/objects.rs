@@ -31,7 +31,7 @@ use super::parallel::{self, CHUNK};
 use super::upload;
 use super::view::PreparedView;
 use crate::core::components::*;
-use crate::core::math::{sphere_in_frustum, sphere_quad_clears_near_plane};
+use crate::core::math::{QuadNearTest, sphere_in_frustum};
 
 fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
     GpuObject {
@@ -44,21 +44,15 @@ fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
     }
 }
 
-/// Whether the upper 3 × 3 of `m` scales every axis alike (to 1 part in
-/// 10⁴), so a unit sphere stays a sphere: what an exact sphere needs.
-fn uniform_scale(m: &Mat4) -> bool {
-    let lengths = [m.x_axis, m.y_axis, m.z_axis].map(|a| a.truncate().length());
-    let (lo, hi) = (lengths.iter().copied().fold(f32::MAX, f32::min), max_scale(m));
-    hi - lo <= 1e-4 * hi
-}
-
-/// Largest scale of the upper 3 × 3 of `m`: what a local length becomes at most.
-fn max_scale(m: &Mat4) -> f32 {
-    m.x_axis
-        .truncate()
-        .length()
-        .max(m.y_axis.truncate().length())
-        .max(m.z_axis.truncate().length())
+/// The largest scale of the upper 3 × 3 of `m` (what a local length becomes
+/// at most), and whether it scales every axis alike (to 1 part in 10⁴), so a
+/// unit sphere stays a sphere: what an exact sphere needs. One square root:
+/// hi − lo ≤ 10⁻⁴·hi is lo² ≥ (1 − 10⁻⁴)²·hi² for lengths.
+fn axis_scale(m: &Mat4) -> (f32, bool) {
+    let [x, y, z] = [m.x_axis, m.y_axis, m.z_axis].map(|a| a.truncate().length_squared());
+    let (hi2, lo2) = (x.max(y).max(z), x.min(y).min(z));
+    const SAME: f32 = (1.0 - 1e-4) * (1.0 - 1e-4);
+    (hi2.sqrt(), lo2 >= SAME * hi2)
 }
 
 /// What `prepare_objects` reads of a drawable shape `S`, with change ticks.
@@ -86,6 +80,15 @@ pub struct ObjectInputs<'w> {
 enum Prepared {
     Drawn { item: DrawItem, changed: bool },
     Invalid(Entity, crate::error::SceneError),
+}
+
+/// What [`prepare_objects`] keeps from frame to frame besides the buffers:
+/// the prepared drawables' list (its memory allocated once, not per frame)
+/// and the entities already reported as not drawn (each is logged once).
+#[derive(Default)]
+pub struct PrepareMemory {
+    prepared: Vec<Prepared>,
+    reported: HashSet<Entity>,
 }
 
 /// What of a slot the batches group by: the slot is drawn, with this mesh
@@ -170,7 +173,7 @@ pub fn prepare_objects(
     planes: Query<Drawable<Plane>>,
     mut objects: ResMut<ObjectBuffer>,
     mut draws: ResMut<DrawList>,
-    mut reported: Local<HashSet<Entity>>,
+    mut memory: Local<PrepareMemory>,
     mut work: MessageWriter<Work>,
 ) {
     let ripple_on = inputs.ripple.amplitude != 0.0;
@@ -178,6 +181,7 @@ pub fn prepare_objects(
     let view = &inputs.view;
     let camera = view.camera.map(|(_, c)| c);
     let exact_mode = *inputs.mode == SphereMode::Exact;
+    let near_test = camera.as_ref().and_then(QuadNearTest::new);
     let item = |slot: usize, entity, mesh, world_from_local: &Mat4, material: &Material, caster, radius| {
         let centre = world_from_local.w_axis.truncate();
         DrawItem {
@@ -202,37 +206,41 @@ pub fn prepare_objects(
     // holds another entity (one came or went; a despawn moves the table's
     // last entity into the hole).
     let moved = |slot: usize, entity: Entity| old_layout.get(slot) != Some(&entity);
-    let mut prepared: Vec<Prepared> = plane_list
-        .iter()
-        .enumerate()
-        .map(|(slot, (entity, plane, material, global, caster))| {
-            if let Err(e) = material.validate().and_then(|()| plane.validate()) {
-                return Prepared::Invalid(*entity, e);
-            }
-            let m = &global.world_from_local;
-            let mesh = MeshKey::Plane {
-                x_bits: plane.half_extent.x.to_bits(),
-                z_bits: plane.half_extent.y.to_bits(),
-            };
-            let radius = plane.half_extent.length() * max_scale(m);
-            Prepared::Drawn {
-                item: item(slot, *entity, mesh, m, material, *caster, radius),
-                changed: moved(slot, *entity) || plane.is_changed() || global.is_changed() || material.is_changed(),
-            }
-        })
-        .collect();
-    prepared.extend(parallel::map_items(
+    // Kept from frame to frame with its memory (see `map_items_into`).
+    let mut prepared = std::mem::take(&mut memory.prepared);
+    prepared.clear();
+    prepared.extend(
+        plane_list
+            .iter()
+            .enumerate()
+            .map(|(slot, (entity, plane, material, global, caster))| {
+                if let Err(e) = material.validate().and_then(|()| plane.validate()) {
+                    return Prepared::Invalid(*entity, e);
+                }
+                let m = &global.world_from_local;
+                let mesh = MeshKey::Plane {
+                    x_bits: plane.half_extent.x.to_bits(),
+                    z_bits: plane.half_extent.y.to_bits(),
+                };
+                let radius = plane.half_extent.length() * axis_scale(m).0;
+                Prepared::Drawn {
+                    item: item(slot, *entity, mesh, m, material, *caster, radius),
+                    changed: moved(slot, *entity) || plane.is_changed() || global.is_changed() || material.is_changed(),
+                }
+            }),
+    );
+    parallel::map_items_into(
         &sphere_list,
+        &mut prepared,
         |i, (entity, sphere, material, global, caster)| {
             if let Err(e) = material.validate().and_then(|()| sphere.validate()) {
                 return Prepared::Invalid(*entity, e);
             }
             let slot = first_sphere + i;
             let m = &global.world_from_local;
-            let radius = sphere.radius * max_scale(m);
-            let exact = exact_mode
-                && camera.is_some_and(|c| sphere_quad_clears_near_plane(&c, global.translation(), radius))
-                && uniform_scale(m);
+            let (scale, uniform) = axis_scale(m);
+            let radius = sphere.radius * scale;
+            let exact = exact_mode && uniform && near_test.is_some_and(|t| t.clears(global.translation(), radius));
             let mesh = if exact {
                 MeshKey::SphereExact
             } else {
@@ -245,7 +253,7 @@ pub fn prepare_objects(
                 changed: moved(slot, *entity) || sphere.is_changed() || global.is_changed() || material.is_changed(),
             }
         },
-    ));
+    );
     objects.layout_of_slots = plane_list
         .iter()
         .map(|p| p.0)
@@ -294,16 +302,17 @@ pub fn prepare_objects(
     objects.membership = membership;
     draws.items.clear();
     draws.items.reserve(prepared.len());
-    for p in prepared {
+    for p in prepared.drain(..) {
         match p {
             Prepared::Drawn { item, .. } => draws.items.push(item),
             Prepared::Invalid(entity, e) => {
-                if reported.insert(entity) {
+                if memory.reported.insert(entity) {
                     log::error!("entity {entity} is not drawn: {e}");
                 }
             }
         }
     }
+    memory.prepared = prepared;
     done.culled = draws.items.iter().filter(|d| !d.in_view).count() as u32;
     done.send(&mut work);
 }

@@ -1,6 +1,7 @@
 //! Work over many drawables split across the compute pool: [`map_chunks`]
 //! runs a function on each chunk of a slice and returns the chunks' results
-//! in order, on the pool when there is more than one chunk. The prepare
+//! in order, on the pool when there is more than one chunk; [`map_items`]
+//! and [`map_items_into`] do it per item. The prepare
 //! steps build their per-object passes on it (objects, lights).
 
 /// Items per task.
@@ -27,16 +28,25 @@ pub fn map_chunks<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &[T
 
 /// `f(index, item)` for every item, in order, computed by [`map_chunks`].
 pub fn map_items<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &T) -> U + Sync) -> Vec<U> {
-    map_chunks(items, |first, chunk| {
+    let mut out = Vec::with_capacity(items.len());
+    map_items_into(items, &mut out, f);
+    out
+}
+
+/// [`map_items`] appended to `out`: a vector kept from frame to frame
+/// keeps its memory, so a frame of 100 000 items allocates only the
+/// chunks' small vectors, not a new list the size of them all.
+pub fn map_items_into<T: Sync, U: Send + 'static>(items: &[T], out: &mut Vec<U>, f: impl Fn(usize, &T) -> U + Sync) {
+    out.reserve(items.len());
+    for chunk in map_chunks(items, |first, chunk| {
         chunk
             .iter()
             .enumerate()
             .map(|(i, t)| f(first + i, t))
             .collect::<Vec<U>>()
-    })
-    .into_iter()
-    .flatten()
-    .collect()
+    }) {
+        out.extend(chunk);
+    }
 }
 
 #[cfg(test)]
@@ -60,5 +70,9 @@ mod tests {
             items.iter().map(|v| v * 2).sum::<u32>()
         );
         assert!(map_chunks(&[] as &[u32], |_, _| 1).is_empty());
+        let mut kept = vec![7u32];
+        map_items_into(&items, &mut kept, |i, v| v + i as u32);
+        assert_eq!(kept.len(), items.len() + 1);
+        assert!(kept[0] == 7 && kept[1..].iter().zip(&items).all(|(k, v)| *k == 2 * v));
     }
 }
