@@ -65,6 +65,42 @@ fn sphere_wander_and_spin_match_the_original_formulas() {
 }
 
 #[test]
+fn a_wander_edited_removed_or_refused_moves_the_sphere_as_it_now_says() {
+    use engine::core::motion::{SineTerm, Wander};
+    let (mut app, scene) = app_with_default_scene();
+    let at = |app: &App| app.world.get::<Transform>(scene.sphere).unwrap().translation;
+    tick_at(&mut app, 1.0);
+    let [x, y, z] = seed_translation(1.0);
+    // Edited by user code between frames: the next frame follows the edit.
+    {
+        let mut w = app.world.get_mut::<Wander>(scene.sphere).unwrap();
+        w.origin = Vec3::new(3.0, 0.0, -1.0);
+        w.axes[1].push(SineTerm::new(0.25, 2.0, 0.0));
+    }
+    tick_at(&mut app, 1.0);
+    let want = Vec3::new(x as f32 + 3.0, (y + 0.25 * 2f64.sin()) as f32, z as f32 - 1.0);
+    assert!((at(&app) - want).length() < 1e-5, "{} against {want}", at(&app));
+    // Removed: the sphere stays where it was.
+    let before = at(&app);
+    app.world.entity_mut(scene.sphere).remove::<Wander>();
+    tick_at(&mut app, 2.0);
+    assert_eq!(at(&app), before, "a sphere without a Wander is not moved");
+    // Put back, then made invalid: refused and removed, and not moved by its old terms.
+    app.world.entity_mut(scene.sphere).insert(Wander::seed());
+    tick_at(&mut app, 2.0);
+    let [x, y, z] = seed_translation(2.0);
+    assert!((at(&app) - Vec3::new(x as f32, y as f32, z as f32)).length() < 1e-5);
+    let before = at(&app);
+    app.world.get_mut::<Wander>(scene.sphere).unwrap().axes[0][0].rate = f64::NAN;
+    tick_at(&mut app, 3.0);
+    assert!(
+        app.world.get::<Wander>(scene.sphere).is_none(),
+        "the NaN wander is refused"
+    );
+    assert_eq!(at(&app), before, "nor do its lanes from before move the sphere");
+}
+
+#[test]
 fn wander_stays_within_the_sum_of_amplitudes() {
     let (mut app, scene) = app_with_default_scene();
     // Σ|aᵢ| = 2 + 1.5 + 1 per axis for the seed's path.

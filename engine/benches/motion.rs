@@ -1,4 +1,5 @@
-//! The motion kernels alone, without the ECS: `Wander::position_at` and
+//! The motion kernels alone, without the ECS: `Wander::position_at`, the
+//! same sums from `WanderLanes` (what the wander system runs) and
 //! `Spin::rotation_at` over the spawner's first 100 000 spheres, one thread,
 //! in nanoseconds per sphere: `cargo bench -p engine --bench motion`.
 
@@ -9,6 +10,7 @@ use std::hint::black_box;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use engine::core::motion::{Spin, Wander};
 use engine::core::spawner::spawned_sphere;
+use engine::core::wander_lanes::WanderLanes;
 
 fn motion(c: &mut Criterion) {
     for n in [1_000, 100_000] {
@@ -42,6 +44,15 @@ fn kernels(c: &mut Criterion, n: u32) {
             for w in &wanders {
                 let sum = |a: usize| w.axes[a].iter().map(|s| s.at(t)).sum::<f64>();
                 black_box(w.origin.as_dvec3() + glam::DVec3::new(sum(0), sum(1), sum(2)));
+            }
+        })
+    });
+    let lanes: Vec<WanderLanes> = wanders.iter().map(WanderLanes::new).collect();
+    group.bench_function(format!("wander lanes {n}"), |b| {
+        b.iter(|| {
+            t += 1.0 / 60.0;
+            for l in &lanes {
+                black_box(l.position_at(black_box(t)));
             }
         })
     });

@@ -18,6 +18,7 @@ pub mod spawner;
 pub mod time;
 pub mod trig;
 pub mod validate;
+pub mod wander_lanes;
 
 use bevy_ecs::prelude::*;
 
@@ -32,7 +33,8 @@ pub enum MotionSet {
     /// controller applies its input ([`camera_control`]); then new or changed
     /// components are validated ([`validate`]).
     Time,
-    /// Wander, spin, orbit and colour cycles, each its own system.
+    /// Wander (its lanes packed first), spin, orbit and colour cycles, each
+    /// its own system.
     Motion,
     /// [`components::GlobalTransform`] from [`components::Transform`].
     Propagate,
@@ -107,6 +109,7 @@ impl Plugin for CorePlugin {
         app.add_systems(
             Update,
             (
+                wander_lanes::pack_wander_lanes,
                 motion::wander_system,
                 motion::spin_system,
                 motion::orbit_system,

@@ -11,9 +11,9 @@ use serde::{Deserialize, Serialize};
 
 use super::components::{PointLight, Transform};
 use super::time::{Time, phase};
-use super::trig::{sin, sin_cos, sin_lanes};
+use super::trig::{sin, sin_cos};
+use super::wander_lanes::{TermPair, WanderLanes};
 use crate::error::SceneError;
-use wide::f64x2;
 
 /// One term `amplitude · sin(rate · t + phase)`; checked finite as it is read.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -77,7 +77,11 @@ impl SineTerm {
 }
 
 /// Sums of sines per axis added to `origin`: the sphere's unpredictable path.
+///
+/// Each `Wander` brings a [`WanderLanes`], the same terms laid out for SIMD,
+/// which [`wander_system`] reads.
 #[derive(Component, Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[require(WanderLanes)]
 #[serde(deny_unknown_fields)]
 pub struct Wander {
     /// Centre of the motion (default the origin; a scene file adds the entity's position).
@@ -107,10 +111,12 @@ impl Wander {
     /// Position at time `t`, f64.
     ///
     /// Each axis's terms go two at a time through one SIMD register
-    /// ([`sin_lanes`] on a `wide::f64x2`: the spawner's six terms in 29 ns
-    /// where one by one took 1.6 times as long on the two-core machine,
-    /// `cargo bench -p engine --bench motion`); the sums keep their order, so the result
-    /// equals the sum of [`SineTerm::at`] bit for bit.
+    /// ([`TermPair`]: the spawner's six terms in 29 ns where one by one
+    /// took 1.6 times as long on the two-core machine, `cargo bench -p
+    /// engine --bench motion`); the sums keep their order, so the result
+    /// equals the sum of [`SineTerm::at`] bit for bit. For many entities,
+    /// [`WanderLanes::position_at`] gives the same bits without gathering
+    /// the pairs first.
     pub fn position_at(&self, t: f64) -> DVec3 {
         let [x, y, z] = &self.axes;
         self.origin.as_dvec3() + DVec3::new(axis_sum(x, t), axis_sum(y, t), axis_sum(z, t))
@@ -143,9 +149,7 @@ fn axis_sum(terms: &[SineTerm], t: f64) -> f64 {
     let mut sum = -0.0;
     let mut pairs = terms.chunks_exact(2);
     for pair in &mut pairs {
-        let lanes = |f: fn(&SineTerm) -> f64| f64x2::from([f(&pair[0]), f(&pair[1])]);
-        let angles = lanes(|s| s.rate) * f64x2::splat(t) + lanes(|s| s.phase);
-        let [a, b] = (lanes(|s| s.amplitude) * sin_lanes(angles)).to_array();
+        let [a, b] = TermPair::new(&pair[0], &pair[1]).at(t);
         sum = sum + a + b;
     }
     for term in pairs.remainder() {
@@ -290,11 +294,13 @@ macro_rules! for_each_item {
 // Each motion system evaluates its closed form per entity and assigns only on
 // change, so `Changed<Transform>` means something.
 
-/// Moves [`Wander`] entities' translation.
-pub fn wander_system(time: Res<Time>, mut query: Query<(&Wander, &mut Transform)>) {
+/// Moves [`Wander`] entities' translation, from their [`WanderLanes`]
+/// ([`super::wander_lanes::pack_wander_lanes`] runs first). An entity whose
+/// `Wander` was removed keeps its lanes but is no longer moved.
+pub fn wander_system(time: Res<Time>, mut query: Query<(&WanderLanes, &mut Transform), With<Wander>>) {
     let t = time.seconds;
-    crate::for_each_item!(query, query.iter().len(), |(wander, mut transform)| {
-        let p = wander.position_at(t).as_vec3();
+    crate::for_each_item!(query, query.iter().len(), |(lanes, mut transform)| {
+        let p = lanes.position_at(t).as_vec3();
         if transform.translation != p {
             transform.translation = p;
         }

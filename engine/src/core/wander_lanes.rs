@@ -1,0 +1,235 @@
+//! [`Wander`]'s terms laid out for its hot loop. A `Wander` keeps its terms
+//! as a scene file writes them, one [`SineTerm`] after another; evaluating
+//! that for 100 000 spheres spends most of its time gathering each pair's
+//! rates, phases and amplitudes into SIMD registers. [`WanderLanes`] holds
+//! them already gathered, two terms of one axis to a [`TermPair`], and is
+//! kept in step with its `Wander` by [`pack_wander_lanes`] whenever the
+//! `Wander` is added or changed. The motion system reads only the lanes.
+//!
+//! The sums are the same operations in the same order as
+//! [`Wander::position_at`], so both give the same bits (tested).
+
+use bevy_ecs::prelude::*;
+use glam::DVec3;
+use wide::f64x2;
+
+use super::motion::{SineTerm, Wander};
+use super::trig::sin_lanes;
+
+/// Two terms of one axis, each parameter of both in one `f64x2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TermPair {
+    rate: f64x2,
+    phase: f64x2,
+    amplitude: f64x2,
+}
+
+impl TermPair {
+    /// Pads an axis with an odd number of terms. Its angle is 0·t + 0 = +0
+    /// at any finite t, its sine +0, and its value −0 · (+0) = −0; since
+    /// x + (−0) = x for every x, −0 included, the padded sum keeps every bit.
+    pub const PAD: SineTerm = SineTerm::new(-0.0, 0.0, 0.0);
+
+    /// The pair `(a, b)`.
+    #[inline]
+    pub fn new(a: &SineTerm, b: &SineTerm) -> Self {
+        let lanes = |f: fn(&SineTerm) -> f64| f64x2::from([f(a), f(b)]);
+        Self {
+            rate: lanes(|s| s.rate),
+            phase: lanes(|s| s.phase),
+            amplitude: lanes(|s| s.amplitude),
+        }
+    }
+
+    /// Both terms' values at `t`, `[a, b]`, each equal to [`SineTerm::at`] bit for bit.
+    #[inline]
+    pub fn at(&self, t: f64) -> [f64; 2] {
+        let angles = self.rate * f64x2::splat(t) + self.phase;
+        (self.amplitude * sin_lanes(angles)).to_array()
+    }
+}
+
+/// A [`Wander`] as [`TermPair`]s: each axis's first pair inline (padded
+/// with [`TermPair::PAD`], so an empty axis has one too), any further pairs
+/// on the heap. Added with every `Wander` (a required component) and filled
+/// by [`pack_wander_lanes`].
+///
+/// The spawner's two terms per axis fit inline: the three first pairs are
+/// then evaluated side by side, with no loop, and 100 000 of these take
+/// 17.6 MB where a general list of pairs took 20.8 MB.
+#[derive(Component, Debug, Clone, PartialEq)]
+pub struct WanderLanes {
+    first: [TermPair; 3],
+    origin: glam::Vec3,
+    more: Option<Box<MorePairs>>,
+}
+
+/// The pairs after each axis's first, axis after axis.
+#[derive(Debug, Clone, PartialEq)]
+struct MorePairs {
+    pairs: Vec<TermPair>,
+    /// Where each axis's pairs end in `pairs`.
+    ends: [usize; 3],
+}
+
+impl Default for WanderLanes {
+    /// No terms: the origin, as an empty `Wander`.
+    fn default() -> Self {
+        let pad = TermPair::new(&TermPair::PAD, &TermPair::PAD);
+        Self {
+            first: [pad; 3],
+            origin: glam::Vec3::ZERO,
+            more: None,
+        }
+    }
+}
+
+impl WanderLanes {
+    /// The lanes of `wander`.
+    pub fn new(wander: &Wander) -> Self {
+        let mut lanes = Self::default();
+        lanes.set(wander);
+        lanes
+    }
+
+    /// Refills these lanes from `wander`.
+    pub fn set(&mut self, wander: &Wander) {
+        let pair = |p: &[SineTerm]| {
+            let pad = &TermPair::PAD;
+            TermPair::new(p.first().unwrap_or(pad), p.get(1).unwrap_or(pad))
+        };
+        self.origin = wander.origin;
+        let mut pairs = Vec::new();
+        let mut ends = [0; 3];
+        for ((axis, first), end) in wander.axes.iter().zip(&mut self.first).zip(&mut ends) {
+            *first = pair(axis);
+            pairs.extend(axis.get(2..).unwrap_or_default().chunks(2).map(pair));
+            *end = pairs.len();
+        }
+        self.more = (!pairs.is_empty()).then(|| Box::new(MorePairs { pairs, ends }));
+    }
+
+    /// Position at time `t`: [`Wander::position_at`] of the `Wander` these
+    /// lanes were filled from, bit for bit.
+    #[inline]
+    pub fn position_at(&self, t: f64) -> DVec3 {
+        let mut sums = self.first.map(|p| {
+            let [a, b] = p.at(t);
+            -0.0 + a + b
+        });
+        if let Some(more) = &self.more {
+            let mut start = 0;
+            for (sum, &end) in sums.iter_mut().zip(&more.ends) {
+                for pair in &more.pairs[start..end] {
+                    let [a, b] = pair.at(t);
+                    *sum = *sum + a + b;
+                }
+                start = end;
+            }
+        }
+        self.origin.as_dvec3() + DVec3::from_array(sums)
+    }
+}
+
+/// Refills [`WanderLanes`] from each [`Wander`] added or changed since this
+/// system last ran. It runs after validation, so a refused `Wander` (removed
+/// there) is never packed.
+pub fn pack_wander_lanes(mut query: Query<(&Wander, &mut WanderLanes), Changed<Wander>>) {
+    let at_most = query.iter().size_hint().1.unwrap_or(usize::MAX);
+    crate::for_each_item!(query, at_most, |(wander, mut lanes)| {
+        lanes.set(wander);
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::motion::WanderTerms;
+
+    fn terms(n: usize, k: f64) -> WanderTerms {
+        (0..n)
+            .map(|i| SineTerm::new(0.5 + i as f64 * 0.1, 0.3 + k + i as f64 * 0.77, i as f64 * 1.9 - k))
+            .collect()
+    }
+
+    #[test]
+    fn lanes_give_wanders_bits_for_any_count_of_terms() {
+        let mut wanders: Vec<Wander> = (0..300).map(|i| crate::core::spawner::spawned_sphere(i).2).collect();
+        wanders.push(Wander::seed());
+        for n in 0..12 {
+            let f = n as f64 * 0.37;
+            wanders.push(Wander {
+                origin: glam::Vec3::new(-0.0, 1.5, -2.0),
+                axes: [terms(n, f), terms(11 - n, f + 0.1), terms(n % 3, f + 0.2)],
+            });
+        }
+        // A lone term whose value is −0 (phase −0 at t = 0): the pad must keep its sign.
+        wanders.push(Wander {
+            origin: glam::Vec3::new(-0.0, -0.0, 0.0),
+            axes: [
+                [SineTerm::new(1.0, 1.0, -0.0)].into_iter().collect(),
+                terms(0, 0.0),
+                terms(1, 0.0),
+            ],
+        });
+        for t in [0.0, -3.25, 1.3, 1e3 + 0.7, 1e6 + 0.1, 1e9] {
+            for w in &wanders {
+                let (got, want) = (WanderLanes::new(w).position_at(t), w.position_at(t));
+                assert_eq!(
+                    got.to_array().map(f64::to_bits),
+                    want.to_array().map(f64::to_bits),
+                    "t = {t}: {w:?}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_spawned_spheres_lanes_are_all_inline_and_176_bytes_at_most() {
+        let lanes = WanderLanes::new(&crate::core::spawner::spawned_sphere(11).2);
+        assert!(lanes.more.is_none(), "two terms an axis fit inline");
+        assert!(WanderLanes::new(&Wander::seed()).more.is_some(), "three do not");
+        assert!(
+            std::mem::size_of::<WanderLanes>() <= 176,
+            "{}",
+            std::mem::size_of::<WanderLanes>()
+        );
+    }
+
+    #[test]
+    fn refilling_follows_a_changed_wander() {
+        let mut lanes = WanderLanes::new(&Wander::seed());
+        let w = crate::core::spawner::spawned_sphere(7).2;
+        lanes.set(&w);
+        assert_eq!(lanes, WanderLanes::new(&w));
+        assert_eq!(lanes.position_at(2.5), w.position_at(2.5));
+    }
+
+    #[test]
+    fn packing_runs_for_added_and_changed_wanders_only() {
+        let mut world = World::new();
+        let a = world.spawn(Wander::seed()).id();
+        let b = world.spawn(crate::core::spawner::spawned_sphere(3).2).id();
+        let mut pack = IntoSystem::into_system(pack_wander_lanes);
+        pack.initialize(&mut world);
+        let _ = pack.run((), &mut world);
+        let lanes = |world: &World, e| world.get::<WanderLanes>(e).cloned();
+        assert_eq!(
+            lanes(&world, a),
+            Some(WanderLanes::new(&Wander::seed())),
+            "required and filled"
+        );
+        if let Some(mut w) = world.get_mut::<Wander>(b) {
+            w.origin.x += 1.0;
+        }
+        let changed = world.get::<Wander>(b).cloned();
+        let _ = pack.run((), &mut world);
+        assert_eq!(lanes(&world, b), changed.as_ref().map(WanderLanes::new));
+        // Lanes edited by hand stay as they are while their Wander does not change.
+        if let Some(mut l) = world.get_mut::<WanderLanes>(a) {
+            *l = WanderLanes::default();
+        }
+        let _ = pack.run((), &mut world);
+        assert_eq!(lanes(&world, a), Some(WanderLanes::default()));
+    }
+}
