@@ -351,7 +351,7 @@ mod tests {
     }
 
     #[test]
-    fn wander_in_pairs_equals_the_terms_one_by_one_bit_for_bit() {
+    fn wander_in_pairs_and_its_packed_lanes_equal_the_terms_one_by_one_bit_for_bit() {
         let terms = |n: usize, k: f64| -> WanderTerms {
             (0..n)
                 .map(|i| SineTerm::new(0.5 + i as f64 * 0.1, 0.3 + k + i as f64 * 0.77, i as f64 * 1.9 - k))
@@ -372,14 +372,30 @@ mod tests {
                 axes: [terms(n, f), terms(n + 1, f + 0.1), terms(9 - n, f + 0.2)],
             });
         }
-        for t in [0.0, 1.3, 1e3 + 0.7, 1e6 + 0.1, 1e9] {
+        // Every count from 0 to 11 an axis, beside a −0 origin.
+        for n in 0..12 {
+            let f = n as f64 * 0.37;
+            wanders.push(Wander {
+                origin: Vec3::new(-0.0, 1.5, -2.0),
+                axes: [terms(n, f), terms(11 - n, f + 0.1), terms(n % 3, f + 0.2)],
+            });
+        }
+        // A lone term whose value is −0 (phase −0 at t = 0): the lanes' pad must keep its sign.
+        wanders.push(Wander {
+            origin: Vec3::new(-0.0, -0.0, 0.0),
+            axes: [
+                [SineTerm::new(1.0, 1.0, -0.0)].into_iter().collect(),
+                terms(0, 0.0),
+                terms(1, 0.0),
+            ],
+        });
+        for t in [0.0, -3.25, 1.3, 1e3 + 0.7, 1e6 + 0.1, 1e9] {
             for w in &wanders {
-                let (got, want) = (w.position_at(t), one_by_one(w, t));
-                assert_eq!(
-                    got.to_array().map(f64::to_bits),
-                    want.to_array().map(f64::to_bits),
-                    "t = {t}: {w:?}"
-                );
+                let want = one_by_one(w, t).to_array().map(f64::to_bits);
+                let lanes = WanderLanes::new(w).position_at(t);
+                for got in [w.position_at(t), lanes] {
+                    assert_eq!(got.to_array().map(f64::to_bits), want, "t = {t}: {w:?}");
+                }
             }
         }
     }

@@ -7,7 +7,8 @@
 //! `Wander` is added or changed. The motion system reads only the lanes.
 //!
 //! The sums are the same operations in the same order as
-//! [`Wander::position_at`], so both give the same bits (tested).
+//! [`Wander::position_at`], so both give the same bits (tested in
+//! `motion`'s tests, for 0 to 11 terms an axis).
 
 use bevy_ecs::prelude::*;
 use glam::DVec3;
@@ -144,45 +145,6 @@ pub fn pack_wander_lanes(mut query: Query<(&Wander, &mut WanderLanes), Changed<W
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::motion::WanderTerms;
-
-    fn terms(n: usize, k: f64) -> WanderTerms {
-        (0..n)
-            .map(|i| SineTerm::new(0.5 + i as f64 * 0.1, 0.3 + k + i as f64 * 0.77, i as f64 * 1.9 - k))
-            .collect()
-    }
-
-    #[test]
-    fn lanes_give_wanders_bits_for_any_count_of_terms() {
-        let mut wanders: Vec<Wander> = (0..300).map(|i| crate::core::spawner::spawned_sphere(i).2).collect();
-        wanders.push(Wander::seed());
-        for n in 0..12 {
-            let f = n as f64 * 0.37;
-            wanders.push(Wander {
-                origin: glam::Vec3::new(-0.0, 1.5, -2.0),
-                axes: [terms(n, f), terms(11 - n, f + 0.1), terms(n % 3, f + 0.2)],
-            });
-        }
-        // A lone term whose value is −0 (phase −0 at t = 0): the pad must keep its sign.
-        wanders.push(Wander {
-            origin: glam::Vec3::new(-0.0, -0.0, 0.0),
-            axes: [
-                [SineTerm::new(1.0, 1.0, -0.0)].into_iter().collect(),
-                terms(0, 0.0),
-                terms(1, 0.0),
-            ],
-        });
-        for t in [0.0, -3.25, 1.3, 1e3 + 0.7, 1e6 + 0.1, 1e9] {
-            for w in &wanders {
-                let (got, want) = (WanderLanes::new(w).position_at(t), w.position_at(t));
-                assert_eq!(
-                    got.to_array().map(f64::to_bits),
-                    want.to_array().map(f64::to_bits),
-                    "t = {t}: {w:?}"
-                );
-            }
-        }
-    }
 
     #[test]
     fn a_spawned_spheres_lanes_are_all_inline_and_176_bytes_at_most() {
