@@ -384,7 +384,9 @@ fn the_schedule_order_lists_systems_in_run_order_under_their_sets() {
 
 #[test]
 fn among_thousands_of_spheres_the_invalid_ones_are_refused_in_entity_order() {
-    // From 256 entities the check for changed components runs in parallel.
+    // The check skips a table where nothing changed since it last ran
+    // (its column's summary tick) and scans the others row by row.
+    use engine::core::components::Material;
     use engine::core::motion::Spin;
     use engine::core::spawner::spawned_sphere;
     use engine::core::validate::RejectedInput;
@@ -422,6 +424,39 @@ fn among_thousands_of_spheres_the_invalid_ones_are_refused_in_entity_order() {
     );
     assert!(bad.iter().all(|e| app.world.get::<Spin>(*e).is_none()));
     assert_eq!(app.world.query::<&Spin>().iter(&app.world).count(), 3_000 - bad.len());
+    // Quiet frames refuse nothing more; then a few components go bad in the
+    // middle of the table, edited in reverse entity order.
+    for t in 1..4 {
+        tick_at(&mut app, f64::from(t));
+    }
+    assert_eq!(app.world.resource::<RejectedInput>().0.len(), bad.len());
+    let mut spins = app.world.query::<(Entity, &Spin)>();
+    let mut late: Vec<Entity> = spins
+        .iter(&app.world)
+        .map(|(e, _)| e)
+        .skip(1_500)
+        .step_by(400)
+        .take(3)
+        .collect();
+    for &e in late.iter().rev() {
+        app.world.get_mut::<Spin>(e).unwrap().axis.x = f32::INFINITY;
+    }
+    let dull = late[1];
+    app.world.get_mut::<Material>(dull).unwrap().roughness = f32::NAN;
+    tick_at(&mut app, 4.0);
+    let rejected = &app.world.resource::<RejectedInput>().0[bad.len()..];
+    let spins_refused: Vec<Entity> = rejected.iter().filter(|r| r.1 == "Spin").map(|r| r.0).collect();
+    late.sort_by_key(|e| e.index());
+    assert_eq!(spins_refused, late, "each edited spin once, in entity order");
+    assert_eq!(
+        rejected
+            .iter()
+            .filter(|r| r.1 == "Material")
+            .map(|r| r.0)
+            .collect::<Vec<_>>(),
+        [dull]
+    );
+    assert_eq!(rejected.len(), 4);
 }
 
 #[test]

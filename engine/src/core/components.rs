@@ -29,6 +29,7 @@ pub const MAX_BANDS: u32 = 4096;
 /// assert!(Sphere::new(-1.0, 40, 40).is_err());
 /// ```
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 pub struct Sphere {
     /// Radius in world units.
     pub radius: f32,
@@ -62,6 +63,7 @@ impl Sphere {
 
 /// A flat rectangle in its local XZ plane with normal +Y: the shadow receiver.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 pub struct Plane {
     /// Half its size along local X and Z.
     pub half_extent: Vec2,
@@ -77,6 +79,7 @@ impl Plane {
 
 /// Metallic-roughness PBR material.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 #[serde(default, deny_unknown_fields)]
 pub struct Material {
     /// Linear base colour (albedo for dielectrics, F0 for metals).
@@ -270,6 +273,7 @@ impl ShadowBox {
 /// radiance arriving at every surface. Each light adds its own ambient term
 /// `ambient × color × base colour`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 pub struct PointLight {
     /// Linear colour, each channel in [0, 1] (driven by a colour cycle in the default scene).
     pub color: Vec3,
@@ -303,6 +307,7 @@ impl PointLight {
 
 /// A perspective camera looking from `eye` at `target`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 #[serde(deny_unknown_fields)]
 pub struct Camera {
     /// Position.

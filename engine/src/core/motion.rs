@@ -81,6 +81,7 @@ impl SineTerm {
 /// Each `Wander` brings a [`WanderLanes`], the same terms laid out for SIMD,
 /// which [`wander_system`] reads.
 #[derive(Component, Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 #[require(WanderLanes)]
 #[serde(deny_unknown_fields)]
 pub struct Wander {
@@ -160,6 +161,7 @@ fn axis_sum(terms: &[SineTerm], t: f64) -> f64 {
 
 /// Rotation about `axis` by `rate · t + phase`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 #[serde(deny_unknown_fields)]
 pub struct Spin {
     /// Rotation axis (normalised when used).
@@ -191,6 +193,7 @@ impl Spin {
 
 /// Circular motion in a horizontal plane: `centre + (r cos(ωt+φ), h, r sin(ωt+φ))`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 #[serde(deny_unknown_fields)]
 pub struct Orbit {
     /// Centre of the circle (its height is added to `height`).
@@ -231,6 +234,7 @@ impl Orbit {
 
 /// A light colour cycling per channel: `mean + amplitude · sin(rate · t + phaseₖ)`.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[component(summary_tick)]
 #[serde(deny_unknown_fields)]
 pub struct ColorCycle {
     /// Radians per second.

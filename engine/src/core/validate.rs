@@ -4,6 +4,7 @@
 //! [`RejectedInput`], so no NaN or impossible value ever reaches motion or
 //! the GPU, whoever spawned it (a scene file, the UI, user code).
 
+use bevy_ecs::change_detection::ContiguousRef;
 use bevy_ecs::prelude::*;
 
 use super::components::{Camera, Material, Plane, PointLight, Sphere};
@@ -35,37 +36,47 @@ pub struct RejectedInput(pub Vec<(Entity, &'static str, SceneError)>);
 
 /// Removes `T` from every entity where it was added or changed with invalid values.
 ///
-/// Finding the changed ones is a pass over every entity with a `T` (bevy
-/// compares each one's change tick): from [`super::motion::PARALLEL_FROM`]
-/// entities the pass is split over the compute pool.
+/// Finding the changed ones would be a pass over every entity with a `T`
+/// (bevy compares each one's change tick). The scene components keep a
+/// summary tick per table column (`#[component(summary_tick)]`: the newest
+/// change to any of its rows), so a table where no `T` changed since this
+/// system last ran is skipped whole, and only the tables with a change are
+/// scanned, row by row. Refusals are reported in entity order.
 pub fn reject_invalid<T: Component + Validate>(
-    query: Query<(Entity, &T), Changed<T>>,
+    query: Query<(Entity, Ref<T>)>,
     mut commands: Commands,
     mut rejected: ResMut<RejectedInput>,
 ) {
-    let at_most = query.iter().size_hint().1.unwrap_or(usize::MAX);
     let mut refused = Vec::new();
-    if at_most >= super::motion::PARALLEL_FROM {
-        let found = std::sync::Mutex::new(Vec::new());
-        query.par_iter().for_each(|(entity, component)| {
-            if let Err(e) = component.validate() {
-                found
-                    .lock()
-                    .unwrap_or_else(std::sync::PoisonError::into_inner)
-                    .push((entity, e));
+    let mut check = |entity: Entity, component: &T| {
+        if let Err(e) = component.validate() {
+            refused.push((entity, e));
+        }
+    };
+    match query.contiguous_iter() {
+        Ok(tables) => {
+            for (entities, components) in tables {
+                let (components, ticks) = ContiguousRef::split(components);
+                if ticks.summary_tick_is_changed() == Some(false) {
+                    continue;
+                }
+                for ((entity, component), changed) in entities.iter().zip(components).zip(ticks.is_changed_iter()) {
+                    if changed {
+                        check(*entity, component);
+                    }
+                }
             }
-        });
-        refused = found.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
-        // The pool's order is not the entities': report them by index, as
-        // the sequential pass over a table would.
-        refused.sort_by_key(|(entity, _)| entity.index());
-    } else {
-        for (entity, component) in &query {
-            if let Err(e) = component.validate() {
-                refused.push((entity, e));
+        }
+        // Only a component stored in sparse sets makes a query not dense.
+        Err(_) => {
+            for (entity, component) in &query {
+                if component.is_changed() {
+                    check(entity, &component);
+                }
             }
         }
     }
+    refused.sort_by_key(|(entity, _)| entity.index());
     for (entity, e) in refused {
         let name = std::any::type_name::<T>().rsplit("::").next().unwrap_or("component");
         log::error!("entity {entity}: {name} refused: {e}");
