@@ -10,6 +10,7 @@
 //! [`Wander::position_at`], so both give the same bits (tested in
 //! `motion`'s tests, for 0 to 11 terms an axis).
 
+use bevy_ecs::change_detection::ContiguousRef;
 use bevy_ecs::prelude::*;
 use glam::DVec3;
 use wide::f64x2;
@@ -135,11 +136,31 @@ impl WanderLanes {
 /// Refills [`WanderLanes`] from each [`Wander`] added or changed since this
 /// system last ran. It runs after validation, so a refused `Wander` (removed
 /// there) is never packed.
-pub fn pack_wander_lanes(mut query: Query<(&Wander, &mut WanderLanes), Changed<Wander>>) {
+///
+/// Most frames change no `Wander`, and `Changed<Wander>` would still compare
+/// every entity's change tick to learn that. `Wander` keeps a summary tick
+/// per table column, so a frame where no table's summary moved returns
+/// before the scan; otherwise the changed ones are found and refilled as
+/// before, in parallel when there are many.
+pub fn pack_wander_lanes(wanders: Query<Ref<Wander>>, mut query: Query<(&Wander, &mut WanderLanes), Changed<Wander>>) {
+    if no_table_changed(&wanders) {
+        return;
+    }
     let at_most = query.iter().size_hint().1.unwrap_or(usize::MAX);
     crate::for_each_item!(query, at_most, |(wander, mut lanes)| {
         lanes.set(wander);
     });
+}
+
+/// True when every table holding a `Wander` says, by its summary tick, that
+/// none of its rows changed since this system last ran. A query that cannot
+/// be walked by table (never the case for `Wander`, stored in tables) answers
+/// false, so the caller scans.
+fn no_table_changed(wanders: &Query<Ref<Wander>>) -> bool {
+    match wanders.contiguous_iter() {
+        Ok(mut tables) => tables.all(|column| ContiguousRef::split(column).1.summary_tick_is_changed() == Some(false)),
+        Err(_) => false,
+    }
 }
 
 #[cfg(test)]
@@ -193,5 +214,36 @@ mod tests {
         }
         let _ = pack.run((), &mut world);
         assert_eq!(lanes(&world, a), Some(WanderLanes::default()));
+    }
+
+    /// A marker that puts its entities in a table of their own.
+    #[derive(Component)]
+    struct OtherTable;
+
+    #[test]
+    fn a_change_in_one_table_after_quiet_frames_is_packed() {
+        // 400 added wanders are packed in parallel on the first run.
+        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        let mut world = World::new();
+        let spawned = |i| crate::core::spawner::spawned_sphere(i).2;
+        for i in 0..200 {
+            world.spawn(spawned(i));
+        }
+        let others: Vec<Entity> = (200..400).map(|i| world.spawn((spawned(i), OtherTable)).id()).collect();
+        let mut pack = IntoSystem::into_system(pack_wander_lanes);
+        pack.initialize(&mut world);
+        for _ in 0..3 {
+            let _ = pack.run((), &mut world);
+        }
+        let middle = others[100];
+        if let Some(mut w) = world.get_mut::<Wander>(middle) {
+            w.origin.y -= 2.0;
+        }
+        let _ = pack.run((), &mut world);
+        let wander = world.get::<Wander>(middle).cloned();
+        assert_eq!(
+            world.get::<WanderLanes>(middle).cloned(),
+            wander.as_ref().map(WanderLanes::new)
+        );
     }
 }
