@@ -299,6 +299,33 @@ pub enum BenchKind {
     Budget,
 }
 
+/// A part of `bench perf`.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfPart {
+    /// The default scene at each target size, beside the clear-and-resolve floor.
+    Targets,
+    /// Sphere scaling in the spawner's crowded cloud (with the peer).
+    Cloud,
+    /// Sphere scaling in the field, every sphere in view.
+    Field,
+    /// The largest cloud of meshes again, LOD off.
+    NoLod,
+    /// One sphere's bands, 8 to 256.
+    Bands,
+}
+
+impl PerfPart {
+    /// Every part, in the order they run.
+    pub const ALL: [PerfPart; 5] = [Self::Targets, Self::Cloud, Self::Field, Self::NoLod, Self::Bands];
+}
+
+impl std::fmt::Display for PerfPart {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.to_possible_value().expect("no variant is skipped");
+        f.write_str(v.get_name())
+    }
+}
+
 /// Options of `game bench`.
 #[derive(Args, Debug, Clone)]
 pub struct BenchArgs {
@@ -345,6 +372,12 @@ pub struct BenchArgs {
     /// (its cell then reads "—" and the run goes on).
     #[arg(long, default_value_t = 120.0, value_parser = parse_seconds)]
     pub peer_timeout: f64,
+    /// `perf`: which parts to run (default all): `targets` (the default
+    /// scene per size, beside the floor), `cloud` and `field` (the sphere
+    /// scaling in each layout), `no-lod` (the largest cloud of meshes with
+    /// LOD off), `bands`.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = PerfPart::ALL)]
+    pub parts: Vec<PerfPart>,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
     pub budgets: Vec<f64>,

@@ -29,7 +29,7 @@ use engine::render::context::GpuContext;
 use engine::render::lod::LodSettings;
 use engine::render::{RenderSettings, SkipMode};
 
-use crate::cli::BenchArgs;
+use crate::cli::{BenchArgs, PerfPart};
 use crate::output::{AppError, check_writable, write_atomic};
 
 /// Shadow map side of the targets' scene.
@@ -109,9 +109,11 @@ fn measured(
     setup: &dyn Fn(&mut bevy_ecs::world::World),
 ) -> Result<FrameCost, engine::EngineError> {
     let c = engine::lab::perf::measure(ctx, size, msaa, frames, setup)?;
+    let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
     eprintln!(
-        "  → GPU {} ms, CPU {:.3} ms, {:.1} fps, {} triangles",
+        "  → GPU {} ms ({}), CPU {:.3} ms, {:.1} fps, {} triangles",
         ms(c.gpu_ms),
+        passes.join(", "),
         c.cpu_ms,
         c.fps,
         c.stats.triangles
@@ -127,6 +129,10 @@ fn ms(v: Option<f64>) -> String {
 /// run as `PEER WIDTH HEIGHT FRAMES MAP` with `PEER_N` extra cloud spheres.
 struct Peer {
     binary: PathBuf,
+    /// `WGPU_BACKEND` for the peer: the user's, else the engine's adapter's
+    /// backend, so both run on the same API (its README runs it so; with none
+    /// set, every run of it crashed on the H200 machine).
+    backend: String,
     /// How long one run may take.
     timeout: std::time::Duration,
 }
@@ -146,6 +152,7 @@ impl Peer {
         let spawned = std::process::Command::new(&self.binary)
             .args([width, height, frames, MAP].map(|v| v.to_string()))
             .env("PEER_N", extra.to_string())
+            .env("WGPU_BACKEND", &self.backend)
             .stdin(std::process::Stdio::null())
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
@@ -184,27 +191,33 @@ impl Peer {
             }
         };
         let (text, errors) = (stdout.join().unwrap_or_default(), stderr.join().unwrap_or_default());
-        match status {
-            None => {
-                eprintln!(
-                    "peer stopped after {:.0} s ({extra} extra spheres, {width}×{height})",
-                    self.timeout.as_secs_f64()
-                );
-                return None;
-            }
-            Some(s) if !s.success() => {
-                eprintln!("peer failed ({s}): {}", errors.trim());
-                return None;
-            }
-            Some(_) => {}
-        }
+        let Some(status) = status else {
+            eprintln!(
+                "peer stopped after {:.0} s ({extra} extra spheres, {width}×{height})",
+                self.timeout.as_secs_f64()
+            );
+            return None;
+        };
         let run = parse_peer(&text);
-        match run {
-            Some(r) => eprintln!("  → peer {:.3} ms / frame, {:.1} fps", r.ms, r.fps),
-            None => eprintln!("peer printed no timing: {}", text.trim()),
+        match (status.success(), run) {
+            // Its frames were timed before it failed (e.g. while shutting down): keep them, and say so.
+            (false, Some(r)) => eprintln!(
+                "  → peer {:.3} ms / frame, {:.1} fps (then it failed: {status}: {})",
+                r.ms,
+                r.fps,
+                last_line(&errors)
+            ),
+            (false, None) => eprintln!("peer failed ({status}): {}", errors.trim()),
+            (true, Some(r)) => eprintln!("  → peer {:.3} ms / frame, {:.1} fps", r.ms, r.fps),
+            (true, None) => eprintln!("peer printed no timing: {}", text.trim()),
         }
         run
     }
+}
+
+/// The last non-empty line of a text, or "" (the gist of an error report).
+fn last_line(text: &str) -> &str {
+    text.lines().rev().map(str::trim).find(|l| !l.is_empty()).unwrap_or("")
 }
 
 /// The timing line of the peer: `bevy peer: N frames, X ms/frame, Y fps`.
@@ -317,11 +330,16 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         }
         Some(p) => Some(Peer {
             binary: p.clone(),
+            backend: String::new(),
             timeout: std::time::Duration::from_secs_f64(args.peer_timeout),
         }),
         None => None,
     };
     let ctx = GpuContext::new_headless()?;
+    let peer = peer.map(|p| Peer {
+        backend: std::env::var("WGPU_BACKEND").unwrap_or_else(|_| ctx.info.backend.to_str().to_owned()),
+        ..p
+    });
     let frames = args.frames;
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -336,6 +354,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         Some(&last) if args.quick || !args.sizes.is_empty() => (last, last),
         _ => ((1920, 1080), (1280, 720)),
     };
+    let has = |part: PerfPart| args.parts.contains(&part);
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
         "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
@@ -348,10 +367,12 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             ""
         }
     );
-    text += "| target | spheres | GPU ms / frame | shadow | lit | compute | floor (clear + resolve) | ratio to floor | CPU ms / frame | fps | peer fps | fps ÷ peer |\n";
-    text += "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+    if has(PerfPart::Targets) {
+        text += "| target | spheres | GPU ms / frame | shadow | lit | compute | floor (clear + resolve) | ratio to floor | CPU ms / frame | fps | peer fps | fps ÷ peer |\n";
+        text += "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n";
+    }
     let mut csv_text = String::from("series,work,gpu_ms,cpu_ms,fps,draws,triangles\n");
-    for &(w, h) in &sizes {
+    for &(w, h) in sizes.iter().filter(|_| has(PerfPart::Targets)) {
         eprintln!("{w}×{h}");
         let mut f = measured(&ctx, (w, h), MSAA, frames, &floor)?;
         // The forced mode also dispatches the compute job each frame; the
@@ -412,7 +433,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let aspect = sphere_size.0 as f32 / sphere_size.1 as f32;
     let (mut scaling, mut peers) = (Vec::new(), Vec::new());
     for &n in &counts {
-        for mode in SphereMode::ALL {
+        for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Cloud)) {
             eprintln!("{n} spheres, cloud, {}", mode.label());
             let cost = measured(&ctx, sphere_size, MSAA, frames, &scene(mode, n - 1, None, true))?;
             scaling.push(Line {
@@ -422,11 +443,11 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
                 cost,
             });
         }
-        if let Some(p) = &peer {
+        if let Some(p) = peer.as_ref().filter(|_| has(PerfPart::Cloud)) {
             eprintln!("{n} spheres, cloud, peer");
             peers.push((n, p.run(sphere_size, frames, n - 1)));
         }
-        for mode in SphereMode::ALL {
+        for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Field)) {
             eprintln!("{n} spheres, field, {}", mode.label());
             let cost = measured(&ctx, sphere_size, MSAA, frames, &field(mode, n, aspect))?;
             scaling.push(Line {
@@ -437,21 +458,27 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             });
         }
     }
-    eprintln!("{max} spheres, cloud, mesh, LOD off");
-    let no_lod = Line {
-        series: "cloud mesh without LOD".into(),
-        what: format!("{max} spheres, LOD off"),
-        work: f64::from(max),
-        cost: measured(
-            &ctx,
-            sphere_size,
-            MSAA,
-            frames,
-            &scene(SphereMode::Mesh, max - 1, None, false),
-        )?,
-    };
+    let mut no_lod = None;
+    if has(PerfPart::NoLod) {
+        eprintln!("{max} spheres, cloud, mesh, LOD off");
+        no_lod = Some(Line {
+            series: "cloud mesh without LOD".into(),
+            what: format!("{max} spheres, LOD off"),
+            work: f64::from(max),
+            cost: measured(
+                &ctx,
+                sphere_size,
+                MSAA,
+                frames,
+                &scene(SphereMode::Mesh, max - 1, None, false),
+            )?,
+        });
+    }
     let mut bands = Vec::new();
-    for b in [8u32, 16, 32, 64, 128, 256] {
+    for b in [8u32, 16, 32, 64, 128, 256]
+        .into_iter()
+        .filter(|_| has(PerfPart::Bands))
+    {
         eprintln!("{b} bands");
         let cost = measured(
             &ctx,
@@ -468,14 +495,16 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         });
     }
     let peer_of = |n: f64| peers.iter().find(|(k, _)| f64::from(*k) == n).and_then(|(_, r)| *r);
-    text += &format!(
-        "\n| spheres ({}×{}; LOD {} px) | layout | mode | draws | triangles | GPU ms / frame | CPU ms / frame | fps | peer fps | fps ÷ peer |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
-        sphere_size.0,
-        sphere_size.1,
-        LodSettings::default().max_error_px
-    );
     let mut rows = scaling.clone();
-    rows.push(no_lod);
+    rows.extend(no_lod);
+    if !rows.is_empty() {
+        text += &format!(
+            "\n| spheres ({}×{}; LOD {} px) | layout | mode | draws | triangles | GPU ms / frame | CPU ms / frame | fps | peer fps | fps ÷ peer |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+            sphere_size.0,
+            sphere_size.1,
+            LodSettings::default().max_error_px
+        );
+    }
     for l in &rows {
         let (layout, mode) = l.series.split_once(' ').unwrap_or((&l.series, ""));
         let peer_run = if layout == "cloud" { peer_of(l.work) } else { None };
@@ -490,10 +519,12 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             peer_cells(peer_run, l.cost.fps)
         );
     }
-    text += &format!(
-        "\n| one sphere's bands, LOD off ({}×{}) | draws | triangles | GPU ms / frame | CPU ms / frame | fps |\n| --- | ---: | ---: | ---: | ---: | ---: |\n",
-        band_size.0, band_size.1
-    );
+    if !bands.is_empty() {
+        text += &format!(
+            "\n| one sphere's bands, LOD off ({}×{}) | draws | triangles | GPU ms / frame | CPU ms / frame | fps |\n| --- | ---: | ---: | ---: | ---: | ---: |\n",
+            band_size.0, band_size.1
+        );
+    }
     for l in &bands {
         text += &format!(
             "| {} | {} | {} | {} | {:.3} | {:.1} |\n",
@@ -526,6 +557,14 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     print!("{text}");
     write_atomic(&md, text.as_bytes())?;
     write_atomic(&csv, csv_text.as_bytes())?;
+    if plotted.is_empty() {
+        eprintln!(
+            "wrote {} and {} (no sphere scaling to plot)",
+            md.display(),
+            csv.display()
+        );
+        return Ok(());
+    }
     plot(&png, &plotted, &ctx.describe()).map_err(|e| AppError::Runtime(format!("plot {}: {e}", png.display())))?;
     eprintln!("wrote {}, {} and {}", md.display(), csv.display(), png.display());
     Ok(())

@@ -662,6 +662,70 @@ fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     assert_eq!(o.status.code(), Some(2), "a missing peer is refused: {}", stderr(&o));
 }
 
+#[test]
+fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
+    let dir = out_dir("bench_perf_parts");
+    let md = dir.join("targets.md");
+    let backend_file = dir.join("backend.txt");
+    let _ = std::fs::remove_file(&backend_file);
+    let _ = std::fs::remove_file(md.with_extension("png"));
+    // A peer that reports its timing and then crashes, as the Bevy peer can
+    // while shutting down; it notes the backend it was given.
+    let peer = dir.join("crashing-peer.sh");
+    std::fs::write(
+        &peer,
+        format!(
+            "#!/bin/sh\nprintf %s \"$WGPU_BACKEND\" > '{}'\necho \"bevy peer: $3 frames, 50.000 ms/frame, 20 fps\"\necho 'corrupted double-linked list' >&2\nkill -ABRT $$\n",
+            backend_file.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(&peer, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let o = game()
+        .args(["bench", "perf", "--quick", "--frames", "2", "--parts", "targets"])
+        .arg("--peer")
+        .arg(&peer)
+        .arg("--out")
+        .arg(&md)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = stderr(&o);
+    let table = std::fs::read_to_string(&md).unwrap();
+    assert!(table.contains("| 320×240 | exact |"), "{table}");
+    assert!(
+        !table.contains("| spheres ("),
+        "only the targets were asked for: {table}"
+    );
+    assert!(!table.contains("bands"), "only the targets were asked for: {table}");
+    assert!(!md.with_extension("png").exists(), "no scaling, so no plot");
+    // The timing it printed before crashing is kept, and the crash is told.
+    let row = table.lines().find(|l| l.starts_with("| 320×240 | exact |")).unwrap();
+    assert_eq!(row.split('|').nth(11).map(str::trim), Some("20.0"), "{table}");
+    assert!(log.contains("then it failed"), "{log}");
+    // It ran on the engine's backend (or the one the user set).
+    let given = std::fs::read_to_string(&backend_file).expect("the peer ran");
+    let adapter = log
+        .lines()
+        .find(|l| l.starts_with("adapter: "))
+        .expect("the adapter line");
+    let expected = std::env::var("WGPU_BACKEND").unwrap_or_else(|_| {
+        let backend = adapter.rsplit_once('(').map(|(_, b)| b).unwrap_or("");
+        backend.split(',').next().unwrap_or("").to_lowercase()
+    });
+    assert_eq!(given, expected, "{adapter}");
+    assert!(
+        ["vulkan", "gl"].contains(&given.as_str()) || std::env::var("WGPU_BACKEND").is_ok(),
+        "{given}"
+    );
+    // An unknown part is refused.
+    let o = game()
+        .args(["bench", "perf", "--quick", "--parts", "sky"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+}
+
 /// The README's listing of a frame, between its two markers.
 fn readme_schedule() -> String {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
