@@ -575,28 +575,37 @@ fn the_window_respects_the_scale_factor() {
     assert_eq!(shot.dimensions(), (600, 450), "physical pixels at scale 1.5");
 }
 
+/// A stand-in for the peer engine at `path`: a shell script running `body`.
+fn stand_in_peer(path: &std::path::Path, body: &str) -> std::path::PathBuf {
+    std::fs::write(path, format!("#!/bin/sh\n{body}\n")).unwrap();
+    std::fs::set_permissions(path, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    path.to_owned()
+}
+
+/// `game bench perf --quick --frames 2` beside `peer`, writing `md`, with `extra` arguments.
+fn bench_perf_quick(peer: &std::path::Path, md: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    game()
+        .args(["bench", "perf", "--quick", "--frames", "2"])
+        .args(extra)
+        .arg("--peer")
+        .arg(peer)
+        .arg("--out")
+        .arg(md)
+        .output()
+        .unwrap()
+}
+
 #[test]
 fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     let dir = out_dir("bench_perf");
     let md = dir.join("quick.md");
     // A stand-in for the peer engine: prints its timing line as the Bevy peer does.
-    let peer = dir.join("peer.sh");
-    std::fs::write(
-        &peer,
+    let peer = stand_in_peer(
+        &dir.join("peer.sh"),
         // With 9 extra spheres it hangs: `--peer-timeout` must stop it and go on.
-        "#!/bin/sh\n[ \"$PEER_N\" = 9 ] && exec sleep 60\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps\"\n",
-    )
-    .unwrap();
-    std::fs::set_permissions(&peer, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let o = game()
-        .args(["bench", "perf", "--quick", "--frames", "2", "--max-spheres", "10"])
-        .args(["--peer-timeout", "3"])
-        .arg("--peer")
-        .arg(&peer)
-        .arg("--out")
-        .arg(&md)
-        .output()
-        .unwrap();
+        "[ \"$PEER_N\" = 9 ] && exec sleep 60\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps\"",
+    );
+    let o = bench_perf_quick(&peer, &md, &["--max-spheres", "10", "--peer-timeout", "3"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = std::fs::read_to_string(&md).unwrap();
     for row in [
@@ -671,24 +680,14 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
     let _ = std::fs::remove_file(md.with_extension("png"));
     // A peer that reports its timing and then crashes, as the Bevy peer can
     // while shutting down; it notes the backend it was given.
-    let peer = dir.join("crashing-peer.sh");
-    std::fs::write(
-        &peer,
-        format!(
-            "#!/bin/sh\nprintf %s \"$WGPU_BACKEND\" > '{}'\necho \"bevy peer: $3 frames, 50.000 ms/frame, 20 fps\"\necho 'corrupted double-linked list' >&2\nkill -ABRT $$\n",
+    let peer = stand_in_peer(
+        &dir.join("crashing-peer.sh"),
+        &format!(
+            "printf %s \"$WGPU_BACKEND\" > '{}'\necho \"bevy peer: $3 frames, 50.000 ms/frame, 20 fps\"\necho 'corrupted double-linked list' >&2\nkill -ABRT $$",
             backend_file.display()
         ),
-    )
-    .unwrap();
-    std::fs::set_permissions(&peer, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let o = game()
-        .args(["bench", "perf", "--quick", "--frames", "2", "--parts", "targets"])
-        .arg("--peer")
-        .arg(&peer)
-        .arg("--out")
-        .arg(&md)
-        .output()
-        .unwrap();
+    );
+    let o = bench_perf_quick(&peer, &md, &["--parts", "targets"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let log = stderr(&o);
     let table = std::fs::read_to_string(&md).unwrap();
