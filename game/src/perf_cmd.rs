@@ -16,7 +16,9 @@
 //!   (`../shared/peers/bevy-sphere`), run right after the engine's rows of
 //!   each target and cloud size: its frames per second beside the engine's.
 //!
-//! Writes a Markdown table, a CSV and a log–log plot of time against spheres.
+//! Writes a Markdown table, a CSV and a log–log plot of time against spheres;
+//! the table and the CSV also after each target, sphere count and band
+//! count, marked partial, so a run stopped midway keeps what it measured.
 
 use std::path::{Path, PathBuf};
 
@@ -422,6 +424,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
                 p.fps
             );
         }
+        save_partial(&md, &csv, SoFar::NONE.report(&text, &csv_text, sphere_size, band_size))?;
     }
     let max = args.max_spheres.max(1);
     let mut counts = Vec::new();
@@ -457,6 +460,12 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
                 cost,
             });
         }
+        let sofar = SoFar {
+            scaling: &scaling,
+            peers: &peers,
+            ..SoFar::NONE
+        };
+        save_partial(&md, &csv, sofar.report(&text, &csv_text, sphere_size, band_size))?;
     }
     let mut no_lod = None;
     if has(PerfPart::NoLod) {
@@ -493,67 +502,23 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             work: f64::from(b * b),
             cost,
         });
+        let sofar = SoFar {
+            scaling: &scaling,
+            peers: &peers,
+            no_lod: no_lod.as_ref(),
+            bands: &bands,
+        };
+        save_partial(&md, &csv, sofar.report(&text, &csv_text, sphere_size, band_size))?;
     }
-    let peer_of = |n: f64| peers.iter().find(|(k, _)| f64::from(*k) == n).and_then(|(_, r)| *r);
-    let mut rows = scaling.clone();
-    rows.extend(no_lod);
-    if !rows.is_empty() {
-        text += &format!(
-            "\n| spheres ({}×{}; LOD {} px) | layout | mode | draws | triangles | GPU ms / frame | CPU ms / frame | fps | peer fps | fps ÷ peer |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
-            sphere_size.0,
-            sphere_size.1,
-            LodSettings::default().max_error_px
-        );
-    }
-    for l in &rows {
-        let (layout, mode) = l.series.split_once(' ').unwrap_or((&l.series, ""));
-        let peer_run = if layout == "cloud" { peer_of(l.work) } else { None };
-        text += &format!(
-            "| {} | {layout} | {mode} | {} | {} | {} | {:.3} | {:.1} | {} |\n",
-            l.what,
-            l.cost.stats.draws,
-            l.cost.stats.triangles,
-            ms(l.cost.gpu_ms),
-            l.cost.cpu_ms,
-            l.cost.fps,
-            peer_cells(peer_run, l.cost.fps)
-        );
-    }
-    if !bands.is_empty() {
-        text += &format!(
-            "\n| one sphere's bands, LOD off ({}×{}) | draws | triangles | GPU ms / frame | CPU ms / frame | fps |\n| --- | ---: | ---: | ---: | ---: | ---: |\n",
-            band_size.0, band_size.1
-        );
-    }
-    for l in &bands {
-        text += &format!(
-            "| {} | {} | {} | {} | {:.3} | {:.1} |\n",
-            l.what,
-            l.cost.stats.draws,
-            l.cost.stats.triangles,
-            ms(l.cost.gpu_ms),
-            l.cost.cpu_ms,
-            l.cost.fps
-        );
-    }
+    let sofar = SoFar {
+        scaling: &scaling,
+        peers: &peers,
+        no_lod: no_lod.as_ref(),
+        bands: &bands,
+    };
+    let (text, csv_text) = sofar.report(&text, &csv_text, sphere_size, band_size);
     let mut plotted = scaling;
     plotted.extend(peers.iter().filter_map(|&(n, r)| r.map(|r| peer_line(r, n))));
-    for l in rows
-        .iter()
-        .chain(&bands)
-        .chain(plotted.iter().filter(|l| l.series == "peer cloud"))
-    {
-        csv_text += &format!(
-            "{},{},{},{:.4},{:.1},{},{}\n",
-            l.series,
-            l.work,
-            ms(l.cost.gpu_ms),
-            l.cost.cpu_ms,
-            l.cost.fps,
-            l.cost.stats.draws,
-            l.cost.stats.triangles
-        );
-    }
     print!("{text}");
     write_atomic(&md, text.as_bytes())?;
     write_atomic(&csv, csv_text.as_bytes())?;
@@ -568,6 +533,104 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     plot(&png, &plotted, &ctx.describe()).map_err(|e| AppError::Runtime(format!("plot {}: {e}", png.display())))?;
     eprintln!("wrote {}, {} and {}", md.display(), csv.display(), png.display());
     Ok(())
+}
+
+/// Writes the report so far, marked as partial: a run stopped midway (by a
+/// time limit, or a machine taken back) keeps what it measured. The last
+/// write, when the run ends, replaces it whole.
+fn save_partial(md: &Path, csv: &Path, (text, csv_text): (String, String)) -> Result<(), AppError> {
+    write_atomic(md, format!("{text}\n{PARTIAL}\n").as_bytes())?;
+    write_atomic(csv, csv_text.as_bytes())
+}
+
+/// The line that marks a report written before its run ended.
+const PARTIAL: &str = "*Partial: written before the run ended; what follows it was not measured.*";
+
+/// What the sphere and band parts have measured so far.
+struct SoFar<'a> {
+    scaling: &'a [Line],
+    peers: &'a [(u32, Option<PeerRun>)],
+    no_lod: Option<&'a Line>,
+    bands: &'a [Line],
+}
+
+impl SoFar<'_> {
+    /// Nothing yet.
+    const NONE: SoFar<'static> = SoFar {
+        scaling: &[],
+        peers: &[],
+        no_lod: None,
+        bands: &[],
+    };
+
+    /// The whole report: the targets' Markdown and CSV (`targets`,
+    /// `targets_csv`) followed by the tables and rows of what is here.
+    fn report(
+        &self,
+        targets: &str,
+        targets_csv: &str,
+        sphere_size: (u32, u32),
+        band_size: (u32, u32),
+    ) -> (String, String) {
+        let (mut text, mut csv_text) = (targets.to_owned(), targets_csv.to_owned());
+        let (peers, bands) = (self.peers, self.bands);
+        let peer_of = |n: f64| peers.iter().find(|(k, _)| f64::from(*k) == n).and_then(|(_, r)| *r);
+        let mut rows = self.scaling.to_vec();
+        rows.extend(self.no_lod.cloned());
+        if !rows.is_empty() {
+            text += &format!(
+                "\n| spheres ({}×{}; LOD {} px) | layout | mode | draws | triangles | GPU ms / frame | CPU ms / frame | fps | peer fps | fps ÷ peer |\n| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+                sphere_size.0,
+                sphere_size.1,
+                LodSettings::default().max_error_px
+            );
+        }
+        for l in &rows {
+            let (layout, mode) = l.series.split_once(' ').unwrap_or((&l.series, ""));
+            let peer_run = if layout == "cloud" { peer_of(l.work) } else { None };
+            text += &format!(
+                "| {} | {layout} | {mode} | {} | {} | {} | {:.3} | {:.1} | {} |\n",
+                l.what,
+                l.cost.stats.draws,
+                l.cost.stats.triangles,
+                ms(l.cost.gpu_ms),
+                l.cost.cpu_ms,
+                l.cost.fps,
+                peer_cells(peer_run, l.cost.fps)
+            );
+        }
+        if !bands.is_empty() {
+            text += &format!(
+                "\n| one sphere's bands, LOD off ({}×{}) | draws | triangles | GPU ms / frame | CPU ms / frame | fps |\n| --- | ---: | ---: | ---: | ---: | ---: |\n",
+                band_size.0, band_size.1
+            );
+        }
+        for l in bands {
+            text += &format!(
+                "| {} | {} | {} | {} | {:.3} | {:.1} |\n",
+                l.what,
+                l.cost.stats.draws,
+                l.cost.stats.triangles,
+                ms(l.cost.gpu_ms),
+                l.cost.cpu_ms,
+                l.cost.fps
+            );
+        }
+        let peer_lines: Vec<Line> = peers.iter().filter_map(|&(n, r)| r.map(|r| peer_line(r, n))).collect();
+        for l in rows.iter().chain(bands).chain(&peer_lines) {
+            csv_text += &format!(
+                "{},{},{},{:.4},{:.1},{},{}\n",
+                l.series,
+                l.work,
+                ms(l.cost.gpu_ms),
+                l.cost.cpu_ms,
+                l.cost.fps,
+                l.cost.stats.draws,
+                l.cost.stats.triangles
+            );
+        }
+        (text, csv_text)
+    }
 }
 
 /// Log–log plot of milliseconds per frame against spheres: GPU (solid) and

@@ -725,6 +725,34 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
+#[test]
+fn bench_perf_stopped_midway_keeps_what_it_measured() {
+    let dir = out_dir("bench_perf_stopped");
+    let md = dir.join("stopped.md");
+    let _ = std::fs::remove_file(&md);
+    // A peer that, on the cloud of 10, kills the benchmark that started it:
+    // the run stops there, as under a time limit or on a machine taken back.
+    let peer = stand_in_peer(
+        &dir.join("killing-peer.sh"),
+        "[ \"$PEER_N\" = 9 ] && kill -9 $PPID && exit 0\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps\"",
+    );
+    let o = bench_perf_quick(&peer, &md, &["--max-spheres", "10", "--parts", "targets,cloud"]);
+    assert!(!o.status.success(), "the run was to be stopped: {}", stderr(&o));
+    let table = std::fs::read_to_string(&md).expect("the report so far");
+    assert!(table.contains("*Partial:"), "{table}");
+    for row in [
+        "| 320×240 | exact |",
+        "| 1 spheres | cloud | mesh |",
+        "| 1 spheres | cloud | exact |",
+    ] {
+        assert!(table.contains(row), "{row} missing: {table}");
+    }
+    assert!(!table.contains("| 10 spheres |"), "not measured yet: {table}");
+    let csv = std::fs::read_to_string(md.with_extension("csv")).unwrap();
+    // Header, two targets and the peer's, the two cloud rows of 1 sphere and the peer's.
+    assert_eq!(csv.lines().count(), 1 + 3 + 2 + 1, "{csv}");
+}
+
 /// The README's listing of a frame, between its two markers.
 fn readme_schedule() -> String {
     let readme = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../README.md")).unwrap();
