@@ -83,11 +83,13 @@ enum Prepared {
 }
 
 /// What [`prepare_objects`] keeps from frame to frame besides the buffers:
-/// the prepared drawables' list (its memory allocated once, not per frame)
-/// and the entities already reported as not drawn (each is logged once).
+/// the prepared drawables' list and their change flags (their memory
+/// allocated once, not per frame) and the entities already reported as not
+/// drawn (each is logged once).
 #[derive(Default)]
 pub struct PrepareMemory {
     prepared: Vec<Prepared>,
+    changed: Vec<bool>,
     reported: HashSet<Entity>,
 }
 
@@ -271,10 +273,37 @@ pub fn prepare_objects(
         done.resources_created += 1;
         all = true;
     }
-    let changed: Vec<bool> = prepared
-        .iter()
-        .map(|p| all || matches!(p, Prepared::Drawn { changed: true, .. }))
-        .collect();
+    // One serial pass over the prepared slots: their change flags, their
+    // membership (compared with the last frame's in place), the draw list
+    // and the count of those out of view.
+    let mut changed = std::mem::take(&mut memory.changed);
+    changed.clear();
+    let membership = &mut objects.membership;
+    let mut same_membership = membership.len() == prepared.len();
+    membership.resize(prepared.len(), Membership::NOT_DRAWN);
+    draws.items.clear();
+    draws.items.reserve(prepared.len());
+    for (slot, p) in prepared.drain(..).enumerate() {
+        let m = Membership::of(&p);
+        if membership[slot] != m {
+            membership[slot] = m;
+            same_membership = false;
+        }
+        match p {
+            Prepared::Drawn { item, changed: c } => {
+                changed.push(all || c);
+                done.culled += u32::from(!item.in_view);
+                draws.items.push(item);
+            }
+            Prepared::Invalid(entity, e) => {
+                changed.push(all);
+                if memory.reported.insert(entity) {
+                    log::error!("entity {entity} is not drawn: {e}");
+                }
+            }
+        }
+    }
+    draws.membership_changed = !same_layout || !same_membership;
     let object_at = |slot: usize| -> GpuObject {
         if slot < first_sphere {
             let (_, _, material, global, _) = &plane_list[slot];
@@ -296,24 +325,8 @@ pub fn prepare_objects(
             |bytes| fill_in_parallel(bytes, run.start, run.len(), &object_at),
         );
     }
-
-    let membership: Vec<Membership> = prepared.iter().map(Membership::of).collect();
-    draws.membership_changed = !same_layout || membership != objects.membership;
-    objects.membership = membership;
-    draws.items.clear();
-    draws.items.reserve(prepared.len());
-    for p in prepared.drain(..) {
-        match p {
-            Prepared::Drawn { item, .. } => draws.items.push(item),
-            Prepared::Invalid(entity, e) => {
-                if memory.reported.insert(entity) {
-                    log::error!("entity {entity} is not drawn: {e}");
-                }
-            }
-        }
-    }
     memory.prepared = prepared;
-    done.culled = draws.items.iter().filter(|d| !d.in_view).count() as u32;
+    memory.changed = changed;
     done.send(&mut work);
 }
 
