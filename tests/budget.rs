@@ -568,7 +568,8 @@ mod on_the_software_adapter {
                 let k = f.points[i + 1..].iter().position(|p| p.ms >= 2.2 * f.points[i].ms)?;
                 Some((i, i + 1 + k))
             })
-            .unwrap_or_else(|| panic!("{name}: the frontier is too flat to test: {table:#?}"));
+            // Noise can flatten one calibration: it is an attempt's failure.
+            .ok_or_else(|| format!("{name}: the frontier is too flat to test: {table:#?}"))?;
         let mut sub = f.clone();
         sub.points = (middle.checked_sub(1).map(|c| f.points[c]).into_iter())
             .chain([f.points[middle], f.points[dear]])
