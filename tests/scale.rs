@@ -131,6 +131,75 @@ fn a_hundred_spheres_of_one_mesh_are_one_draw_each_with_its_own_colour() {
     }
 }
 
+/// A marker that puts a sphere in a second table.
+#[derive(Component)]
+struct SecondTable;
+
+/// The centre pixel of each of `balls` shows its own material.
+fn assert_own_colours(ctx: &GpuContext, r: &mut HeadlessRenderer, balls: &[(Entity, Vec3, Vec3)]) {
+    let px = pixels(r);
+    let ph = Pinhole::new(
+        Vec3::new(0.0, 0.0, -14.0),
+        Vec3::ZERO,
+        Vec3::Y,
+        45f32.to_radians(),
+        W,
+        H,
+    );
+    for (_, centre, color) in balls {
+        let (x, y) = ph.project(*centre).unwrap();
+        let p = px[(y as u32 * W + x as u32) as usize];
+        let got = Vec3::new(p[0], p[1], p[2]);
+        assert!(
+            (got - *color).abs().max_element() < 0.02,
+            "{}: sphere at {centre} is {got}, its material says {color}",
+            ctx.describe()
+        );
+    }
+}
+
+#[test]
+fn thousands_of_spheres_in_two_tables_each_keep_their_own_object_slot_and_upload() {
+    for ctx in &adapters() {
+        for mode in SphereMode::ALL {
+            let mut r = renderer(ctx, 1);
+            r.world().insert_resource(mode);
+            // 5 000 spheres behind the camera (prepared, culled) in two
+            // tables, so the 100 in view sit in slots past the first chunks
+            // of both tables, and one invalid sphere among them.
+            let hidden: Vec<Entity> = (0..5000)
+                .map(|k| {
+                    let at = Vec3::new((k % 70) as f32, (k / 70) as f32, -40.0);
+                    spawn_sphere(r.world(), at, 0.2, 8, matte(Vec3::ONE))
+                })
+                .collect();
+            let balls = grid_scene(r.world());
+            for (k, &e) in hidden.iter().enumerate().filter(|(k, _)| k % 3 == 0) {
+                r.world().entity_mut(e).insert(SecondTable);
+                if k == 2400 {
+                    r.world().get_mut::<Sphere>(e).unwrap().lat_bands = 0;
+                }
+            }
+            for (e, ..) in balls.iter().step_by(2) {
+                r.world().entity_mut(*e).insert(SecondTable);
+            }
+            assert_own_colours(ctx, &mut r, &balls);
+            let s = r.stats();
+            assert_eq!((s.instances, s.culled), (100, 4999), "{mode:?}: {s:?}");
+            // Moving one sphere of the second table uploads its object only,
+            // and it is drawn where it went.
+            let object = std::mem::size_of::<GpuObject>() as u64;
+            let (moved, centre, color) = balls[41];
+            r.world().get_mut::<Transform>(moved).unwrap().translation.y += 0.05;
+            let s = stats(&mut r);
+            assert_eq!(s.bytes_uploaded, object, "{mode:?}: {s:?}");
+            let mut after = balls.clone();
+            after[41] = (moved, centre + Vec3::new(0.0, 0.05, 0.0), color);
+            assert_own_colours(ctx, &mut r, &after);
+        }
+    }
+}
+
 #[test]
 fn moving_one_of_a_hundred_uploads_one_object_and_despawning_reuses_its_slot() {
     for ctx in &adapters() {

@@ -18,6 +18,7 @@
 
 use std::collections::HashSet;
 
+use bevy_ecs::change_detection::{ContiguousRef, Tick};
 use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3};
 
@@ -27,7 +28,7 @@ use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawItem, DrawList, MeshKey};
 use super::gpu_types::GpuObject;
 use super::lod::{self, LodSettings};
-use super::parallel::{self, CHUNK};
+use super::parallel::CHUNK;
 use super::upload;
 use super::view::PreparedView;
 use crate::core::components::*;
@@ -75,20 +76,13 @@ pub struct ObjectInputs<'w> {
     view: Res<'w, PreparedView>,
 }
 
-/// One drawable's part of the frame, computed in parallel: its draw item,
-/// whether its object changed, or why it is not drawn.
-enum Prepared {
-    Drawn { item: DrawItem, changed: bool },
-    Invalid(Entity, crate::error::SceneError),
-}
-
 /// What [`prepare_objects`] keeps from frame to frame besides the buffers:
-/// the prepared drawables' list and their change flags (their memory
-/// allocated once, not per frame) and the entities already reported as not
-/// drawn (each is logged once).
+/// every slot's draw item and change flag (their memory allocated once, not
+/// per frame) and the entities already reported as not drawn (each is
+/// logged once).
 #[derive(Default)]
 pub struct PrepareMemory {
-    prepared: Vec<Prepared>,
+    items: Vec<DrawItem>,
     changed: Vec<bool>,
     reported: HashSet<Entity>,
 }
@@ -114,17 +108,171 @@ impl Membership {
         casts_shadow: false,
     };
 
-    fn of(p: &Prepared) -> Self {
-        match p {
-            Prepared::Drawn { item, .. } => Self {
-                drawn: true,
-                mesh: item.mesh,
-                ripple: item.ripple,
-                in_view: item.in_view,
-                casts_shadow: item.casts_shadow,
-            },
-            Prepared::Invalid(..) => Self::NOT_DRAWN,
+    fn of(item: &DrawItem) -> Self {
+        Self {
+            drawn: true,
+            mesh: item.mesh,
+            ripple: item.ripple,
+            in_view: item.in_view,
+            casts_shadow: item.casts_shadow,
         }
+    }
+}
+
+/// The item a slot holds while its entity is not drawn (invalid): never
+/// read, since the slot's membership says "not drawn".
+fn not_drawn(slot: usize, entity: Entity) -> DrawItem {
+    DrawItem {
+        mesh: MeshKey::SphereExact,
+        slot: slot as u32,
+        ripple: false,
+        casts_shadow: false,
+        in_view: false,
+        centre: Vec3::ZERO,
+        radius: 0.0,
+        entity,
+    }
+}
+
+/// One table of spheres as slices, and the slot of its first row: the
+/// spheres are walked table by table, each table cut into chunks that are
+/// prepared in parallel, straight into the slots' memory.
+struct SphereTable<'w> {
+    first_slot: usize,
+    entities: &'w [Entity],
+    spheres: &'w [Sphere],
+    materials: &'w [Material],
+    globals: &'w [GlobalTransform],
+    /// Change ticks of the three, and the system's last and this run.
+    sphere_ticks: &'w [Tick],
+    material_ticks: &'w [Tick],
+    global_ticks: &'w [Tick],
+    runs: (Tick, Tick),
+    casts_shadow: bool,
+}
+
+impl SphereTable<'_> {
+    fn changed(&self, row: usize) -> bool {
+        let (last, this) = self.runs;
+        [self.sphere_ticks, self.material_ticks, self.global_ticks]
+            .iter()
+            .any(|t| t[row].is_newer_than(last, this))
+    }
+
+    /// The object of row `row`: the unit sphere scaled by the radius.
+    fn object(&self, row: usize) -> GpuObject {
+        gpu_object(
+            self.globals[row].world_from_local * Mat4::from_scale(Vec3::splat(self.spheres[row].radius)),
+            &self.materials[row],
+        )
+    }
+}
+
+/// One slot's part of the per-slot state: its entity as last written,
+/// its membership, its change flag and its draw item.
+struct SlotsMut<'a> {
+    entities: &'a mut [Entity],
+    membership: &'a mut [Membership],
+    changed: &'a mut [bool],
+    items: &'a mut [DrawItem],
+}
+
+impl<'a> SlotsMut<'a> {
+    /// The first `n` slots, and the rest.
+    fn split(self, n: usize) -> (SlotsMut<'a>, SlotsMut<'a>) {
+        let (e, e2) = self.entities.split_at_mut(n);
+        let (m, m2) = self.membership.split_at_mut(n);
+        let (c, c2) = self.changed.split_at_mut(n);
+        let (i, i2) = self.items.split_at_mut(n);
+        (
+            SlotsMut {
+                entities: e,
+                membership: m,
+                changed: c,
+                items: i,
+            },
+            SlotsMut {
+                entities: e2,
+                membership: m2,
+                changed: c2,
+                items: i2,
+            },
+        )
+    }
+
+    /// These slots, leaving none here.
+    fn take(&mut self) -> SlotsMut<'a> {
+        SlotsMut {
+            entities: std::mem::take(&mut self.entities),
+            membership: std::mem::take(&mut self.membership),
+            changed: std::mem::take(&mut self.changed),
+            items: std::mem::take(&mut self.items),
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.entities.len()
+    }
+
+    fn is_empty(&self) -> bool {
+        self.entities.is_empty()
+    }
+
+    /// Writes the `i`-th of these slots, slot `slot`, for `entity`:
+    /// `prepared` is its item and whether its object changed, or why it is
+    /// not drawn; what the caller counts goes into `tally`.
+    fn set(
+        &mut self,
+        i: usize,
+        slot: usize,
+        entity: Entity,
+        prepared: Result<(DrawItem, bool), crate::error::SceneError>,
+        all: bool,
+        tally: &mut Tally,
+    ) {
+        let moved = self.entities[i] != entity;
+        self.entities[i] = entity;
+        tally.same_layout &= !moved;
+        let (item, member, changed) = match prepared {
+            Ok((item, changed)) => {
+                tally.culled += u32::from(!item.in_view);
+                (item, Membership::of(&item), all || moved || changed)
+            }
+            Err(e) => {
+                tally.invalid.push((entity, e));
+                (not_drawn(slot, entity), Membership::NOT_DRAWN, all)
+            }
+        };
+        if self.membership[i] != member {
+            self.membership[i] = member;
+            tally.same_membership = false;
+        }
+        self.changed[i] = changed;
+        self.items[i] = item;
+    }
+}
+
+/// What a chunk of slots reports besides what it wrote in place.
+struct Tally {
+    culled: u32,
+    same_layout: bool,
+    same_membership: bool,
+    invalid: Vec<(Entity, crate::error::SceneError)>,
+}
+
+impl Tally {
+    const SAME: Self = Self {
+        culled: 0,
+        same_layout: true,
+        same_membership: true,
+        invalid: Vec::new(),
+    };
+
+    fn add(&mut self, other: Tally) {
+        self.culled += other.culled;
+        self.same_layout &= other.same_layout;
+        self.same_membership &= other.same_membership;
+        self.invalid.extend(other.invalid);
     }
 }
 
@@ -167,8 +315,10 @@ fn fill_in_parallel(
 /// the exact mode for spheres) and writes the objects that changed into
 /// [`ObjectBuffer`] (all of them when nothing is skipped, and those of the
 /// slots that hold another entity than last frame). Slots are positions in
-/// the query order; invalid entities keep theirs, are not drawn, and are
-/// reported once.
+/// the query order (planes, then the spheres table by table); invalid
+/// entities keep theirs, are not drawn, and are reported once. The spheres
+/// are prepared in parallel chunks written in place into memory kept from
+/// frame to frame: no pass over all of them runs on one thread.
 pub fn prepare_objects(
     inputs: ObjectInputs,
     spheres: Query<Drawable<Sphere>>,
@@ -200,123 +350,159 @@ pub fn prepare_objects(
     // Planes first (few, and seldom coming or going), so a sphere spawned
     // or despawned moves no plane's slot.
     let plane_list: Vec<_> = planes.iter().collect();
-    let sphere_list: Vec<_> = spheres.iter().collect();
     let first_sphere = plane_list.len();
-    let objects = &mut *objects;
-    let old_layout = std::mem::take(&mut objects.layout_of_slots);
-    // A slot's object is written when it changed, or when the slot now
-    // holds another entity (one came or went; a despawn moves the table's
-    // last entity into the hole).
-    let moved = |slot: usize, entity: Entity| old_layout.get(slot) != Some(&entity);
-    // Kept from frame to frame with its memory (see `map_items_into`).
-    let mut prepared = std::mem::take(&mut memory.prepared);
-    prepared.clear();
-    prepared.extend(
-        plane_list
-            .iter()
-            .enumerate()
-            .map(|(slot, (entity, plane, material, global, caster))| {
-                if let Err(e) = material.validate().and_then(|()| plane.validate()) {
-                    return Prepared::Invalid(*entity, e);
-                }
-                let m = &global.world_from_local;
-                let mesh = MeshKey::Plane {
-                    x_bits: plane.half_extent.x.to_bits(),
-                    z_bits: plane.half_extent.y.to_bits(),
-                };
-                let radius = plane.half_extent.length() * axis_scale(m).0;
-                Prepared::Drawn {
-                    item: item(slot, *entity, mesh, m, material, *caster, radius),
-                    changed: moved(slot, *entity) || plane.is_changed() || global.is_changed() || material.is_changed(),
-                }
-            }),
-    );
-    parallel::map_items_into(
-        &sphere_list,
-        &mut prepared,
-        |i, (entity, sphere, material, global, caster)| {
-            if let Err(e) = material.validate().and_then(|()| sphere.validate()) {
-                return Prepared::Invalid(*entity, e);
-            }
-            let slot = first_sphere + i;
-            let m = &global.world_from_local;
-            let (scale, uniform) = axis_scale(m);
-            let radius = sphere.radius * scale;
-            let exact = exact_mode && uniform && near_test.is_some_and(|t| t.clears(global.translation(), radius));
-            let mesh = if exact {
-                MeshKey::SphereExact
-            } else {
-                let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
-                let (lat, lon) = lod::bands_for(sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
-                MeshKey::Sphere { lat, lon }
-            };
-            Prepared::Drawn {
-                item: item(slot, *entity, mesh, m, material, *caster, radius),
-                changed: moved(slot, *entity) || sphere.is_changed() || global.is_changed() || material.is_changed(),
-            }
-        },
-    );
-    objects.layout_of_slots = plane_list
-        .iter()
-        .map(|p| p.0)
-        .chain(sphere_list.iter().map(|s| s.0))
-        .collect();
-    let same_layout = old_layout == objects.layout_of_slots;
+    let Ok(sphere_tables) = spheres.contiguous_iter() else {
+        // Only a component stored in sparse sets makes a query not dense,
+        // and the shape, material and transform are stored in tables.
+        log::error!("spheres are not stored in tables: none is drawn");
+        return;
+    };
+    let mut tables = Vec::new();
+    let mut n = first_sphere;
+    for (entities, sphere, material, global, casts_shadow) in sphere_tables {
+        let (spheres, sphere_ticks) = ContiguousRef::split(sphere);
+        let (materials, material_ticks) = ContiguousRef::split(material);
+        let (globals, global_ticks) = ContiguousRef::split(global);
+        tables.push(SphereTable {
+            first_slot: n,
+            entities,
+            spheres,
+            materials,
+            globals,
+            sphere_ticks: sphere_ticks.changed(),
+            material_ticks: material_ticks.changed(),
+            global_ticks: global_ticks.changed(),
+            runs: (sphere_ticks.last_run(), sphere_ticks.this_run()),
+            casts_shadow,
+        });
+        n += entities.len();
+    }
 
     // Which slots to write: all of them into a bigger buffer or with
-    // nothing skipped; else the runs of changed ones.
+    // nothing skipped; else those that changed or hold another entity.
     let mut done = Work::default();
-    let n = prepared.len() as u32;
     let mut all = !cull;
-    if n > objects.capacity {
-        objects.grow(&inputs.ctx, n.next_power_of_two());
+    if n as u32 > objects.capacity {
+        objects.grow(&inputs.ctx, (n as u32).next_power_of_two());
         done.resources_created += 1;
         all = true;
     }
-    // One serial pass over the prepared slots: their change flags, their
-    // membership (compared with the last frame's in place), the draw list
-    // and the count of those out of view.
-    let mut changed = std::mem::take(&mut memory.changed);
-    changed.clear();
-    let membership = &mut objects.membership;
-    let mut same_membership = membership.len() == prepared.len();
-    membership.resize(prepared.len(), Membership::NOT_DRAWN);
-    draws.items.clear();
-    draws.items.reserve(prepared.len());
-    for (slot, p) in prepared.drain(..).enumerate() {
-        let m = Membership::of(&p);
-        if membership[slot] != m {
-            membership[slot] = m;
-            same_membership = false;
+    let objects = &mut *objects;
+    let memory = &mut *memory;
+    let mut tally = Tally::SAME;
+    tally.same_layout = objects.layout_of_slots.len() == n;
+    tally.same_membership = objects.membership.len() == n;
+    // A new slot holds no entity yet, so it counts as moved and is written.
+    objects.layout_of_slots.resize(n, Entity::PLACEHOLDER);
+    objects.membership.resize(n, Membership::NOT_DRAWN);
+    memory.changed.resize(n, false);
+    memory.items.resize(n, not_drawn(0, Entity::PLACEHOLDER));
+    let slots = SlotsMut {
+        entities: &mut objects.layout_of_slots,
+        membership: &mut objects.membership,
+        changed: &mut memory.changed,
+        items: &mut memory.items,
+    };
+    let (mut plane_slots, mut sphere_slots) = slots.split(first_sphere);
+    for (slot, (entity, plane, material, global, caster)) in plane_list.iter().enumerate() {
+        let prepared = material.validate().and_then(|()| plane.validate()).map(|()| {
+            let m = &global.world_from_local;
+            let mesh = MeshKey::Plane {
+                x_bits: plane.half_extent.x.to_bits(),
+                z_bits: plane.half_extent.y.to_bits(),
+            };
+            let radius = plane.half_extent.length() * axis_scale(m).0;
+            let changed = plane.is_changed() || global.is_changed() || material.is_changed();
+            (item(slot, *entity, mesh, m, material, *caster, radius), changed)
+        });
+        plane_slots.set(slot, slot, *entity, prepared, all, &mut tally);
+    }
+    let prepare_rows = |table: &SphereTable, rows: std::ops::Range<usize>, mut out: SlotsMut| {
+        let mut tally = Tally::SAME;
+        for (i, row) in rows.enumerate() {
+            let slot = table.first_slot + row;
+            let (entity, sphere, material) = (table.entities[row], &table.spheres[row], &table.materials[row]);
+            let prepared = material.validate().and_then(|()| sphere.validate()).map(|()| {
+                let global = &table.globals[row];
+                let m = &global.world_from_local;
+                let (scale, uniform) = axis_scale(m);
+                let radius = sphere.radius * scale;
+                let exact = exact_mode && uniform && near_test.is_some_and(|t| t.clears(global.translation(), radius));
+                let mesh = if exact {
+                    MeshKey::SphereExact
+                } else {
+                    let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
+                    let (lat, lon) = lod::bands_for(sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
+                    MeshKey::Sphere { lat, lon }
+                };
+                let drawn = item(slot, entity, mesh, m, material, table.casts_shadow, radius);
+                (drawn, table.changed(row))
+            });
+            out.set(i, slot, entity, prepared, all, &mut tally);
         }
-        match p {
-            Prepared::Drawn { item, changed: c } => {
-                changed.push(all || c);
-                done.culled += u32::from(!item.in_view);
-                draws.items.push(item);
-            }
-            Prepared::Invalid(entity, e) => {
-                changed.push(all);
-                if memory.reported.insert(entity) {
-                    log::error!("entity {entity} is not drawn: {e}");
+        tally
+    };
+    let prepare_rows = &prepare_rows;
+    if n - first_sphere <= CHUNK {
+        for table in &tables {
+            let (here, rest) = sphere_slots.take().split(table.entities.len());
+            sphere_slots = rest;
+            tally.add(prepare_rows(table, 0..here.len(), here));
+        }
+    } else {
+        let tallies = bevy_tasks::ComputeTaskPool::get().scope(|scope| {
+            for table in &tables {
+                let (mut here, rest) = sphere_slots.take().split(table.entities.len());
+                sphere_slots = rest;
+                let mut row = 0;
+                while !here.is_empty() {
+                    let take = here.len().min(CHUNK);
+                    let (chunk, rest) = here.split(take);
+                    here = rest;
+                    let rows = row..row + chunk.len();
+                    row = rows.end;
+                    scope.spawn(async move { prepare_rows(table, rows, chunk) });
                 }
             }
+        });
+        for t in tallies {
+            tally.add(t);
         }
     }
-    draws.membership_changed = !same_layout || !same_membership;
+    draws.membership_changed = !tally.same_layout || !tally.same_membership;
+    done.culled += tally.culled;
+    let all_drawn = tally.invalid.is_empty();
+    for (entity, e) in tally.invalid {
+        if memory.reported.insert(entity) {
+            log::error!("entity {entity} is not drawn: {e}");
+        }
+    }
+    // The draw list is the slots' items, those not drawn left out. When
+    // all are drawn, the two lists trade places: the slots' next frame
+    // overwrites every item of last frame's list, of the same length.
+    if all_drawn {
+        std::mem::swap(&mut draws.items, &mut memory.items);
+    } else {
+        draws.items.clear();
+        draws.items.extend(
+            memory
+                .items
+                .iter()
+                .zip(&objects.membership)
+                .filter(|(_, m)| m.drawn)
+                .map(|(item, _)| *item),
+        );
+    }
     let object_at = |slot: usize| -> GpuObject {
         if slot < first_sphere {
             let (_, _, material, global, _) = &plane_list[slot];
             gpu_object(global.world_from_local, material)
         } else {
-            let (_, sphere, material, global, _) = &sphere_list[slot - first_sphere];
-            gpu_object(
-                global.world_from_local * Mat4::from_scale(Vec3::splat(sphere.radius)),
-                material,
-            )
+            let t = tables.partition_point(|t| t.first_slot <= slot) - 1;
+            tables[t].object(slot - tables[t].first_slot)
         }
     };
-    for run in changed_runs(&changed) {
+    for run in changed_runs(&memory.changed) {
         done += upload::write_with::<GpuObject>(
             &inputs.ctx,
             &objects.buffer,
@@ -325,8 +511,6 @@ pub fn prepare_objects(
             |bytes| fill_in_parallel(bytes, run.start, run.len(), &object_at),
         );
     }
-    memory.prepared = prepared;
-    memory.changed = changed;
     done.send(&mut work);
 }
 
