@@ -368,6 +368,17 @@ pub struct BenchArgs {
     /// run after the engine on each target and cloud size, for a side-by-side column.
     #[arg(long)]
     pub peer: Option<PathBuf>,
+    /// `perf`: MSAA samples of every measurement (1, 2, 4 or 8; an adapter
+    /// without the count uses the next lower it has). The peer runs only
+    /// beside 4, its own setting.
+    #[arg(long, default_value_t = 4, value_parser = parse_msaa)]
+    pub msaa: u32,
+    /// `perf`: frames the peer times (after its 30 of warm-up). It queues
+    /// frames without a limit, so a short run ends before its GPU catches
+    /// up: on the H200, 20 frames of 10 000 spheres read 6.4 ms a frame,
+    /// 200 read 9.9 ms.
+    #[arg(long, default_value_t = 300, value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    pub peer_frames: u32,
     /// `perf`: seconds one run of the peer may take before it is stopped
     /// (its cell then reads "—" and the run goes on).
     #[arg(long, default_value_t = 120.0, value_parser = parse_seconds)]

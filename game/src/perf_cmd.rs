@@ -36,7 +36,8 @@ use crate::output::{AppError, check_writable, write_atomic};
 
 /// Shadow map side of the targets' scene.
 const MAP: u32 = 2048;
-/// MSAA of every measurement.
+/// MSAA of every measurement unless `--msaa` says otherwise: the peer's own
+/// setting, so the side-by-side columns compare like with like.
 const MSAA: u32 = 4;
 
 /// The default scene with `MAP`² shadow maps, spheres drawn in `mode` and
@@ -342,6 +343,14 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         backend: std::env::var("WGPU_BACKEND").unwrap_or_else(|_| ctx.info.backend.to_str().to_owned()),
         ..p
     });
+    let msaa = args.msaa;
+    let peer = match peer {
+        Some(_) if msaa != MSAA => {
+            eprintln!("the peer renders with {MSAA}× MSAA only: not run beside {msaa}×");
+            None
+        }
+        p => p,
+    };
     let frames = args.frames;
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -359,12 +368,12 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let has = |part: PerfPart| args.parts.contains(&part);
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {MSAA}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         engine::lab::perf::WARM_UP,
         engine::lab::perf::WARM_UP_SECONDS,
         if peer.is_some() {
-            " Peer: the same scene in Bevy (`../shared/peers/bevy-sphere`), wall time per frame, run right after the engine's rows."
+            " Peer: the same scene in Bevy (`../shared/peers/bevy-sphere`), wall time per frame over `--peer-frames` frames after its 30 of warm-up, run right after the engine's rows."
         } else {
             ""
         }
@@ -376,7 +385,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let mut csv_text = String::from("series,work,gpu_ms,cpu_ms,fps,draws,triangles\n");
     for &(w, h) in sizes.iter().filter(|_| has(PerfPart::Targets)) {
         eprintln!("{w}×{h}");
-        let mut f = measured(&ctx, (w, h), MSAA, frames, &floor)?;
+        let mut f = measured(&ctx, (w, h), msaa, frames, &floor)?;
         // The forced mode also dispatches the compute job each frame; the
         // floor is the clears and the resolve only.
         if let Some(compute) = f.gpu_passes.remove("compute") {
@@ -384,9 +393,9 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         }
         let mut costs = Vec::new();
         for mode in SphereMode::ALL {
-            costs.push((mode, measured(&ctx, (w, h), MSAA, frames, &scene(mode, 0, None, true))?));
+            costs.push((mode, measured(&ctx, (w, h), msaa, frames, &scene(mode, 0, None, true))?));
         }
-        let peer_run = peer.as_ref().and_then(|p| p.run((w, h), frames, 0));
+        let peer_run = peer.as_ref().and_then(|p| p.run((w, h), args.peer_frames, 0));
         for (mode, c) in costs {
             let pass = |name: &str| ms(c.gpu_passes.get(name).copied());
             let ratio = match (c.gpu_ms, f.gpu_ms) {
@@ -438,7 +447,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     for &n in &counts {
         for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Cloud)) {
             eprintln!("{n} spheres, cloud, {}", mode.label());
-            let cost = measured(&ctx, sphere_size, MSAA, frames, &scene(mode, n - 1, None, true))?;
+            let cost = measured(&ctx, sphere_size, msaa, frames, &scene(mode, n - 1, None, true))?;
             scaling.push(Line {
                 series: format!("cloud {}", mode.label()),
                 what: format!("{n} spheres"),
@@ -448,11 +457,11 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         }
         if let Some(p) = peer.as_ref().filter(|_| has(PerfPart::Cloud)) {
             eprintln!("{n} spheres, cloud, peer");
-            peers.push((n, p.run(sphere_size, frames, n - 1)));
+            peers.push((n, p.run(sphere_size, args.peer_frames, n - 1)));
         }
         for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Field)) {
             eprintln!("{n} spheres, field, {}", mode.label());
-            let cost = measured(&ctx, sphere_size, MSAA, frames, &field(mode, n, aspect))?;
+            let cost = measured(&ctx, sphere_size, msaa, frames, &field(mode, n, aspect))?;
             scaling.push(Line {
                 series: format!("field {}", mode.label()),
                 what: format!("{n} spheres"),
@@ -477,7 +486,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             cost: measured(
                 &ctx,
                 sphere_size,
-                MSAA,
+                msaa,
                 frames,
                 &scene(SphereMode::Mesh, max - 1, None, false),
             )?,
@@ -492,7 +501,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         let cost = measured(
             &ctx,
             band_size,
-            MSAA,
+            msaa,
             frames,
             &scene(SphereMode::Mesh, 0, Some(b), false),
         )?;

@@ -676,6 +676,7 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
     let dir = out_dir("bench_perf_parts");
     let md = dir.join("targets.md");
     let backend_file = dir.join("backend.txt");
+    let args_file = dir.join("args.txt");
     let _ = std::fs::remove_file(&backend_file);
     let _ = std::fs::remove_file(md.with_extension("png"));
     // A peer that reports its timing and then crashes, as the Bevy peer can
@@ -683,11 +684,12 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
     let peer = stand_in_peer(
         &dir.join("crashing-peer.sh"),
         &format!(
-            "printf %s \"$WGPU_BACKEND\" > '{}'\necho \"bevy peer: $3 frames, 50.000 ms/frame, 20 fps\"\necho 'corrupted double-linked list' >&2\nkill -ABRT $$",
-            backend_file.display()
+            "printf %s \"$WGPU_BACKEND\" > '{}'\nprintf %s \"$*\" > '{}'\necho \"bevy peer: $3 frames, 50.000 ms/frame, 20 fps\"\necho 'corrupted double-linked list' >&2\nkill -ABRT $$",
+            backend_file.display(),
+            args_file.display()
         ),
     );
-    let o = bench_perf_quick(&peer, &md, &["--parts", "targets"]);
+    let o = bench_perf_quick(&peer, &md, &["--parts", "targets", "--peer-frames", "7"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let log = stderr(&o);
     let table = std::fs::read_to_string(&md).unwrap();
@@ -717,6 +719,17 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
         ["vulkan", "gl"].contains(&given.as_str()) || std::env::var("WGPU_BACKEND").is_ok(),
         "{given}"
     );
+    // It timed the frames asked for, at the target's size and the maps' 2048².
+    let args = std::fs::read_to_string(&args_file).expect("the peer ran");
+    assert_eq!(args, "320 240 7 2048");
+    // Beside another MSAA than its own 4×, the peer is not run.
+    std::fs::remove_file(&args_file).unwrap();
+    let o = bench_perf_quick(&peer, &md, &["--parts", "targets", "--msaa", "2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not run beside 2×"), "{}", stderr(&o));
+    assert!(!args_file.exists(), "the peer ran beside 2× MSAA");
+    let table = std::fs::read_to_string(&md).unwrap();
+    assert!(table.contains("2× MSAA"), "{table}");
     // An unknown part is refused.
     let o = game()
         .args(["bench", "perf", "--quick", "--parts", "sky"])
