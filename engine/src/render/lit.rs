@@ -10,11 +10,10 @@ use std::collections::HashMap;
 
 use bevy_ecs::prelude::*;
 
-use super::batches::InstancedDraws;
+use super::batches::{Batch, Batches, InstancedDraws};
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{FrameEncoder, FrameTarget, RenderSettings, ScaledTarget, Work};
-use super::draw_list::{DrawItem, DrawList};
 use super::exact;
 use super::lights::PreparedLights;
 use super::meshes::{MESH_PRIMITIVE, mesh_vertex_state};
@@ -335,19 +334,21 @@ impl LitKeys<'_> {
     }
 }
 
-/// Creates the pipelines this frame's draw list needs, once each.
+/// Creates the pipelines this frame's lit batches need, once each: a few
+/// batches to look at, not every object (four scans of 100 000 draw items
+/// took 1 ms a frame on the H200 host).
 pub fn prepare_lit_pipelines(
     ctx: Res<GpuContext>,
     keys: LitKeys,
-    draws: Res<DrawList>,
+    batches: Res<Batches>,
     mut pipelines: ResMut<LitPipelines>,
     mut work: MessageWriter<Work>,
 ) {
     let mut done = Work::default();
     for variant in [false, true] {
         for exact in [false, true] {
-            let drawn = |d: &&DrawItem| d.in_view && d.ripple == variant && d.mesh.has_mesh() != exact;
-            if draws.items.iter().any(|d| drawn(&d)) {
+            let drawn = |b: &Batch| b.count > 0 && b.ripple == variant && b.mesh.has_mesh() != exact;
+            if batches.lit.iter().any(drawn) {
                 done.pipelines_created += u32::from(pipelines.ensure(&ctx, keys.key(variant, exact)));
             }
         }
