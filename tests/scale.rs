@@ -106,28 +106,10 @@ fn a_hundred_spheres_of_one_mesh_are_one_draw_each_with_its_own_colour() {
     for ctx in &adapters() {
         let mut r = renderer(ctx, 1);
         let balls = grid_scene(r.world());
-        let px = pixels(&mut r);
+        // Each sphere's centre pixel is its own material: the slots index the right objects.
+        assert_own_colours(ctx, &mut r, &balls);
         let s = r.stats();
         assert_eq!((s.draws, s.instances, s.lit_passes), (1, 100, 1), "{s:?}");
-        // Each sphere's centre pixel is its own material: the slots index the right objects.
-        let ph = Pinhole::new(
-            Vec3::new(0.0, 0.0, -14.0),
-            Vec3::ZERO,
-            Vec3::Y,
-            45f32.to_radians(),
-            W,
-            H,
-        );
-        for (_, centre, color) in &balls {
-            let (x, y) = ph.project(*centre).unwrap();
-            let p = px[(y as u32 * W + x as u32) as usize];
-            let got = Vec3::new(p[0], p[1], p[2]);
-            assert!(
-                (got - *color).abs().max_element() < 0.02,
-                "{}: sphere at {centre} is {got}, its material says {color}",
-                ctx.describe()
-            );
-        }
     }
 }
 
