@@ -50,7 +50,10 @@ impl SoakReport {
     /// last's is returned when both steps rose. An allocator that takes one
     /// more arena once (llvmpipe's GL steps by 2 MiB, 1.2 % of the process,
     /// and stays there) raises one step only, and moves of ±3 % that come
-    /// back do not raise a floor at all.
+    /// back do not raise a floor at all. Nor does a floor that climbs back
+    /// towards a size the process already held: a leak's last floor is above
+    /// every sample before it, warm-up included (llvmpipe's GL, in CI: 185 MiB
+    /// at frame 800, then floors of 182.5, 183.0 and 184.6 MiB).
     pub fn rss_sustained_growth_percent(&self) -> f64 {
         let after: Vec<u64> = self.samples[self.warmup_cycles.min(self.samples.len())..]
             .iter()
@@ -65,7 +68,13 @@ impl SoakReport {
             after[k * third..end].iter().copied().min().unwrap_or(0)
         };
         let (a, b, c) = (floor(0), floor(1), floor(2));
-        if a > 0 && b > a && c > b {
+        let start_of_last = self.warmup_cycles.min(self.samples.len()) + 2 * third;
+        let held_before = self.samples[..start_of_last]
+            .iter()
+            .map(|s| s.rss_bytes)
+            .max()
+            .unwrap_or(0);
+        if a > 0 && b > a && c > b && c > held_before {
             (c as f64 / a as f64 - 1.0) * 100.0
         } else {
             0.0
@@ -133,6 +142,12 @@ mod tests {
         // ±3 % and back.
         let noise = report(&[160, 160, 160, 160, 165, 160, 155, 160, 164], 3);
         assert_eq!(noise.rss_sustained_growth_percent(), 0.0);
+        // Floors that climb back below a size held before (CI, llvmpipe's GL, MiB).
+        let back = report(&[172, 176, 176, 174, 175, 175, 175, 176, 176], 3);
+        assert_eq!(back.rss_sustained_growth_percent(), 0.0);
+        // The same climb past every earlier sample is growth.
+        let past = report(&[172, 173, 173, 174, 175, 175, 175, 176, 176], 3);
+        assert!(past.rss_sustained_growth_percent() > 1.0);
         // Too few samples to tell: nothing claimed.
         assert_eq!(report(&[160, 170], 0).rss_sustained_growth_percent(), 0.0);
     }
