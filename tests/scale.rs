@@ -349,3 +349,89 @@ fn measured_frames_are_paced_and_timed() {
         assert!(!unchanged, "{}: an unchanged frame submits nothing", ctx.describe());
     }
 }
+
+/// Whether the instances of every batch of a pass come nearest first along
+/// `forward` (within one bucket of the counting sort), each object's key
+/// its nearest depth `forward · c − r`, worked out here from the scene.
+fn nearest_first(
+    batches: &[engine::render::batches::Batch],
+    slots: &[u32],
+    bounds: &std::collections::HashMap<u32, (Vec3, f32)>,
+    forward: Vec3,
+) -> bool {
+    batches.iter().all(|b| {
+        let keys: Vec<f32> = slots[b.first as usize..(b.first + b.count) as usize]
+            .iter()
+            .map(|s| {
+                let (c, r) = bounds[s];
+                forward.dot(c) - r
+            })
+            .collect();
+        let (lo, hi) = keys
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(l, h), &k| (l.min(k), h.max(k)));
+        let step = (hi - lo) / engine::render::draw_order::BUCKETS as f32;
+        keys.windows(2).all(|w| w[1] >= w[0] - step)
+    })
+}
+
+#[test]
+fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_no_pixel() {
+    use engine::render::batches::Batches;
+    use engine::render::draw_list::DrawList;
+    use engine::render::draw_order::DrawOrder;
+    for ctx in &adapters() {
+        for mode in SphereMode::ALL {
+            let light = Vec3::new(1.0, 8.0, 4.0);
+            let mut images = Vec::new();
+            for order in [DrawOrder::AsListed, DrawOrder::FrontToBack] {
+                let mut r = renderer(ctx, 4);
+                r.world().insert_resource(mode);
+                r.world().insert_resource(order);
+                r.world().insert_resource(LodSettings::OFF);
+                let camera = r.world().spawn(looking_at_origin(Vec3::new(0.0, 2.0, 10.0))).id();
+                spawn_light(r.world(), light, default_light());
+                // A diagonal row of overlapping spheres, spawned farthest
+                // first: the storage order is back to front for the camera.
+                for i in (0..16).rev() {
+                    let centre = Vec3::new(0.3 * i as f32 - 2.4, 0.0, 3.0 - 0.75 * i as f32);
+                    let color = Vec3::new(i as f32 / 15.0, 0.5, 1.0 - i as f32 / 15.0);
+                    spawn_sphere(r.world(), centre, 0.6, 24, matte(color));
+                }
+                images.push(pixels(&mut r));
+                let sorted = |r: &mut HeadlessRenderer, eye: Vec3| {
+                    let bounds: std::collections::HashMap<u32, (Vec3, f32)> = r
+                        .world()
+                        .resource::<DrawList>()
+                        .items
+                        .iter()
+                        .map(|d| (d.slot, (d.centre, d.radius)))
+                        .collect();
+                    let batches = r.world().resource::<Batches>();
+                    let slots = batches.instance_slots();
+                    assert!(batches.lit.iter().any(|b| b.count == 16), "{mode:?}: {:?}", batches.lit);
+                    assert!(!batches.shadow.is_empty() && batches.shadow.iter().all(|s| !s.is_empty()));
+                    let lit = nearest_first(&batches.lit, slots, &bounds, (Vec3::ZERO - eye).normalize());
+                    let shadow = (batches.shadow.iter())
+                        .all(|s| nearest_first(s, slots, &bounds, (Vec3::ZERO - light).normalize()));
+                    (lit, shadow)
+                };
+                let eye = Vec3::new(0.0, 2.0, 10.0);
+                let front = order == DrawOrder::FrontToBack;
+                // As listed, the lit pass is back to front (the test's
+                // premise); front to back, every pass is nearest first.
+                assert_eq!(sorted(&mut r, eye), (front, front), "{mode:?} {order:?}");
+                // The camera goes round to the other side: nothing joins or
+                // leaves a batch, but the lit pass is ordered again.
+                let behind = Vec3::new(0.0, 2.0, -16.0);
+                *r.world().get_mut::<Camera>(camera).unwrap() = looking_at_origin(behind);
+                pixels(&mut r);
+                if front {
+                    assert_eq!(sorted(&mut r, behind), (true, true), "{mode:?} after the turn");
+                }
+            }
+            let differ = images[0].iter().zip(&images[1]).filter(|(a, b)| a != b).count();
+            assert_eq!(differ, 0, "{mode:?}: {differ} pixels differ between the orders");
+        }
+    }
+}

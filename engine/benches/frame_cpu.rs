@@ -8,7 +8,8 @@
 //! systems around those sets — the submit itself is left out, because a
 //! software adapter rasterises inside it; the target is 64 × 36 with 64²
 //! maps, since none of that CPU work depends on sizes, to keep that
-//! rasterising short.
+//! rasterising short. Again with the instances ordered front to back and
+//! the camera turning, so that every pass is ordered every frame.
 //! Beside them, the floor of any frame on this driver: an encoder, one render
 //! pass that only clears the same 1920 × 1080 target, and a submit.
 
@@ -19,11 +20,12 @@ use std::time::{Duration, Instant};
 use bevy_ecs::prelude::*;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use engine::Render;
-use engine::core::components::{ShadowSettings, SphereMode};
+use engine::core::components::{Camera, ShadowSettings, SphereMode};
 use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
+use engine::render::draw_order::DrawOrder;
 use engine::render::schedule::{PrepareSet, RenderSet};
 
 /// The default scene with `extra` spawned spheres drawn in `mode`, into a
@@ -127,7 +129,8 @@ fn frame_cpu(c: &mut Criterion) {
         .sampling_mode(criterion::SamplingMode::Flat)
         .warm_up_time(Duration::from_millis(1))
         .measurement_time(Duration::from_secs(1));
-    record_at_scale(&ctx, &mut group);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed);
+    record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack);
     group.finish();
 }
 
@@ -172,7 +175,14 @@ fn mark_step(step: &'static str) -> impl FnMut(ResMut<Steps>) {
 }
 
 /// The update and the render schedule up to the submit, 100 000 exact spheres.
-fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>) {
+/// The prepare at scale; with `DrawOrder::FrontToBack` the camera also
+/// circles the scene by 6° a frame, so that every frame orders every pass
+/// again (the most the ordering can cost).
+fn record_at_scale(
+    ctx: &GpuContext,
+    group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
+    order: DrawOrder,
+) {
     let mut r = renderer_with(
         ctx,
         Setup {
@@ -185,6 +195,13 @@ fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, c
         },
     );
     let world = r.world();
+    world.insert_resource(order);
+    let turning = order == DrawOrder::FrontToBack;
+    let name = if turning {
+        "update+record exact, front to back, turning"
+    } else {
+        "update+record exact"
+    };
     world.init_resource::<Marks>();
     world.init_resource::<Steps>();
     world.schedule_scope(Render, |_, s| {
@@ -227,12 +244,16 @@ fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, c
     let mut t = 2.0;
     r.render().unwrap();
     *r.world().resource_mut::<Steps>() = Steps::default();
-    group.bench_function(BenchmarkId::new("update+record exact", 100_000), |b| {
+    let turn = glam::Quat::from_rotation_y(if turning { 6f32.to_radians() } else { 0.0 });
+    group.bench_function(BenchmarkId::new(name, 100_000), |b| {
         b.iter_custom(|iters| {
             let mut spent = Duration::ZERO;
             for _ in 0..iters {
                 t += 1.0 / 60.0;
                 let start = Instant::now();
+                for mut camera in r.world().query::<&mut Camera>().iter_mut(r.world()) {
+                    camera.eye = turn * camera.eye;
+                }
                 r.set_time(t).unwrap();
                 spent += start.elapsed();
                 r.render().unwrap();
@@ -252,7 +273,7 @@ fn record_at_scale(ctx: &GpuContext, group: &mut criterion::BenchmarkGroup<'_, c
         .map(|(name, d)| format!("{name} {:.2}", d.as_secs_f64() * 1e3 / f64::from(frames)))
         .collect();
     eprintln!(
-        "update+record exact/100000, ms a frame by step over {frames} frames: {}",
+        "{name}/100000, ms a frame by step over {frames} frames: {}",
         line.join(", ")
     );
 }

@@ -299,6 +299,25 @@ pub enum BenchKind {
     Budget,
 }
 
+/// The instance order `bench perf` measures with.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfOrder {
+    /// As the draw list lists them.
+    Listed,
+    /// Nearest first per pass.
+    FrontToBack,
+}
+
+impl PerfOrder {
+    /// The renderer's setting.
+    pub fn draw_order(self) -> engine::render::draw_order::DrawOrder {
+        match self {
+            Self::Listed => engine::render::draw_order::DrawOrder::AsListed,
+            Self::FrontToBack => engine::render::draw_order::DrawOrder::FrontToBack,
+        }
+    }
+}
+
 /// A part of `bench perf`.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfPart {
@@ -389,6 +408,12 @@ pub struct BenchArgs {
     /// LOD off), `bands`.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = PerfPart::ALL)]
     pub parts: Vec<PerfPart>,
+    /// `perf`: the order of each batch's instances in every measurement:
+    /// `listed` (the objects' storage order) or `front-to-back` (nearest
+    /// first per pass, so the depth test rejects hidden fragments before
+    /// they are shaded).
+    #[arg(long, value_enum, default_value_t = PerfOrder::Listed)]
+    pub order: PerfOrder,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
     pub budgets: Vec<f64>,

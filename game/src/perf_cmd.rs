@@ -28,6 +28,7 @@ use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
+use engine::render::draw_order::DrawOrder;
 use engine::render::lod::LodSettings;
 use engine::render::{RenderSettings, SkipMode};
 
@@ -102,16 +103,27 @@ struct Line {
     cost: FrameCost,
 }
 
+/// What every measurement of one `bench perf` run shares.
+#[derive(Debug, Clone, Copy)]
+struct Knobs {
+    msaa: u32,
+    order: DrawOrder,
+}
+
 /// [`engine::lab::perf::measure`], with its result printed as it comes, so a
 /// long run shows its figures (and keeps them in a log) before the table.
 fn measured(
     ctx: &GpuContext,
     size: (u32, u32),
-    msaa: u32,
+    knobs: Knobs,
     frames: u32,
     setup: &dyn Fn(&mut bevy_ecs::world::World),
 ) -> Result<FrameCost, engine::EngineError> {
-    let c = engine::lab::perf::measure(ctx, size, msaa, frames, setup)?;
+    let setup = |w: &mut bevy_ecs::world::World| {
+        setup(w);
+        w.insert_resource(knobs.order);
+    };
+    let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
     eprintln!(
         "  → GPU {} ms ({}), CPU {:.3} ms, {:.1} fps, {} triangles",
@@ -352,6 +364,10 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         p => p,
     };
     let frames = args.frames;
+    let knobs = Knobs {
+        msaa,
+        order: args.order.draw_order(),
+    };
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
     } else if args.quick {
@@ -368,8 +384,12 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let has = |part: PerfPart| args.parts.contains(&part);
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, instances {}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
+        match knobs.order {
+            DrawOrder::AsListed => "in storage order",
+            DrawOrder::FrontToBack => "nearest first per pass",
+        },
         engine::lab::perf::WARM_UP,
         engine::lab::perf::WARM_UP_SECONDS,
         if peer.is_some() {
@@ -385,7 +405,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let mut csv_text = String::from("series,work,gpu_ms,cpu_ms,fps,draws,triangles\n");
     for &(w, h) in sizes.iter().filter(|_| has(PerfPart::Targets)) {
         eprintln!("{w}×{h}");
-        let mut f = measured(&ctx, (w, h), msaa, frames, &floor)?;
+        let mut f = measured(&ctx, (w, h), knobs, frames, &floor)?;
         // The forced mode also dispatches the compute job each frame; the
         // floor is the clears and the resolve only.
         if let Some(compute) = f.gpu_passes.remove("compute") {
@@ -393,7 +413,10 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         }
         let mut costs = Vec::new();
         for mode in SphereMode::ALL {
-            costs.push((mode, measured(&ctx, (w, h), msaa, frames, &scene(mode, 0, None, true))?));
+            costs.push((
+                mode,
+                measured(&ctx, (w, h), knobs, frames, &scene(mode, 0, None, true))?,
+            ));
         }
         let peer_run = peer.as_ref().and_then(|p| p.run((w, h), args.peer_frames, 0));
         for (mode, c) in costs {
@@ -447,7 +470,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     for &n in &counts {
         for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Cloud)) {
             eprintln!("{n} spheres, cloud, {}", mode.label());
-            let cost = measured(&ctx, sphere_size, msaa, frames, &scene(mode, n - 1, None, true))?;
+            let cost = measured(&ctx, sphere_size, knobs, frames, &scene(mode, n - 1, None, true))?;
             scaling.push(Line {
                 series: format!("cloud {}", mode.label()),
                 what: format!("{n} spheres"),
@@ -461,7 +484,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         }
         for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Field)) {
             eprintln!("{n} spheres, field, {}", mode.label());
-            let cost = measured(&ctx, sphere_size, msaa, frames, &field(mode, n, aspect))?;
+            let cost = measured(&ctx, sphere_size, knobs, frames, &field(mode, n, aspect))?;
             scaling.push(Line {
                 series: format!("field {}", mode.label()),
                 what: format!("{n} spheres"),
@@ -486,7 +509,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             cost: measured(
                 &ctx,
                 sphere_size,
-                msaa,
+                knobs,
                 frames,
                 &scene(SphereMode::Mesh, max - 1, None, false),
             )?,
@@ -501,7 +524,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         let cost = measured(
             &ctx,
             band_size,
-            msaa,
+            knobs,
             frames,
             &scene(SphereMode::Mesh, 0, Some(b), false),
         )?;

@@ -7,7 +7,10 @@
 //! are made of changed ([`DrawList::membership_changed`],
 //! [`PreparedLights::holds_changed`]), by bucketing — the few distinct keys
 //! are found and ordered, each item's slot appended to its key's run in
-//! the draw list's order — with no sort over the items.
+//! the draw list's order — with no sort over the items. Under
+//! [`DrawOrder::FrontToBack`] each batch's instances are then ordered
+//! nearest first for its pass ([`super::draw_order`]): on a rebuild, and
+//! again when the pass's view direction has turned.
 
 use bevy_ecs::prelude::*;
 
@@ -15,12 +18,14 @@ use super::bindings;
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawList, MeshKey};
+use super::draw_order::{self, DrawOrder, OrderScratch};
 use super::exact;
 use super::gpu_types::{GpuInstance, INSTANCE_STRIDE};
 use super::lights::PreparedLights;
 use super::meshes::MeshCache;
 use super::objects::ObjectBuffer;
 use super::upload::DirtyUpload;
+use super::view::PreparedView;
 
 /// One instanced draw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -45,6 +50,14 @@ pub struct Batches {
     /// Object slots of every batch, back to back.
     pub instances: DirtyUpload<GpuInstance>,
     slots: Vec<GpuInstance>,
+    /// How the instances are ordered now.
+    ordered: DrawOrder,
+    /// Per pass (the lit pass, then each shadow layer), the view direction
+    /// its batches were last ordered along.
+    directions: Vec<glam::Vec3>,
+    /// Each slot's bounding sphere (centre, radius), gathered to order.
+    bounds: Vec<glam::Vec4>,
+    scratch: OrderScratch,
 }
 
 impl Batches {
@@ -55,7 +68,17 @@ impl Batches {
             shadow: Vec::new(),
             instances: DirtyUpload::new(ctx, "instance slots", wgpu::BufferUsages::VERTEX, 256),
             slots: Vec::new(),
+            ordered: DrawOrder::AsListed,
+            directions: Vec::new(),
+            bounds: Vec::new(),
+            scratch: OrderScratch::default(),
         }
+    }
+
+    /// The object slots of every batch, back to back, as last uploaded:
+    /// batch `b`'s are `instance_slots()[b.first..b.first + b.count]`.
+    pub fn instance_slots(&self) -> &[GpuInstance] {
+        &self.slots
     }
 }
 
@@ -112,46 +135,127 @@ fn group<K: Copy + Ord>(
     }
 }
 
+/// What [`prepare_batches`] reads besides the draw list and the lights.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct BatchInputs<'w> {
+    ctx: Res<'w, GpuContext>,
+    settings: Res<'w, RenderSettings>,
+    order: Res<'w, DrawOrder>,
+    view: Res<'w, PreparedView>,
+}
+
 /// Groups the draw list into batches for the lit pass (objects in view) and
 /// each shadow layer (casters inside its box; every caster when nothing is
-/// skipped), when what they are made of changed, and uploads the instance
-/// slots when they differ from the last upload.
+/// skipped), when what they are made of changed; orders them front to back
+/// when asked (see [`order_batches`]); and uploads the instance slots when
+/// they differ from the last upload.
 pub fn prepare_batches(
-    ctx: Res<GpuContext>,
-    settings: Res<RenderSettings>,
+    inputs: BatchInputs,
     draws: Res<DrawList>,
     lights: Res<PreparedLights>,
     mut batches: ResMut<Batches>,
     mut work: MessageWriter<Work>,
 ) {
+    let BatchInputs {
+        ctx,
+        settings,
+        order,
+        view,
+    } = inputs;
     let batches = &mut *batches;
     let forced = settings.skip.forced();
     let layers = &lights.shadow_layers;
-    if !forced && !draws.membership_changed && !lights.holds_changed && batches.shadow.len() == layers.len() {
-        return;
-    }
+    let rebuild = forced
+        || draws.membership_changed
+        || lights.holds_changed
+        || batches.shadow.len() != layers.len()
+        || batches.ordered != *order;
     let mut slots = std::mem::take(&mut batches.slots);
-    slots.clear();
-    batches.lit.clear();
-    let lit = draws
-        .items
-        .iter()
-        .filter(|d| d.in_view)
-        .map(|d| ((d.ripple, d.mesh), d.slot));
-    group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut batches.lit);
-    batches.shadow.resize_with(layers.len(), Vec::new);
-    for (layer, out) in layers.iter().zip(batches.shadow.iter_mut()) {
-        out.clear();
-        let held = draws
+    if rebuild {
+        slots.clear();
+        batches.lit.clear();
+        let lit = draws
             .items
             .iter()
-            .zip(&lights.holds)
-            .filter(|(d, holds)| d.casts_shadow && (forced || *holds & layer.light_bit != 0))
-            .map(|(d, _)| (d.mesh, d.slot));
-        group(held, |mesh| (mesh, false), &mut slots, out);
+            .filter(|d| d.in_view)
+            .map(|d| ((d.ripple, d.mesh), d.slot));
+        group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut batches.lit);
+        batches.shadow.resize_with(layers.len(), Vec::new);
+        for (layer, out) in layers.iter().zip(batches.shadow.iter_mut()) {
+            out.clear();
+            let held = draws
+                .items
+                .iter()
+                .zip(&lights.holds)
+                .filter(|(d, holds)| d.casts_shadow && (forced || *holds & layer.light_bit != 0))
+                .map(|(d, _)| (d.mesh, d.slot));
+            group(held, |mesh| (mesh, false), &mut slots, out);
+        }
+        batches.ordered = *order;
+        batches.directions.clear();
     }
-    batches.instances.write(&ctx, &slots, forced).send(&mut work);
+    let mut reordered = false;
+    if *order == DrawOrder::FrontToBack {
+        let passes = std::iter::once(view.clip_from_world).chain(layers.iter().map(|l| l.clip_from_world));
+        let directions: Vec<glam::Vec3> = passes.map(|m| draw_order::view_direction(&m)).collect();
+        reordered = order_batches(batches, &draws, &directions, &mut slots);
+    }
+    if rebuild || reordered {
+        batches.instances.write(&ctx, &slots, forced).send(&mut work);
+    }
     batches.slots = slots;
+}
+
+/// Orders the instances of each pass's batches nearest first along its
+/// view direction (`directions`: the lit pass's, then each shadow layer's)
+/// where the batches were just rebuilt or the direction has turned past
+/// [`draw_order::REORDER_COS`] since they were last ordered; the key is a
+/// bounding sphere's nearest depth, from this frame's draw list. Returns
+/// whether any pass was ordered.
+fn order_batches(
+    batches: &mut Batches,
+    draws: &DrawList,
+    directions: &[glam::Vec3],
+    slots: &mut [GpuInstance],
+) -> bool {
+    let stale: Vec<bool> = directions
+        .iter()
+        .enumerate()
+        .map(|(pass, d)| {
+            batches
+                .directions
+                .get(pass)
+                .is_none_or(|old| old.dot(*d) < draw_order::REORDER_COS)
+        })
+        .collect();
+    if !stale.contains(&true) {
+        return false;
+    }
+    let bounds = &mut batches.bounds;
+    for d in &draws.items {
+        let slot = d.slot as usize;
+        if bounds.len() <= slot {
+            bounds.resize(slot + 1, glam::Vec4::ZERO);
+        }
+        bounds[slot] = d.centre.extend(d.radius);
+    }
+    let passes = std::iter::once(&batches.lit).chain(batches.shadow.iter());
+    for ((pass_batches, direction), stale) in passes.zip(directions).zip(&stale) {
+        if !stale {
+            continue;
+        }
+        for b in pass_batches.iter().filter(|b| b.count > 1) {
+            let run = &mut slots[b.first as usize..(b.first + b.count) as usize];
+            let key = |s: u32| {
+                bounds
+                    .get(s as usize)
+                    .map_or(f32::NAN, |c| direction.dot(c.truncate()) - c.w)
+            };
+            draw_order::order_by_key(run, key, &mut batches.scratch);
+        }
+    }
+    batches.directions = directions.to_vec();
+    true
 }
 
 /// What a pass records instanced draws from: the frame's batches, the

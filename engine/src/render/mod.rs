@@ -8,8 +8,10 @@
 //! The modules depend on each other one way (a test checks there is no
 //! cycle): [`data`] (settings, target, encoder, need, work) and the device
 //! ([`context`]) at the bottom; [`upload`], [`gpu_types`], [`bindings`],
-//! [`shaders`], [`exact`] (the exact spheres' pipeline pieces) and
-//! [`parallel`] (per-object work over the compute pool) beside them; then the prepare steps in their order —
+//! [`shaders`], [`exact`] (the exact spheres' pipeline pieces),
+//! [`draw_order`] (instances nearest first) and [`parallel`] (per-object
+//! work over the compute pool) beside them; then the prepare steps in their
+//! order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
 //! passes ([`shadow`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
 //! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
@@ -24,6 +26,7 @@ pub mod compute;
 pub mod context;
 pub mod data;
 pub mod draw_list;
+pub mod draw_order;
 pub mod exact;
 pub mod gpu_types;
 pub mod lights;
@@ -65,6 +68,7 @@ impl Plugin for RenderPlugin {
             .add_plugin(timing::TimingPlugin);
         app.world.init_resource::<meshes::MeshCache>();
         app.world.init_resource::<draw_list::DrawList>();
+        app.world.init_resource::<draw_order::DrawOrder>();
         app.world.init_resource::<view::PreparedView>();
         app.insert_resource(view::ViewUniform::new(&ctx))
             .insert_resource(objects::ObjectBuffer::new(&ctx))
