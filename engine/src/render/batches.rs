@@ -147,8 +147,8 @@ pub struct BatchInputs<'w> {
 /// Groups the draw list into batches for the lit pass (objects in view) and
 /// each shadow layer (casters inside its box; every caster when nothing is
 /// skipped), when what they are made of changed; orders them front to back
-/// when asked (see [`order_batches`]); and uploads the instance slots when
-/// they differ from the last upload.
+/// when asked (nearest first per pass, [`super::draw_order`]); and uploads
+/// the instance slots when they differ from the last upload.
 pub fn prepare_batches(
     inputs: BatchInputs,
     draws: Res<DrawList>,
