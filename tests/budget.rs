@@ -569,7 +569,7 @@ mod on_the_software_adapter {
                 Some((i, i + 1 + k))
             })
             // Noise can flatten one calibration: it is an attempt's failure.
-            .ok_or_else(|| format!("{name}: the frontier is too flat to test: {table:#?}"))?;
+            .ok_or_else(|| format!("{name}: {TOO_FLAT}: {table:#?}"))?;
         let mut sub = f.clone();
         sub.points = (middle.checked_sub(1).map(|c| f.points[c]).into_iter())
             .chain([f.points[middle], f.points[dear]])
@@ -668,28 +668,46 @@ mod on_the_software_adapter {
     /// A shared two-core machine's software adapter drifts: the same frames
     /// were seen to take 2× as long seconds after their calibration. Each
     /// adapter gets three attempts, each with a fresh calibration; a
-    /// controller that does not keep its promise fails all three.
+    /// controller that does not keep its promise fails all three. A
+    /// calibration that noise left too flat to test says nothing of the
+    /// controller: it does not count as one of the three, but after
+    /// [`FLAT_TRIES`] of them the test fails all the same, having tested
+    /// nothing. (On 2026-12-20 one such machine gave a flat calibration in
+    /// about one attempt of two.)
     #[test]
     fn the_controller_keeps_real_frames_within_the_budget_and_follows_the_load() {
         for ctx in engine_tests::adapters() {
-            let mut failures = Vec::new();
-            while failures.len() < 3 {
+            let (mut failures, mut flat) = (Vec::new(), Vec::new());
+            let mut passed = false;
+            while !passed && failures.len() < 3 && flat.len() < FLAT_TRIES {
                 match attempt(&ctx) {
-                    Ok(()) => break,
+                    Ok(()) => passed = true,
                     Err(e) => {
-                        eprintln!("attempt {} on {}: {e}", failures.len() + 1, ctx.describe());
-                        failures.push(e);
+                        eprintln!("attempt {} on {}: {e}", failures.len() + flat.len() + 1, ctx.describe());
+                        if e.contains(TOO_FLAT) {
+                            flat.push(e);
+                        } else {
+                            failures.push(e);
+                        }
                     }
                 }
             }
             assert!(
-                failures.len() < 3,
-                "three attempts failed on {}:\n{}",
+                passed,
+                "on {}, {} attempts failed and {} calibrations were too flat to test:\n{}",
                 ctx.describe(),
-                failures.join("\n\n")
+                failures.len(),
+                flat.len(),
+                failures.iter().chain(&flat).cloned().collect::<Vec<_>>().join("\n\n")
             );
         }
     }
+
+    /// What an attempt says when its calibration left no point with room above it.
+    const TOO_FLAT: &str = "the frontier is too flat to test";
+
+    /// Flat calibrations an adapter may give before the test gives up.
+    const FLAT_TRIES: usize = 8;
 }
 
 #[test]
