@@ -1,17 +1,24 @@
 //! The update schedule (time, spawner, camera, validation, wander, spin,
 //! orbit, colour cycles, world matrices) for 1, 1 000 and 100 000 wandering,
 //! spinning spheres: `cargo bench -p engine --bench ecs_update`.
+//! After the 100 000, it prints where their update goes, by step (marker
+//! systems between the steps, over 200 more updates).
 
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use bevy_ecs::prelude::*;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
-use engine::App;
-use engine::core::CorePlugin;
 use engine::core::components::*;
+use engine::core::motion::{color_cycle_system, orbit_system, spin_system, wander_system};
 use engine::core::spawner::spawned_sphere;
 use engine::core::time::Time;
+use engine::core::wander_lanes::pack_wander_lanes;
+use engine::core::{CorePlugin, MotionSet};
+use engine::{App, Update};
 
 fn app_with(n: u32) -> App {
     let mut app = App::new();
@@ -47,6 +54,77 @@ fn ecs_update(c: &mut Criterion) {
         });
     }
     group.finish();
+    print_steps(100_000);
+}
+
+/// Time spent in each step of the update, summed over the measured updates.
+#[derive(Resource, Default)]
+struct Steps {
+    last: Option<Instant>,
+    spent: Vec<(&'static str, Duration)>,
+}
+
+/// A system that books the time since the last mark to `step` (nothing
+/// for `""`, which only starts the clock).
+fn mark_step(step: &'static str) -> impl FnMut(ResMut<Steps>) {
+    move |mut s: ResMut<Steps>| {
+        let now = Instant::now();
+        if let Some(last) = s.last.filter(|_| !step.is_empty()) {
+            match s.spent.iter_mut().find(|(n, _)| *n == step) {
+                Some((_, d)) => *d += now - last,
+                None => s.spent.push((step, now - last)),
+            }
+        }
+        s.last = Some(now);
+    }
+}
+
+/// Prints the update of `n` spheres by step: `ecs_update/N by step, ms: …`.
+fn print_steps(n: u32) {
+    let mut app = app_with(n);
+    app.world.init_resource::<Steps>();
+    app.edit_schedule(Update, |s| {
+        s.add_systems((
+            mark_step("").before(MotionSet::Time),
+            mark_step("time, spawner, camera, validate")
+                .after(MotionSet::Time)
+                .before(MotionSet::Motion),
+            mark_step("pack lanes").after(pack_wander_lanes).before(wander_system),
+            mark_step("wander").after(wander_system).before(spin_system),
+            mark_step("spin").after(spin_system).before(orbit_system),
+            mark_step("orbit, colour")
+                .after(color_cycle_system)
+                .before(MotionSet::Propagate),
+            mark_step("propagate").after(MotionSet::Propagate),
+        ));
+    });
+    let mut t = 1.0;
+    let updates = 200u32;
+    let mut whole = Duration::ZERO;
+    for i in 0..=updates {
+        t += 1.0 / 60.0;
+        app.world.resource_mut::<Time>().set_seconds(t);
+        let start = Instant::now();
+        app.update();
+        if i == 0 {
+            // The first update with the markers builds the schedule.
+            app.world.resource_mut::<Steps>().spent.clear();
+        } else {
+            whole += start.elapsed();
+        }
+    }
+    let ms = |d: Duration| d.as_secs_f64() * 1e3 / f64::from(updates);
+    let steps = app.world.resource::<Steps>();
+    let line: Vec<String> = steps
+        .spent
+        .iter()
+        .map(|(name, d)| format!("{name} {:.3}", ms(*d)))
+        .collect();
+    eprintln!(
+        "ecs_update/{n} by step, ms an update over {updates} updates (whole update {:.3}): {}",
+        ms(whole),
+        line.join(", ")
+    );
 }
 
 criterion_group!(benches, ecs_update);
