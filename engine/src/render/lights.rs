@@ -25,7 +25,7 @@ use super::gpu_types::{GpuLight, GpuLights, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
 use super::parallel;
 use super::upload::DirtyUpload;
 use crate::core::components::{GlobalTransform, PointLight, ShadowSettings};
-use crate::core::math::{self, sphere_in_frustum};
+use crate::core::math;
 
 /// A shadow map this frame renders: its light's box as a matrix and as
 /// planes, and the map's own matrix, fitted to the casters inside the box.
@@ -33,8 +33,8 @@ use crate::core::math::{self, sphere_in_frustum};
 pub struct ShadowLayer {
     /// The light's orthographic clip-from-world (its whole box).
     pub clip_from_world: Mat4,
-    /// Its planes, for deciding what is inside the box.
-    pub planes: [Vec4; 6],
+    /// The same box as the test of what is inside it.
+    pub inside: BoxTest,
     /// The map's clip-from-world: the box narrowed across its axis to the
     /// casters' rectangle (with a margin for the filter).
     pub map_from_world: Mat4,
@@ -43,6 +43,47 @@ pub struct ShadowLayer {
     pub texels: u32,
     /// Its light's bit in [`PreparedLights::holds`].
     pub light_bit: u16,
+}
+
+/// A light's orthographic box as the test each draw item goes through: the
+/// three rows of its clip-from-world that give a world point's NDC x, y and
+/// depth (the fourth is (0, 0, 0, 1): no divide), and how many NDC units
+/// one world unit is along each. One affine transform per item then both
+/// decides whether the item's sphere touches the box and places it in the
+/// casters' rectangle, where the six plane tests and a projection did that
+/// before: the same inequalities as [`math::sphere_in_frustum`] over
+/// [`math::frustum_planes`] (each plane of an orthographic box is a row,
+/// or the fourth row minus one, normalised by that row's length).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxTest {
+    rows: [Vec4; 3],
+    reach: glam::Vec3,
+}
+
+impl BoxTest {
+    /// The test of the box of `clip_from_world`, an orthographic (affine)
+    /// matrix with depth in 0..1.
+    pub fn new(clip_from_world: &Mat4) -> Self {
+        let m = clip_from_world.transpose();
+        debug_assert!(m.w_axis == Vec4::W, "a light's box is orthographic: {clip_from_world}");
+        let rows = [m.x_axis, m.y_axis, m.z_axis];
+        Self {
+            rows,
+            reach: glam::Vec3::from_array(rows.map(|r| r.truncate().length())),
+        }
+    }
+
+    /// The NDC x and y of `centre` when the sphere (`centre`, `radius`)
+    /// touches the box (conservative near its edges and corners, as
+    /// [`math::sphere_in_frustum`]); `None` when it lies wholly outside.
+    #[inline]
+    pub fn place(&self, centre: glam::Vec3, radius: f32) -> Option<glam::Vec2> {
+        let p = centre.extend(1.0);
+        let c = glam::Vec3::new(self.rows[0].dot(p), self.rows[1].dot(p), self.rows[2].dot(p));
+        let r = self.reach * radius;
+        let inside = c.x.abs() <= 1.0 + r.x && c.y.abs() <= 1.0 + r.y && c.z >= -r.z && c.z <= 1.0 + r.z;
+        inside.then_some(glam::Vec2::new(c.x, c.y))
+    }
 }
 
 /// Texels of margin around the casters' rectangle: the widest filter
@@ -75,6 +116,12 @@ impl Rect {
     /// Grown to hold the caster at `centre` of `radius`, plus `margin`.
     fn grow(&mut self, clip_from_world: &Mat4, box_half: (f32, f32), centre: glam::Vec3, radius: f32, margin: f32) {
         let c = clip_from_world.project_point3(centre);
+        self.grow_at(c.truncate(), box_half, radius, margin);
+    }
+
+    /// Grown to hold a caster of `radius` whose centre is at NDC `c`, plus `margin`.
+    #[inline]
+    fn grow_at(&mut self, c: glam::Vec2, box_half: (f32, f32), radius: f32, margin: f32) {
         let (rx, ry) = (radius / box_half.0 + margin, radius / box_half.1 + margin);
         let r = &mut self.0;
         r[0] = r[0].min(c.x - rx);
@@ -139,15 +186,15 @@ fn fill_boxes(
                 let mut bits = 0u16;
                 for (bit, b) in boxes.iter().enumerate() {
                     let Some((layer, half)) = b else { continue };
-                    if !layer.holds(d) {
+                    let Some(at) = layer.inside.place(d.centre, d.radius) else {
                         continue;
-                    }
+                    };
                     bits |= 1 << bit;
                     let c = &mut contents[bit];
                     c.in_view |= d.in_view;
                     if d.casts_shadow {
                         c.caster = true;
-                        c.rect.grow(&layer.clip_from_world, *half, d.centre, d.radius, margin);
+                        c.rect.grow_at(at, *half, d.radius, margin);
                     }
                 }
                 bits
@@ -182,7 +229,7 @@ pub fn fitted(clip_from_world: &Mat4, [x0, y0, x1, y1]: [f32; 4]) -> Mat4 {
 impl ShadowLayer {
     /// Whether `item`'s bounds touch this light's box.
     pub fn holds(&self, item: &DrawItem) -> bool {
-        sphere_in_frustum(&self.planes, item.centre, item.radius)
+        self.inside.place(item.centre, item.radius).is_some()
     }
 }
 
@@ -272,7 +319,7 @@ pub fn prepare_lights(
                 let clip = math::light_clip_from_world(global.translation(), &light.shadow_box);
                 let layer = ShadowLayer {
                     clip_from_world: clip,
-                    planes: math::frustum_planes(clip),
+                    inside: BoxTest::new(&clip),
                     map_from_world: clip,
                     texels: full_size,
                     light_bit: 1 << bit,
@@ -353,6 +400,48 @@ mod tests {
     use super::*;
     use crate::core::components::ShadowBox;
     use glam::Vec3;
+
+    #[test]
+    fn the_box_test_decides_as_the_six_planes_and_places_as_the_projection() {
+        // Spheres scattered in and around two lights' boxes (one from above,
+        // one low and to the side), against the plane test of the same box.
+        let b = ShadowBox::default();
+        let mut seed = 0x2545_f491_u32;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 17;
+            seed ^= seed << 5;
+            seed as f32 / u32::MAX as f32
+        };
+        let (mut inside, mut outside) = (0, 0);
+        for light in [Vec3::new(0.5, 8.0, 0.3), Vec3::new(-6.0, 2.0, 4.0)] {
+            let clip = math::light_clip_from_world(light, &b);
+            let planes = math::frustum_planes(clip);
+            let test = BoxTest::new(&clip);
+            for _ in 0..20_000 {
+                let centre = Vec3::new(next(), next(), next()) * 60.0 - 30.0;
+                let radius = next() * 3.0;
+                // Far enough from every plane that rounding cannot decide.
+                let clear = planes
+                    .iter()
+                    .all(|p| (p.truncate().dot(centre) + p.w + radius).abs() > 1e-3);
+                if !clear {
+                    continue;
+                }
+                let by_planes = math::sphere_in_frustum(&planes, centre, radius);
+                let placed = test.place(centre, radius);
+                assert_eq!(placed.is_some(), by_planes, "{centre} r {radius}");
+                if let Some(at) = placed {
+                    inside += 1;
+                    let c = clip.project_point3(centre);
+                    assert!((at - c.truncate()).abs().max_element() < 1e-5, "{at} against {c}");
+                } else {
+                    outside += 1;
+                }
+            }
+        }
+        assert!(inside > 1000 && outside > 1000, "{inside} inside, {outside} outside");
+    }
 
     #[test]
     fn a_fitted_map_covers_its_casters_rectangle_exactly_and_keeps_depth() {
