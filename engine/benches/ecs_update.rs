@@ -9,6 +9,9 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
+#[path = "support/steps.rs"]
+mod steps;
+
 use bevy_ecs::prelude::*;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
@@ -19,6 +22,7 @@ use engine::core::time::Time;
 use engine::core::wander_lanes::pack_wander_lanes;
 use engine::core::{CorePlugin, MotionSet};
 use engine::{App, Update};
+use steps::{Steps, mark_step};
 
 fn app_with(n: u32) -> App {
     let mut app = App::new();
@@ -57,28 +61,6 @@ fn ecs_update(c: &mut Criterion) {
     print_steps(100_000);
 }
 
-/// Time spent in each step of the update, summed over the measured updates.
-#[derive(Resource, Default)]
-struct Steps {
-    last: Option<Instant>,
-    spent: Vec<(&'static str, Duration)>,
-}
-
-/// A system that books the time since the last mark to `step` (nothing
-/// for `""`, which only starts the clock).
-fn mark_step(step: &'static str) -> impl FnMut(ResMut<Steps>) {
-    move |mut s: ResMut<Steps>| {
-        let now = Instant::now();
-        if let Some(last) = s.last.filter(|_| !step.is_empty()) {
-            match s.spent.iter_mut().find(|(n, _)| *n == step) {
-                Some((_, d)) => *d += now - last,
-                None => s.spent.push((step, now - last)),
-            }
-        }
-        s.last = Some(now);
-    }
-}
-
 /// Prints the update of `n` spheres by step: `ecs_update/N by step, ms: …`.
 fn print_steps(n: u32) {
     let mut app = app_with(n);
@@ -113,17 +95,11 @@ fn print_steps(n: u32) {
             whole += start.elapsed();
         }
     }
-    let ms = |d: Duration| d.as_secs_f64() * 1e3 / f64::from(updates);
     let steps = app.world.resource::<Steps>();
-    let line: Vec<String> = steps
-        .spent
-        .iter()
-        .map(|(name, d)| format!("{name} {:.3}", ms(*d)))
-        .collect();
     eprintln!(
         "ecs_update/{n} by step, ms an update over {updates} updates (whole update {:.3}): {}",
-        ms(whole),
-        line.join(", ")
+        whole.as_secs_f64() * 1e3 / f64::from(updates),
+        steps.line(updates, 3)
     );
 }
 

@@ -17,6 +17,9 @@
 
 use std::time::{Duration, Instant};
 
+#[path = "support/steps.rs"]
+mod steps;
+
 use bevy_ecs::prelude::*;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use engine::Render;
@@ -27,6 +30,7 @@ use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
 use engine::render::draw_order::DrawOrder;
 use engine::render::schedule::{PrepareSet, RenderSet};
+use steps::{Steps, mark_step};
 
 /// The default scene with `extra` spawned spheres drawn in `mode`, into a
 /// `size` target with `msaa` and shadow maps of `map` texels a side, after
@@ -150,30 +154,6 @@ fn mark_recorded(mut m: ResMut<Marks>) {
     m.recorded = Some(Instant::now());
 }
 
-/// Time spent in each step of the render schedule at scale, summed over
-/// the measured frames: where the 100 000 spheres' frame goes.
-#[derive(Resource, Default)]
-struct Steps {
-    last: Option<Instant>,
-    spent: Vec<(&'static str, Duration)>,
-    frames: u32,
-}
-
-/// A system that books the time since the last mark to `step` (nothing
-/// for `""`, which only starts the clock).
-fn mark_step(step: &'static str) -> impl FnMut(ResMut<Steps>) {
-    move |mut s: ResMut<Steps>| {
-        let now = Instant::now();
-        if let Some(last) = s.last.filter(|_| !step.is_empty()) {
-            match s.spent.iter_mut().find(|(n, _)| *n == step) {
-                Some((_, d)) => *d += now - last,
-                None => s.spent.push((step, now - last)),
-            }
-        }
-        s.last = Some(now);
-    }
-}
-
 /// The update and the render schedule up to the submit, 100 000 exact spheres.
 /// The prepare at scale; with `DrawOrder::FrontToBack` the camera also
 /// circles the scene by 6° a frame, so that every frame orders every pass
@@ -266,15 +246,10 @@ fn record_at_scale(
         })
     });
     let steps = r.world().resource::<Steps>();
-    let frames = steps.frames.max(1);
-    let line: Vec<String> = steps
-        .spent
-        .iter()
-        .map(|(name, d)| format!("{name} {:.2}", d.as_secs_f64() * 1e3 / f64::from(frames)))
-        .collect();
     eprintln!(
-        "{name}/100000, ms a frame by step over {frames} frames: {}",
-        line.join(", ")
+        "{name}/100000, ms a frame by step over {} frames: {}",
+        steps.frames,
+        steps.line(steps.frames, 2)
     );
 }
 

@@ -62,10 +62,11 @@ pub struct BoxTest {
 
 impl BoxTest {
     /// The test of the box of `clip_from_world`, an orthographic (affine)
-    /// matrix with depth in 0..1.
+    /// matrix with depth in 0..1, as [`math::light_clip_from_world`] makes
+    /// (its fourth row is not read). A matrix that is not finite (a light
+    /// placed on its own target) holds nothing, as its planes did.
     pub fn new(clip_from_world: &Mat4) -> Self {
         let m = clip_from_world.transpose();
-        debug_assert!(m.w_axis == Vec4::W, "a light's box is orthographic: {clip_from_world}");
         let rows = [m.x_axis, m.y_axis, m.z_axis];
         Self {
             rows,
@@ -441,6 +442,14 @@ mod tests {
             }
         }
         assert!(inside > 1000 && outside > 1000, "{inside} inside, {outside} outside");
+        // A box that is not finite holds nothing, as its NaN planes did.
+        let nan = BoxTest::new(&Mat4::NAN);
+        assert_eq!(nan.place(Vec3::ZERO, 1.0), None);
+        assert!(!math::sphere_in_frustum(
+            &math::frustum_planes(Mat4::NAN),
+            Vec3::ZERO,
+            1.0
+        ));
     }
 
     #[test]
