@@ -246,6 +246,10 @@ fn record_at_scale(
         })
     });
     let steps = r.world().resource::<Steps>();
+    // Nothing ran where a filter left this benchmark out.
+    if steps.frames == 0 {
+        return;
+    }
     eprintln!(
         "{name}/100000, ms a frame by step over {} frames: {}",
         steps.frames,
