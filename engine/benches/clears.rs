@@ -29,7 +29,9 @@ const ENGINE_FEATURES: Features = Features::TIMESTAMP_QUERY
 #[derive(Clone, Copy)]
 enum Asked {
     Engine,
-    /// Every adapter feature but mappable primary buffers, as Bevy asks.
+    /// Every adapter feature but mappable primary buffers, as Bevy asks
+    /// (Bevy also turns on wgpu's experimental features, which take
+    /// `unsafe`; they are left out here).
     All,
     /// The engine's and this one.
     EnginePlus(Features),
@@ -156,7 +158,7 @@ fn device(adapter: &wgpu::Adapter, v: &Variant) -> Option<(wgpu::Device, wgpu::Q
     let have = adapter.features();
     let features = match v.asked {
         Asked::Engine => have & ENGINE_FEATURES,
-        Asked::All => have - Features::MAPPABLE_PRIMARY_BUFFERS,
+        Asked::All => have - Features::MAPPABLE_PRIMARY_BUFFERS - Features::all_experimental_mask(),
         Asked::EnginePlus(f) => have & (ENGINE_FEATURES | f),
     };
     let asked = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
@@ -358,7 +360,8 @@ fn main() {
     }
     println!("\nEvery adapter feature is faster; each extra feature alone, colour + depth, resolved:\n");
     println!("| feature added | GPU ms | wall ms / frame |\n| --- | ---: | ---: |");
-    let extra = adapter.features() - ENGINE_FEATURES - Features::MAPPABLE_PRIMARY_BUFFERS;
+    let extra =
+        adapter.features() - ENGINE_FEATURES - Features::MAPPABLE_PRIMARY_BUFFERS - Features::all_experimental_mask();
     for f in extra.iter() {
         let v = Variant {
             asked: Asked::EnginePlus(f),
