@@ -182,22 +182,7 @@ fn device(adapter: &wgpu::Adapter, v: &Variant) -> Option<(wgpu::Device, wgpu::Q
 }
 
 fn texture(device: &wgpu::Device, size: (u32, u32), samples: u32, format: F, usage: U) -> wgpu::TextureView {
-    device
-        .create_texture(&wgpu::TextureDescriptor {
-            label: Some("clears target"),
-            size: wgpu::Extent3d {
-                width: size.0,
-                height: size.1,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: samples,
-            dimension: wgpu::TextureDimension::D2,
-            format,
-            usage,
-            view_formats: &[],
-        })
-        .create_view(&wgpu::TextureViewDescriptor::default())
+    engine::render::lit::attachment(device, "clears target", size, samples, format, usage)
 }
 
 fn measure(adapter: &wgpu::Adapter, v: &Variant, size: (u32, u32), frames: u32) -> Option<Cost> {

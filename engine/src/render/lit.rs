@@ -255,6 +255,35 @@ pub fn effective_samples(ctx: &GpuContext, format: wgpu::TextureFormat, requeste
         .unwrap_or(1)
 }
 
+/// A 2D render attachment of `size` with `samples` per pixel, and its view:
+/// what the lit pass clears, draws into and resolves (and what the `clears`
+/// bench times the same way).
+pub fn attachment(
+    device: &wgpu::Device,
+    label: &'static str,
+    size: (u32, u32),
+    samples: u32,
+    format: wgpu::TextureFormat,
+    usage: wgpu::TextureUsages,
+) -> wgpu::TextureView {
+    device
+        .create_texture(&wgpu::TextureDescriptor {
+            label: Some(label),
+            size: wgpu::Extent3d {
+                width: size.0,
+                height: size.1,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: samples,
+            dimension: wgpu::TextureDimension::D2,
+            format,
+            usage,
+            view_formats: &[],
+        })
+        .create_view(&wgpu::TextureViewDescriptor::default())
+}
+
 /// Sizes the multisampled colour and depth targets to the frame's output at the render scale.
 pub fn prepare_lit_targets(
     ctx: Res<GpuContext>,
@@ -278,24 +307,7 @@ pub fn prepare_lit_targets(
     if targets.size == size && targets.samples == samples && targets.format == Some(target.format) {
         return;
     }
-    let make = |label, format, usage| {
-        ctx.device
-            .create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size: wgpu::Extent3d {
-                    width: size.0,
-                    height: size.1,
-                    depth_or_array_layers: 1,
-                },
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-            .create_view(&wgpu::TextureViewDescriptor::default())
-    };
+    let make = |label, format, usage| attachment(&ctx.device, label, size, samples, format, usage);
     targets.color = (samples > 1).then(|| {
         make(
             "lit colour (MSAA)",
