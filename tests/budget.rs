@@ -597,6 +597,28 @@ mod on_the_software_adapter {
             last.index
         );
         let report = format!("{name}: budget {budget:.3} ms over {table:#?}; settled at {settle:?}");
+        // Below the table's choice, the controller must have had cause: its
+        // documented rule steps down when more than one frame in ten of its
+        // window is over the budget. If the frames measured at the choice
+        // (after the warm-up it ignores) never did that, the step was wrong;
+        // if they did, the machine drifted from its calibration and the
+        // attempt tests nothing.
+        if last.index < mid {
+            let tuning = Tuning::default();
+            let at_mid: Vec<f64> = (settle.iter().skip(tuning.warm_up as usize).chain(&steady))
+                .filter(|f| f.index == mid)
+                .filter_map(|f| f.measured)
+                .collect();
+            let over_in_some_window = at_mid.windows(tuning.window).any(|w| {
+                let over = w.iter().filter(|&&t| t > budget).count();
+                over as f64 > (1.0 - tuning.quantile) * w.len() as f64
+            });
+            ensure!(
+                !over_in_some_window,
+                "{report}: {TOO_NOISY}: ended at {} after frames over the budget at {mid}: {at_mid:?}",
+                last.index
+            );
+        }
         ensure!(
             last.index == mid,
             "{report}: ended at {}, not the table's choice {mid}",
@@ -673,7 +695,11 @@ mod on_the_software_adapter {
     /// controller: it does not count as one of the three, but after
     /// [`FLAT_TRIES`] of them the test fails all the same, having tested
     /// nothing. (On 2026-12-20 one such machine gave a flat calibration in
-    /// about one attempt of two.)
+    /// about one attempt of two.) So does a run whose frames drifted over
+    /// the budget at the table's choice often enough for the controller's
+    /// own rule to step down ([`TOO_NOISY`]): a fresh clone's CI on
+    /// 2026-12-21 failed three such attempts on llvmpipe GL, frames of a
+    /// point calibrated at 4.1 ms taking 4–16 ms against an 8.2 ms budget.
     #[test]
     fn the_controller_keeps_real_frames_within_the_budget_and_follows_the_load() {
         for ctx in engine_tests::adapters() {
@@ -684,7 +710,7 @@ mod on_the_software_adapter {
                     Ok(()) => passed = true,
                     Err(e) => {
                         eprintln!("attempt {} on {}: {e}", failures.len() + flat.len() + 1, ctx.describe());
-                        if e.contains(TOO_FLAT) {
+                        if e.contains(TOO_FLAT) || e.contains(TOO_NOISY) {
                             flat.push(e);
                         } else {
                             failures.push(e);
@@ -706,7 +732,12 @@ mod on_the_software_adapter {
     /// What an attempt says when its calibration left no point with room above it.
     const TOO_FLAT: &str = "the frontier is too flat to test";
 
-    /// Flat calibrations an adapter may give before the test gives up.
+    /// What an attempt says when its frames, measured at the table's
+    /// choice, were over the budget often enough for the controller's own
+    /// rule to step down: the machine drifted from the calibration.
+    const TOO_NOISY: &str = "the frames drifted from their calibration";
+
+    /// Flat calibrations and drifted runs an adapter may give before the test gives up.
     const FLAT_TRIES: usize = 8;
 }
 
