@@ -1,8 +1,10 @@
 //! The frame budget: the frontier's invariants and files, the controller
 //! driven by synthetic frame times (settling, a step change in load, steady
 //! load, a frontier that mispredicts, a budget nothing meets), its ECS step on
-//! a bare World, and on the software adapter a calibration and the controller
-//! running real frames.
+//! a bare World, a check of its rules on any trace of frames, and on the
+//! software adapter the controller running real frames: under budgets that
+//! leave the noise no say, and under a calibrated one where every move must
+//! be one its rules allow.
 
 use std::collections::VecDeque;
 
@@ -419,6 +421,146 @@ fn without_a_budget_or_a_frontier_the_step_does_nothing() {
     assert_eq!(*world.resource::<RenderSettings>(), RenderSettings::default());
 }
 
+/// What one frame under the budget showed.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    /// The GPU time of a frame that arrived this frame, if one did: the
+    /// step takes at most one a frame, so these are exactly what it was fed.
+    measured: Option<f64>,
+    /// The point in use after it.
+    index: usize,
+    switches: u64,
+    unreachable: bool,
+    /// Pipelines the frame created.
+    pipelines: u32,
+}
+
+/// Frames whose timestamps may still arrive after a switch (drawn before
+/// it, so ignored by the controller): two queued and the readback's lag.
+const LAG: usize = 4;
+
+/// Checks `trace`, frames run under a fixed `budget` with no overlay, against
+/// the rules the controller documents, whatever the frames cost. The rules
+/// are checked by what they imply for the frames the test saw since the
+/// point was last changed, a superset of those the controller counts (it
+/// ignores its warm-up, the first frames after a switch and frames drawn
+/// before it):
+///
+/// * a step **down** (or "cannot be met" at the cheapest point) needs the
+///   median of 5 or the 90th percentile of at least 12 over the budget:
+///   at least two frames over it;
+/// * a step **up** needs the 90th percentile of at least 12 frames within
+///   85 % of the budget: at least 11 frames there;
+/// * a point whose frames are **all over** the budget, for longer than the
+///   frames the controller ignores and the 5 it takes the median of, must
+///   have been left (or said to be out of reach) by then.
+fn check_rules(trace: &[Frame], budget: f64, start: usize) -> Result<(), String> {
+    let tuning = Tuning::default();
+    let fewest_under = |n: usize| ((n - 1) as f64 * tuning.quantile).round() as usize + 1;
+    let mut index = start;
+    let mut unreachable = false;
+    let mut seen: Vec<f64> = Vec::new();
+    let mut first = true;
+    for (i, f) in trace.iter().enumerate() {
+        seen.extend(f.measured);
+        let over = seen.iter().filter(|&&t| t > budget).count();
+        if f.index < index || (f.unreachable && !unreachable && f.index == index) {
+            if over < 2 {
+                return Err(format!(
+                    "frame {i}: stepped down from {index} to {} with {over} of {} frames since the last move over the {budget:.3} ms budget: {seen:?}",
+                    f.index,
+                    seen.len()
+                ));
+            }
+        } else if f.index > index {
+            let under = seen.iter().filter(|&&t| t <= tuning.fill_up * budget).count();
+            let needed = fewest_under(tuning.up_after);
+            if seen.len() < tuning.up_after || under < needed {
+                return Err(format!(
+                    "frame {i}: stepped up from {index} to {} with {under} of {} frames within {:.0} % of the budget (it needs {} frames, {needed} within): {seen:?}",
+                    f.index,
+                    seen.len(),
+                    100.0 * tuning.fill_up,
+                    tuning.up_after
+                ));
+            }
+        } else {
+            let ignored = if first {
+                tuning.warm_up as usize
+            } else {
+                tuning.after_switch as usize
+            };
+            let stuck = ignored + LAG + tuning.down_after;
+            let tail = seen.iter().rev().take(stuck);
+            if !f.unreachable && seen.len() >= stuck && tail.clone().all(|&t| t > budget) {
+                return Err(format!(
+                    "frame {i}: still at {index} after {stuck} frames over the {budget:.3} ms budget: {seen:?}"
+                ));
+            }
+        }
+        if f.index != index {
+            seen.clear();
+            first = false;
+        }
+        index = f.index;
+        unreachable = f.unreachable;
+    }
+    Ok(())
+}
+
+/// A trace at point `index`, one frame measured per entry.
+fn trace_of(index: usize, times: &[f64]) -> Vec<Frame> {
+    times
+        .iter()
+        .map(|&t| Frame {
+            measured: Some(t),
+            index,
+            switches: 0,
+            unreachable: false,
+            pipelines: 0,
+        })
+        .collect()
+}
+
+#[test]
+fn the_rule_check_refuses_moves_without_cause_and_a_point_kept_over_budget() {
+    // Under a 10 ms budget, frames of 5 ms: staying is right.
+    let calm = trace_of(1, &[5.0; 40]);
+    assert_eq!(check_rules(&calm, 10.0, 1), Ok(()));
+    // One slow frame, then down: without cause.
+    let mut wrong_down = trace_of(1, &[5.0, 5.0, 12.0, 5.0]);
+    wrong_down.extend(trace_of(0, &[5.0]));
+    let e = check_rules(&wrong_down, 10.0, 1).expect_err("a step down on one slow frame");
+    assert!(e.contains("stepped down from 1 to 0 with 1 of 5"), "{e}");
+    // Three slow frames in a row: the median of 5 is over, down is right.
+    let mut right_down = trace_of(1, &[5.0, 5.0, 12.0, 13.0, 14.0]);
+    right_down.extend(trace_of(0, &[5.0; 3]));
+    assert_eq!(check_rules(&right_down, 10.0, 1), Ok(()));
+    // Up on the eleventh frame within 85 %: too soon; on the twelfth, allowed.
+    let mut early_up = trace_of(0, &[5.0; 10]);
+    early_up.extend(trace_of(1, &[5.0]));
+    let e = check_rules(&early_up, 10.0, 0).expect_err("up after eleven frames");
+    assert!(e.contains("stepped up from 0 to 1 with 11 of 11 frames"), "{e}");
+    let mut up = trace_of(0, &[5.0; 11]);
+    up.extend(trace_of(1, &[5.0; 3]));
+    assert_eq!(check_rules(&up, 10.0, 0), Ok(()));
+    // Twelve frames, two of them over 85 %: ten within is too few.
+    let mut slow_up = trace_of(0, &[5.0, 9.0, 5.0, 9.5, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]);
+    slow_up.extend(trace_of(1, &[5.0]));
+    let e = check_rules(&slow_up, 10.0, 0).expect_err("up over slow frames");
+    assert!(e.contains("with 10 of 12 frames"), "{e}");
+    // Every frame over the budget, past the warm-up, and the point kept.
+    let stuck = trace_of(2, &[15.0; 30]);
+    let e = check_rules(&stuck, 10.0, 2).expect_err("kept over budget");
+    assert!(e.contains("still at 2 after 19 frames"), "{e}");
+    // At the cheapest point, saying so is the right answer.
+    let mut said = trace_of(0, &[15.0; 30]);
+    for f in &mut said[8..] {
+        f.unreachable = true;
+    }
+    assert_eq!(check_rules(&said, 10.0, 0), Ok(()));
+}
+
 mod on_the_software_adapter {
     use super::*;
     use engine::budget::BudgetPlugin;
@@ -474,19 +616,6 @@ mod on_the_software_adapter {
         r
     }
 
-    /// What one frame under the budget showed.
-    #[derive(Debug, Clone, Copy)]
-    struct Frame {
-        /// The GPU time of a frame that arrived this frame, if one did.
-        measured: Option<f64>,
-        /// The point in use after it.
-        index: usize,
-        switches: u64,
-        unreachable: bool,
-        /// Pipelines the frame created.
-        pipelines: u32,
-    }
-
     /// Renders `n` frames from frame `k` on, at most two queued.
     fn frames(r: &mut HeadlessRenderer, k: &mut u32, n: u32) -> Vec<Frame> {
         let mut out = Vec::new();
@@ -511,234 +640,183 @@ mod on_the_software_adapter {
         out
     }
 
-    /// Fails the attempt with a message.
-    macro_rules! ensure {
-        ($cond:expr, $($msg:tt)+) => {
-            let holds: bool = $cond;
-            if !holds {
-                return Err(format!($($msg)+));
-            }
-        };
+    /// Asserts that the knobs of `q` are what the world renders with.
+    fn assert_runs(r: &mut HeadlessRenderer, q: &Quality, what: &str) {
+        let world = r.world();
+        let settings = world.resource::<RenderSettings>();
+        assert_eq!(
+            (settings.msaa, settings.render_scale),
+            (q.msaa, q.scale_fraction()),
+            "{what}: MSAA and render scale"
+        );
+        let shadow = world.resource::<ShadowSettings>();
+        assert_eq!(
+            (shadow.map_size, shadow.filter),
+            (q.map_size, q.filter),
+            "{what}: shadow map"
+        );
+        assert_eq!(*world.resource::<SphereMode>(), q.mode, "{what}: sphere mode");
     }
 
-    /// One calibration and one controlled run on `ctx`.
-    fn attempt(ctx: &GpuContext) -> Result<(), String> {
-        let name = ctx.describe();
-        let options = CalibrationOptions {
-            error_width: SIZE.0,
-            spp: 2,
-            frames: 8,
-            candidates: ladder(),
-            ..CalibrationOptions::new(ctx, SIZE.0, SIZE.1)
-        };
-        let calibration = calibrate(
-            ctx,
-            &options,
-            &|w| {
-                spawn_default_scene(w);
-            },
-            &mut |_, _, _| {},
-        )
-        .map_err(|e| e.to_string())?;
-        ensure!(
-            calibration.measured.len() == ladder().len(),
-            "{name}: every candidate measured"
-        );
-        let f = &calibration.frontier;
-        f.validate().expect("a valid frontier");
-        for p in &f.points {
-            ensure!(
-                calibration.measured.contains(p),
-                "{name}: frontier points are measured ones"
-            );
-        }
-        let table: Vec<String> = calibration
-            .measured
-            .iter()
-            .map(|p| format!("{:.3} ms FLIP {:.4} {}", p.ms, p.flip, p.quality.label()))
-            .collect();
-        // A point with room above it: the next one kept is at least 2.2×
-        // its time. The sub-frontier is the point below it (when there is
-        // one), it and the dear one; the budget is twice its calibrated
-        // time, so it fits with room for the noise of a software adapter
-        // on two cores, and the dear one does not.
-        let (middle, dear) = (0..f.points.len())
-            .rev()
-            .find_map(|i| {
-                let k = f.points[i + 1..].iter().position(|p| p.ms >= 2.2 * f.points[i].ms)?;
-                Some((i, i + 1 + k))
+    /// The ladder with made-up times of 1 to 4 ms: under a budget far above
+    /// every real frame, or far below, no choice depends on them.
+    fn made_up() -> Frontier {
+        let measured: Vec<FrontierPoint> = ladder()
+            .into_iter()
+            .enumerate()
+            .map(|(i, quality)| FrontierPoint {
+                quality,
+                ms: 1.0 + i as f64,
+                flip: 0.04 / (1.0 + i as f64),
             })
-            // Noise can flatten one calibration: it is an attempt's failure.
-            .ok_or_else(|| format!("{name}: {TOO_FLAT}: {table:#?}"))?;
-        let mut sub = f.clone();
-        sub.points = (middle.checked_sub(1).map(|c| f.points[c]).into_iter())
-            .chain([f.points[middle], f.points[dear]])
             .collect();
-        sub.validate().expect("a sub-frontier is a frontier");
-        let mid = usize::from(middle > 0);
-        let budget = sub.points[mid].ms / 0.5;
-        ensure!(
-            sub.most_accurate_within(budget) == Some(mid),
-            "the calibration table's most accurate point within the budget"
-        );
-        let mut r = under_budget(ctx, &sub, budget);
-        let mut k = 0;
-        let settle = frames(&mut r, &mut k, 40);
-        let steady = frames(&mut r, &mut k, 300);
-        let times: Vec<f64> = steady.iter().filter_map(|f| f.measured).collect();
-        let last = steady.last().expect("frames");
-        let mut sorted = times.clone();
-        sorted.sort_by(f64::total_cmp);
-        eprintln!(
-            "{name}: budget {budget:.3} ms, point {mid} calibrated {:.3} ms; measured median {:.3}, p90 {:.3}; ended at {}",
-            sub.points[mid].ms,
-            sorted.get(sorted.len() / 2).copied().unwrap_or(f64::NAN),
-            sorted.get(sorted.len() * 9 / 10).copied().unwrap_or(f64::NAN),
-            last.index
-        );
-        let report = format!("{name}: budget {budget:.3} ms over {table:#?}; settled at {settle:?}");
-        // Below the table's choice, the controller must have had cause: its
-        // documented rule steps down when more than one frame in ten of its
-        // window is over the budget. If the frames measured at the choice
-        // (after the warm-up it ignores) never did that, the step was wrong;
-        // if they did, the machine drifted from its calibration and the
-        // attempt tests nothing.
-        if last.index < mid {
-            let tuning = Tuning::default();
-            let at_mid: Vec<f64> = (settle.iter().skip(tuning.warm_up as usize).chain(&steady))
-                .filter(|f| f.index == mid)
-                .filter_map(|f| f.measured)
-                .collect();
-            let over_in_some_window = at_mid.windows(tuning.window).any(|w| {
-                let over = w.iter().filter(|&&t| t > budget).count();
-                over as f64 > (1.0 - tuning.quantile) * w.len() as f64
-            });
-            ensure!(
-                !over_in_some_window,
-                "{report}: {TOO_NOISY}: ended at {} after frames over the budget at {mid}: {at_mid:?}",
-                last.index
-            );
-        }
-        ensure!(
-            last.index == mid,
-            "{report}: ended at {}, not the table's choice {mid}",
-            last.index
-        );
-        ensure!(times.len() >= 100, "{name}: only {} frames timed", times.len());
-        let within = times.iter().filter(|&&t| t <= 1.1 * budget).count() as f64 / times.len() as f64;
-        ensure!(
-            within >= 0.95,
-            "{report}: {:.1} % of frames within 1.1× budget",
-            100.0 * within
-        );
-        let compiled: u32 = steady.iter().map(|f| f.pipelines).sum();
-        ensure!(
-            compiled == 0,
-            "{report}: {compiled} pipelines created after the first 40 frames"
-        );
-        let switches = last.switches - settle.last().expect("frames").switches;
-        ensure!(switches <= 2, "{report}: {switches} switches over 300 steady frames");
+        Frontier::from_measured(key(), FrontierSource::Calibrated, "made up", &measured).expect("a frontier")
+    }
 
-        // A step in load: 200 more spheres. Either the point is then over
-        // budget and within 60 frames the controller steps down (or, at
-        // the cheapest point, says the budget cannot be met), or it still
-        // fits and nothing moves.
-        r.world().resource_mut::<SphereSpawner>().spawn = 200;
-        let loaded = frames(&mut r, &mut k, 120);
-        let first: Vec<f64> = loaded.iter().take(8).filter_map(|f| f.measured).collect();
-        let heavy = first.iter().filter(|&&t| t > budget).count() * 2 > first.len();
-        let report = format!("{report}; under load {loaded:?}");
-        if heavy {
-            let lowered = loaded
-                .iter()
-                .position(|f| f.index < mid || f.unreachable)
-                .unwrap_or_else(|| panic!("{report}: quality not lowered under load"));
-            ensure!(lowered <= 60, "{report}: lowered after {lowered} frames");
-            let end = loaded.last().expect("frames");
-            if !end.unreachable {
-                let after: Vec<f64> = loaded[lowered + 10..].iter().filter_map(|f| f.measured).collect();
-                let within = after.iter().filter(|&&t| t <= 1.1 * budget).count() as f64 / after.len().max(1) as f64;
-                ensure!(
-                    within >= 0.9,
-                    "{report}: settled again for only {:.0} % of frames",
-                    100.0 * within
+    /// A budget no frame comes near, and one every frame misses.
+    const ROOMY: f64 = 10_000.0;
+    const STARVED: f64 = 0.001;
+
+    /// On real frames, with budgets that leave no choice to the noise of the
+    /// machine: the most accurate point runs and a load leaves it there; a
+    /// budget cut far below any frame moves to the cheapest at once and says
+    /// within 30 frames that it cannot be met; the budget raised again brings
+    /// the most accurate point back at once. The frames carry timings, and
+    /// after the first 40 none creates a pipeline, switches included.
+    #[test]
+    fn budgets_move_the_point_on_real_frames_without_compiling() {
+        for ctx in engine_tests::adapters() {
+            let name = ctx.describe();
+            let f = made_up();
+            let top = f.points.len() - 1;
+            let mut r = under_budget(&ctx, &f, ROOMY);
+            let mut k = 0;
+            let warm = frames(&mut r, &mut k, 40);
+            assert!(
+                warm.iter().all(|f| f.index == top && !f.unreachable),
+                "{name}: {warm:?}"
+            );
+            assert_runs(&mut r, &f.points[top].quality, &name);
+
+            r.world().resource_mut::<SphereSpawner>().spawn = 200;
+            let loaded = frames(&mut r, &mut k, 60);
+            assert!(
+                loaded
+                    .iter()
+                    .all(|f| f.index == top && !f.unreachable && f.switches == 0),
+                "{name}: a load within a roomy budget moved the point: {loaded:?}"
+            );
+            let timed = loaded.iter().filter(|f| f.measured.is_some()).count();
+            assert!(timed >= 30, "{name}: {timed} of 60 frames timed: {loaded:?}");
+
+            r.world().resource_mut::<FrameBudget>().set(STARVED).expect("a budget");
+            let starved = frames(&mut r, &mut k, 40);
+            assert!(
+                starved.iter().all(|f| f.index == 0),
+                "{name}: a starved budget runs the cheapest point from its first frame: {starved:?}"
+            );
+            assert_runs(&mut r, &f.points[0].quality, &name);
+            let said = starved.iter().position(|f| f.unreachable);
+            assert!(
+                said.is_some_and(|n| n < 30) && starved.last().is_some_and(|f| f.unreachable),
+                "{name}: the budget was not said to be out of reach: {starved:?}"
+            );
+
+            r.world().resource_mut::<SphereSpawner>().remove = 200;
+            r.world().resource_mut::<FrameBudget>().set(ROOMY).expect("a budget");
+            let back = frames(&mut r, &mut k, 20);
+            assert!(
+                back.iter().all(|f| f.index == top && !f.unreachable),
+                "{name}: a roomy budget again runs the most accurate point: {back:?}"
+            );
+            assert_runs(&mut r, &f.points[top].quality, &name);
+            let compiled: u32 = loaded.iter().chain(&starved).chain(&back).map(|f| f.pipelines).sum();
+            assert_eq!(compiled, 0, "{name}: pipelines created after the first 40 frames");
+        }
+    }
+
+    /// On real frames, with a calibration and a budget where the noise of a
+    /// shared two-core machine decides (twice a middle point's calibrated
+    /// time; the same frames were seen to take 2× to 5× as long seconds
+    /// after their calibration): the controller starts where its rule says
+    /// and every move it makes over 40 + 300 frames, a step of 200 spheres
+    /// and their removal is one its rules allow ([`check_rules`]); no frame
+    /// after the first 40 creates a pipeline. Where it ends and how many
+    /// frames fit is the machine's doing: `game bench budget` measures that.
+    #[test]
+    fn on_real_frames_the_controller_moves_only_as_its_rules_allow() {
+        for ctx in engine_tests::adapters() {
+            let name = ctx.describe();
+            let options = CalibrationOptions {
+                error_width: SIZE.0,
+                spp: 2,
+                frames: 8,
+                candidates: ladder(),
+                ..CalibrationOptions::new(&ctx, SIZE.0, SIZE.1)
+            };
+            let calibration = calibrate(
+                &ctx,
+                &options,
+                &|w| {
+                    spawn_default_scene(w);
+                },
+                &mut |_, _, _| {},
+            )
+            .expect("a calibration");
+            assert_eq!(
+                calibration.measured.len(),
+                ladder().len(),
+                "{name}: every candidate measured"
+            );
+            let f = &calibration.frontier;
+            f.validate().expect("a valid frontier");
+            for p in &f.points {
+                assert!(
+                    calibration.measured.contains(p),
+                    "{name}: frontier points are measured ones"
                 );
             }
-            // The load goes: quality comes back within the bar and a climb.
+            let table: Vec<String> = calibration
+                .measured
+                .iter()
+                .map(|p| format!("{:.3} ms FLIP {:.4} {}", p.ms, p.flip, p.quality.label()))
+                .collect();
+            let budget = 2.0 * f.points[f.points.len() / 2].ms;
+            let start = f
+                .most_accurate_within(budget * Tuning::default().fill_down)
+                .unwrap_or(0);
+            let mut r = under_budget(&ctx, f, budget);
+            let mut k = 0;
+            let settle = frames(&mut r, &mut k, 40);
+            let steady = frames(&mut r, &mut k, 300);
+            r.world().resource_mut::<SphereSpawner>().spawn = 200;
+            let loaded = frames(&mut r, &mut k, 120);
             r.world().resource_mut::<SphereSpawner>().remove = 200;
-            let light = frames(&mut r, &mut k, 300);
-            // Every switch of the step and back used pipelines built ahead.
-            let compiled: u32 = loaded.iter().chain(&light).map(|f| f.pipelines).sum();
-            ensure!(
-                compiled == 0,
-                "{name}: {compiled} pipelines created by switches under load"
-            );
-            let raised = light.iter().position(|f| f.index == mid && !f.unreachable);
-            ensure!(
-                raised.is_some_and(|n| n <= 250),
-                "{name}: quality not raised again: {raised:?}"
-            );
-        } else {
-            ensure!(
-                loaded.iter().all(|f| f.index == mid),
-                "{report}: a load that fits moved the point"
-            );
-        }
-        Ok(())
-    }
+            let light = frames(&mut r, &mut k, 200);
+            let trace: Vec<Frame> = [settle, steady.clone(), loaded, light].concat();
 
-    /// A shared two-core machine's software adapter drifts: the same frames
-    /// were seen to take 2× as long seconds after their calibration. Each
-    /// adapter gets three attempts, each with a fresh calibration; a
-    /// controller that does not keep its promise fails all three. A
-    /// calibration that noise left too flat to test says nothing of the
-    /// controller: it does not count as one of the three, but after
-    /// [`FLAT_TRIES`] of them the test fails all the same, having tested
-    /// nothing. (On 2026-12-20 one such machine gave a flat calibration in
-    /// about one attempt of two.) So does a run whose frames drifted over
-    /// the budget at the table's choice often enough for the controller's
-    /// own rule to step down ([`TOO_NOISY`]): a fresh clone's CI on
-    /// 2026-12-21 failed three such attempts on llvmpipe GL, frames of a
-    /// point calibrated at 4.1 ms taking 4–16 ms against an 8.2 ms budget.
-    #[test]
-    fn the_controller_keeps_real_frames_within_the_budget_and_follows_the_load() {
-        for ctx in engine_tests::adapters() {
-            let (mut failures, mut flat) = (Vec::new(), Vec::new());
-            let mut passed = false;
-            while !passed && failures.len() < 3 && flat.len() < FLAT_TRIES {
-                match attempt(&ctx) {
-                    Ok(()) => passed = true,
-                    Err(e) => {
-                        eprintln!("attempt {} on {}: {e}", failures.len() + flat.len() + 1, ctx.describe());
-                        if e.contains(TOO_FLAT) || e.contains(TOO_NOISY) {
-                            flat.push(e);
-                        } else {
-                            failures.push(e);
-                        }
-                    }
-                }
+            let mut times: Vec<f64> = steady.iter().filter_map(|f| f.measured).collect();
+            times.sort_by(f64::total_cmp);
+            let within = times.iter().filter(|&&t| t <= 1.1 * budget).count() as f64 / times.len().max(1) as f64;
+            eprintln!(
+                "{name}: budget {budget:.3} ms over {table:#?}: started at {start}, steady median {:.3} ms, {:.0} % within 1.1× the budget, {} switches in all, ended at {}",
+                times.get(times.len() / 2).copied().unwrap_or(f64::NAN),
+                100.0 * within,
+                trace.last().map_or(0, |f| f.switches),
+                trace.last().map_or(0, |f| f.index)
+            );
+            assert_eq!(
+                trace[0].index, start,
+                "{name}: the first frame runs the point the budget chooses"
+            );
+            assert!(times.len() >= 100, "{name}: only {} of 300 frames timed", times.len());
+            if let Err(e) = check_rules(&trace, budget, start) {
+                panic!("{name}: budget {budget:.3} ms over {table:#?}: {e}");
             }
-            assert!(
-                passed,
-                "on {}, {} attempts failed and {} calibrations were too flat to test:\n{}",
-                ctx.describe(),
-                failures.len(),
-                flat.len(),
-                failures.iter().chain(&flat).cloned().collect::<Vec<_>>().join("\n\n")
-            );
+            let compiled: u32 = trace[40..].iter().map(|f| f.pipelines).sum();
+            assert_eq!(compiled, 0, "{name}: pipelines created after the first 40 frames");
         }
     }
-
-    /// What an attempt says when its calibration left no point with room above it.
-    const TOO_FLAT: &str = "the frontier is too flat to test";
-
-    /// What an attempt says when its frames, measured at the table's
-    /// choice, were over the budget often enough for the controller's own
-    /// rule to step down: the machine drifted from the calibration.
-    const TOO_NOISY: &str = "the frames drifted from their calibration";
-
-    /// Flat calibrations and drifted runs an adapter may give before the test gives up.
-    const FLAT_TRIES: usize = 8;
 }
 
 #[test]
