@@ -53,6 +53,12 @@ struct Variant {
     clear: wgpu::Color,
     /// Timestamp queries around the pass (off: the wall time alone).
     timed: bool,
+    /// `StoreOp::Store` on the multisampled attachments, as Bevy's main pass
+    /// has them (the engine discards them once resolved).
+    stored: bool,
+    /// The depth the target is cleared to (the engine's 1; Bevy's reversed
+    /// depth clears to 0).
+    depth_clear: f32,
 }
 
 const BASE: Variant = Variant {
@@ -66,6 +72,8 @@ const BASE: Variant = Variant {
     colour_usage: U::RENDER_ATTACHMENT,
     clear: wgpu::Color::BLACK,
     timed: true,
+    stored: false,
+    depth_clear: 1.0,
 };
 
 fn variants() -> Vec<Variant> {
@@ -103,6 +111,23 @@ fn variants() -> Vec<Variant> {
             name: "colour only, not resolved",
             depth: None,
             resolve: false,
+            ..BASE
+        },
+        Variant {
+            name: "colour + depth stored, not discarded (as Bevy), resolved",
+            stored: true,
+            ..BASE
+        },
+        Variant {
+            name: "depth only, stored",
+            colour: false,
+            resolve: false,
+            stored: true,
+            ..BASE
+        },
+        Variant {
+            name: "depth cleared to 0 (reversed, as Bevy), colour, resolved",
+            depth_clear: 0.0,
             ..BASE
         },
         Variant {
@@ -228,7 +253,7 @@ fn measure(adapter: &wgpu::Adapter, v: &Variant, size: (u32, u32), frames: u32) 
             resolve_target,
             ops: wgpu::Operations {
                 load: wgpu::LoadOp::Clear(v.clear),
-                store: if resolve_target.is_some() || v.samples > 1 {
+                store: if !v.stored && (resolve_target.is_some() || v.samples > 1) {
                     wgpu::StoreOp::Discard
                 } else {
                     wgpu::StoreOp::Store
@@ -243,8 +268,12 @@ fn measure(adapter: &wgpu::Adapter, v: &Variant, size: (u32, u32), frames: u32) 
                 depth_stencil_attachment: depth.as_ref().map(|view| wgpu::RenderPassDepthStencilAttachment {
                     view,
                     depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
+                        load: wgpu::LoadOp::Clear(v.depth_clear),
+                        store: if v.stored {
+                            wgpu::StoreOp::Store
+                        } else {
+                            wgpu::StoreOp::Discard
+                        },
                     }),
                     stencil_ops: stencil.then_some(wgpu::Operations {
                         load: wgpu::LoadOp::Clear(0),
