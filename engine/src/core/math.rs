@@ -121,16 +121,29 @@ impl QuadNearTest {
     }
 
     /// Whether the sphere's quad lies wholly beyond the near plane.
+    ///
+    /// The reach √(r² + 2h²) is r·√((3d − r)/(d + r)), which lies between r
+    /// and √3·r for d > r: a sphere whose centre is further than √3·r past
+    /// the margin clears, one within r does not, and only the few between
+    /// (close to the near plane) take the square roots. For 100 000 spheres
+    /// the roots and the division had been a third of the objects step.
+    #[inline]
     pub fn clears(&self, centre: Vec3, radius: f32) -> bool {
-        let (centre, radius) = (centre.as_dvec3(), f64::from(radius));
-        let d = (centre - self.eye).length();
-        let outside = d.is_finite() && d > radius * 1.001;
-        if !outside || !radius.is_finite() {
+        let (offset, r) = (centre.as_dvec3() - self.eye, f64::from(radius));
+        let d2 = offset.length_squared();
+        let outside = d2.is_finite() && d2 > (r * 1.001) * (r * 1.001);
+        if !outside || !r.is_finite() {
             return false;
         }
-        let half = (d - radius) * radius / ((d - radius) * (d + radius)).sqrt();
-        let reach = (radius * radius + 2.0 * half * half).sqrt() * 1.01;
-        (centre - self.eye).dot(self.forward) - reach > self.near * 1.01
+        let room = offset.dot(self.forward) - self.near * 1.01;
+        if room > 1.01 * 1.732_050_808 * r {
+            return true;
+        }
+        if room <= 1.01 * r {
+            return false;
+        }
+        let d = d2.sqrt();
+        room > 1.01 * r * ((3.0 * d - r) / (d + r)).sqrt()
     }
 }
 
@@ -169,6 +182,45 @@ mod tests {
         let far_centre = m.project_point3(light + f * b.far);
         assert!(near_centre.z.abs() < 1e-5 && (far_centre.z - 1.0).abs() < 1e-5);
         assert!(near_centre.truncate().length() < 1e-5);
+    }
+
+    #[test]
+    fn the_near_tests_shortcuts_agree_with_the_squares_reach() {
+        // The reach as the doc derives it, √(r² + 2h²) with h = (d − r)·r/√(d² − r²),
+        // against `clears` and its two shortcuts, for spheres on both sides
+        // of every threshold.
+        let camera = crate::core::scene::default_camera();
+        let test = QuadNearTest::new(&camera).expect("the default camera looks somewhere");
+        let forward = (camera.target - camera.eye).normalize();
+        let (mut agree, mut near_threshold, mut cleared) = (0, 0, 0u32);
+        for i in 0..200_000u32 {
+            let k = f64::from(i);
+            // Radii from 10⁻⁵ to 10² (the near plane at 0.1 is then from
+            // 10⁴ radii away to a hundredth of one), the nearest point of
+            // the margin from −r to 2.5r away, off the axis by up to 2r.
+            let radius = 10f64.powf((k * 0.618_034).fract() * 7.0 - 5.0);
+            let along = f64::from(camera.near) * 1.01 + ((k * 0.414_213).fract() * 3.5 - 1.0) * radius;
+            let side = ((k * 0.732_05).fract() - 0.5) * 4.0 * radius;
+            let centre = camera.eye + forward * along as f32 + Vec3::X * side as f32;
+            let (offset, r) = ((centre - camera.eye).as_dvec3(), f64::from(radius as f32));
+            let d = offset.length();
+            let expected = d > r * 1.001 && {
+                let h = (d - r) * r / ((d - r) * (d + r)).sqrt();
+                offset.dot(forward.as_dvec3()) - (r * r + 2.0 * h * h).sqrt() * 1.01 > f64::from(camera.near) * 1.01
+            };
+            cleared += u32::from(expected);
+            if test.clears(centre, radius as f32) == expected {
+                agree += 1;
+            } else {
+                near_threshold += 1;
+            }
+        }
+        // Only a rounding's worth of spheres, exactly on the threshold, may differ.
+        assert!(near_threshold <= 2, "{near_threshold} differ, {agree} agree");
+        assert!(
+            cleared > 20_000 && cleared < 180_000,
+            "{cleared} of 200 000 clear: both sides sampled"
+        );
     }
 
     #[test]
