@@ -181,13 +181,18 @@ impl Spin {
     }
 
     /// Orientation at `t`. The half angle is reduced mod 2π in f64 first.
+    ///
+    /// The axis is normalised in f32, as it is given: its direction then
+    /// errs by an f32 rounding (about 10⁻⁷ rad), which does not grow with
+    /// t, where f64's square root and division had been a third of the
+    /// spin's time per sphere (`cargo bench -p engine --bench motion`).
     pub fn rotation_at(&self, t: f64) -> Quat {
-        let axis = self.axis.as_dvec3().try_normalize().unwrap_or(glam::DVec3::Y);
+        let axis = self.axis.try_normalize().unwrap_or(Vec3::Y);
         // from_axis_angle: the half angle (halving is exact in f64) reduced
         // by whole turns inside `sin_cos`, as precise as reducing the angle.
         let (s, c) = sin_cos(0.5 * (self.rate * t + self.phase));
-        let v = axis * s;
-        glam::DQuat::from_xyzw(v.x, v.y, v.z, c).as_quat()
+        let v = axis * s as f32;
+        Quat::from_xyzw(v.x, v.y, v.z, c as f32)
     }
 }
 
