@@ -45,6 +45,12 @@ fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
     }
 }
 
+/// `m` · diag(r, r, r, 1), the world matrix of a unit sphere of radius `r`:
+/// its first three columns scaled, 12 products where the 4 × 4 product takes 64.
+fn scaled_columns(m: &Mat4, r: f32) -> Mat4 {
+    Mat4::from_cols(m.x_axis * r, m.y_axis * r, m.z_axis * r, m.w_axis)
+}
+
 /// The largest scale of the upper 3 × 3 of `m` (what a local length becomes
 /// at most), and whether it scales every axis alike (to 1 part in 10⁴), so a
 /// unit sphere stays a sphere: what an exact sphere needs. One square root:
@@ -162,7 +168,7 @@ impl SphereTable<'_> {
     /// The object of row `row`: the unit sphere scaled by the radius.
     fn object(&self, row: usize) -> GpuObject {
         gpu_object(
-            self.globals[row].world_from_local * Mat4::from_scale(Vec3::splat(self.spheres[row].radius)),
+            scaled_columns(&self.globals[row].world_from_local, self.spheres[row].radius),
             &self.materials[row],
         )
     }
@@ -632,7 +638,26 @@ impl ObjectBuffer {
 
 #[cfg(test)]
 mod tests {
-    use super::changed_runs;
+    use super::{changed_runs, scaled_columns};
+    use glam::{Mat4, Quat, Vec3};
+
+    #[test]
+    fn a_spheres_matrix_is_its_world_matrix_times_its_radius_bit_for_bit() {
+        for (i, r) in [0.3f32, 1.0, 7.5e-3, 4.2e2].into_iter().enumerate() {
+            let m = Mat4::from_scale_rotation_translation(
+                Vec3::new(1.0, 1.5, 0.7) * (i as f32 + 1.0),
+                Quat::from_axis_angle(Vec3::new(0.3, -1.0, 0.2).normalize(), 0.7 * i as f32 + 0.1),
+                Vec3::new(-3.0, 2.0, 11.0 * i as f32),
+            );
+            let product = m * Mat4::from_scale(Vec3::splat(r));
+            let got = scaled_columns(&m, r);
+            assert_eq!(
+                got.to_cols_array().map(f32::to_bits),
+                product.to_cols_array().map(f32::to_bits),
+                "r {r}"
+            );
+        }
+    }
 
     #[test]
     fn changed_slots_are_written_in_runs_or_all_at_once() {
