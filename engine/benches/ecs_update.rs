@@ -9,6 +9,10 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
+// The lab's steal meter, by path: the benches do not turn the lab on.
+#[path = "../src/lab/host.rs"]
+#[allow(dead_code, unused_imports)]
+mod host;
 #[path = "support/steps.rs"]
 mod steps;
 
@@ -44,6 +48,7 @@ fn app_with(n: u32) -> App {
 }
 
 fn ecs_update(c: &mut Criterion) {
+    let steal = host::StealMeter::start();
     let mut group = c.benchmark_group("ecs_update");
     for n in [1u32, 1_000, 100_000] {
         let mut app = app_with(n);
@@ -59,6 +64,9 @@ fn ecs_update(c: &mut Criterion) {
     }
     group.finish();
     print_steps(100_000);
+    if let Some(sentence) = steal.sentence() {
+        eprintln!("ecs_update: {sentence}");
+    }
 }
 
 /// Prints the update of `n` spheres by step: `ecs_update/N by step, ms: …`.

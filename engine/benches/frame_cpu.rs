@@ -17,6 +17,10 @@
 
 use std::time::{Duration, Instant};
 
+// The lab's steal meter, by path: the benches do not turn the lab on.
+#[path = "../src/lab/host.rs"]
+#[allow(dead_code, unused_imports)]
+mod host;
 #[path = "support/steps.rs"]
 mod steps;
 
@@ -82,6 +86,7 @@ fn renderer(ctx: &GpuContext, extra: u32, mode: SphereMode) -> HeadlessRenderer 
 }
 
 fn frame_cpu(c: &mut Criterion) {
+    let steal = host::StealMeter::start();
     let ctx = GpuContext::new_headless().unwrap();
     eprintln!("adapter: {}", ctx.describe());
     let mut group = c.benchmark_group("frame_cpu");
@@ -136,6 +141,9 @@ fn frame_cpu(c: &mut Criterion) {
     record_at_scale(&ctx, &mut group, DrawOrder::AsListed);
     record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack);
     group.finish();
+    if let Some(sentence) = steal.sentence() {
+        eprintln!("frame_cpu: {sentence}");
+    }
 }
 
 /// When this frame's render schedule started, and when it had recorded

@@ -382,6 +382,8 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         _ => ((1920, 1080), (1280, 720)),
     };
     let has = |part: PerfPart| args.parts.contains(&part);
+    // A CPU figure from a shared host says how much of the machine the run had.
+    let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
         "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, instances {}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
@@ -548,7 +550,10 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         no_lod: no_lod.as_ref(),
         bands: &bands,
     };
-    let (text, csv_text) = sofar.report(&text, &csv_text, sphere_size, band_size);
+    let (mut text, csv_text) = sofar.report(&text, &csv_text, sphere_size, band_size);
+    if let Some(sentence) = host.sentence() {
+        text += &format!("\n{sentence}\n");
+    }
     let mut plotted = scaling;
     plotted.extend(peers.iter().filter_map(|&(n, r)| r.map(|r| peer_line(r, n))));
     print!("{text}");

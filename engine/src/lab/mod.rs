@@ -8,6 +8,7 @@
 //! * [`accuracy`]: run time against error over the quality knobs.
 //! * [`calibrate`]: the shortened sweep that measures a frame-budget frontier.
 //! * [`perf`]: frame cost (GPU per pass, CPU, fps) of a configuration.
+//! * [`host`]: how much of a run's CPU time the host's hypervisor took back.
 //! * [`soak`]: long runs that watch memory and device health.
 //! * [`stress`]: numerical stability of the motion at extreme times (GPU-free).
 //! * [`state`]: the exact scene state of a frame as JSON (`game render --state`).
@@ -17,6 +18,7 @@
 
 pub mod accuracy;
 pub mod calibrate;
+pub mod host;
 pub mod perf;
 pub mod reference;
 pub mod soak;
