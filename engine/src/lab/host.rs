@@ -100,7 +100,7 @@ mod tests {
 
     #[test]
     fn the_aggregate_line_is_read_and_guest_time_not_added_twice() {
-        let t = CpuTimes::parse(BEFORE).unwrap();
+        let t = CpuTimes::parse(BEFORE).expect("BEFORE parses");
         // 4705 + 12 + 1830 + 136880 + 94 + 0 + 61 + 1320, by hand.
         assert_eq!(t.total, 144_902);
         assert_eq!(t.steal, 1320);
@@ -111,9 +111,12 @@ mod tests {
 
     #[test]
     fn the_share_is_the_steal_over_the_time_between_two_readings() {
-        let (a, b) = (CpuTimes::parse(BEFORE).unwrap(), CpuTimes::parse(AFTER).unwrap());
+        let (a, b) = (
+            CpuTimes::parse(BEFORE).expect("BEFORE parses"),
+            CpuTimes::parse(AFTER).expect("AFTER parses"),
+        );
         // Between them: 400 + 0 + 20 + 160 + 0 + 0 + 2 + 100 = 682 ticks, 100 stolen.
-        let share = b.steal_share_since(&a).unwrap();
+        let share = b.steal_share_since(&a).expect("time passed");
         assert!((share - 100.0 / 682.0).abs() < 1e-12, "{share}");
         assert_eq!(a.steal_share_since(&a), None, "no time passed");
         assert_eq!(a.steal_share_since(&b), None, "counters went back");
