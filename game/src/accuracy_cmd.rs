@@ -407,7 +407,7 @@ fn plot(path: &Path, rows: &[Row], adapter: &str, (default, original): (Quality,
                 .map_err(|e| e.to_string())?;
         }
     }
-    crate::plots::draw_legend(&mut chart)?;
+    crate::plots::draw_legend(&mut chart, plotters::prelude::SeriesLabelPosition::MiddleRight)?;
     root.present().map_err(|e| e.to_string())?;
     Ok(())
 }

@@ -412,7 +412,7 @@ pub struct BenchArgs {
     /// `listed` (the objects' storage order) or `front-to-back` (nearest
     /// first per pass, so the depth test rejects hidden fragments before
     /// they are shaded).
-    #[arg(long, value_enum, default_value_t = PerfOrder::Listed)]
+    #[arg(long, value_enum, default_value_t = PerfOrder::FrontToBack)]
     pub order: PerfOrder,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]

@@ -745,6 +745,6 @@ fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
                 .map_err(|e| e.to_string())?;
         }
     }
-    crate::plots::draw_legend(&mut chart)?;
+    crate::plots::draw_legend(&mut chart, plotters::prelude::SeriesLabelPosition::UpperLeft)?;
     root.present().map_err(|e| e.to_string())
 }

@@ -15,12 +15,15 @@ pub fn register_font() {
     });
 }
 
-/// Draws the series' labels in a framed, half-transparent box.
+/// Draws the series' labels in a framed, half-transparent box at `at`
+/// (a corner the plot's lines leave free).
 pub fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
     chart: &mut ChartContext<'a, DB, CT>,
+    at: SeriesLabelPosition,
 ) -> Result<(), String> {
     chart
         .configure_series_labels()
+        .position(at)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))

@@ -15,14 +15,17 @@
 use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3};
 
-/// How the instances of each batch are ordered.
+/// How the instances of each batch are ordered. Nearest first by default:
+/// on the H100 and H200 it took the crowded cloud of 10 000 exact spheres
+/// from 16.3 to 9.5 ms of GPU a frame and changed nothing below 1 000
+/// spheres (docs/performance.md, "Front to back").
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum DrawOrder {
     /// In the draw list's order (the objects' storage order).
-    #[default]
     AsListed,
     /// Nearest first along each pass's view direction: the camera's for the
     /// lit pass, each light's for its shadow layer.
+    #[default]
     FrontToBack,
 }
 

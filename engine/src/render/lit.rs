@@ -27,7 +27,7 @@ use crate::app::{App, Plugin, Render};
 use crate::core::components::{ClearColor, NoiseKind, Ripple, ShadowFilter, ShadowSettings};
 
 /// Depth format of the lit pass.
-pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth24Plus;
 
 /// Adds the lit pass.
 pub struct LitPlugin;
