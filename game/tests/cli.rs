@@ -730,12 +730,13 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
     assert!(!args_file.exists(), "the peer ran beside 2× MSAA");
     let table = std::fs::read_to_string(&md).unwrap();
     assert!(table.contains("2× MSAA"), "{table}");
-    assert!(table.contains("instances in storage order"), "{table}");
-    // The instances ordered nearest first: the table says so.
-    let o = bench_perf_quick(&peer, &md, &["--parts", "targets", "--order", "front-to-back"]);
+    // Nearest first is the default, and the table says so.
+    assert!(table.contains("instances nearest first per pass"), "{table}");
+    // The instances in storage order when asked: the table says so.
+    let o = bench_perf_quick(&peer, &md, &["--parts", "targets", "--order", "listed"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = std::fs::read_to_string(&md).unwrap();
-    assert!(table.contains("instances nearest first per pass"), "{table}");
+    assert!(table.contains("instances in storage order"), "{table}");
     let o = game()
         .args(["bench", "perf", "--quick", "--order", "sideways"])
         .output()

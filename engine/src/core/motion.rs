@@ -288,12 +288,29 @@ impl ColorCycle {
 /// sequential and 19 ms parallel.
 pub const PARALLEL_FROM: usize = 256;
 
-/// Runs `body` for each item of a query, in parallel from [`PARALLEL_FROM`] items.
+/// Batches per compute-pool thread of a parallel motion system. Bevy's
+/// default is one: each thread takes one share, so the slowest thread holds
+/// up the system. With four, a thread done early takes another batch. The
+/// ECS update of 100 000 spheres on the H100 machine's 16 cores (`cargo bench
+/// -p engine --bench ecs_update`, 2026-12-21): 1.01 / 1.03 ms with one,
+/// 1.06 / 0.85 with two, **0.82 / 0.83** with four, 0.92 / 0.85 with eight,
+/// 1.08 / 0.98 with sixteen; pinned to two of its cores 2.81 / 2.96 ms with
+/// one against 2.92 / 3.00 with four (docs/perf/h100-issue13.md).
+pub const BATCHES_PER_THREAD: usize = 4;
+
+/// Runs `body` for each item of a query, in parallel from [`PARALLEL_FROM`]
+/// items, in [`BATCHES_PER_THREAD`] batches per thread.
 #[macro_export]
 macro_rules! for_each_item {
     ($query:expr, $count:expr, |$item:pat_param| $body:block) => {
         if $count >= $crate::core::motion::PARALLEL_FROM {
-            $query.par_iter_mut().for_each(|$item| $body);
+            $query
+                .par_iter_mut()
+                .batching_strategy(
+                    bevy_ecs::batching::BatchingStrategy::new()
+                        .batches_per_thread($crate::core::motion::BATCHES_PER_THREAD),
+                )
+                .for_each(|$item| $body);
         } else {
             for $item in $query.iter_mut() $body
         }
