@@ -13,6 +13,7 @@ use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::capture::CapturePixels;
 use engine::render::context::GpuContext;
 use engine::render::data::FrameStats;
+use engine::render::draw_list::{DrawList, MeshKey};
 use engine::render::gpu_types::{GpuObject, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
 use engine::render::lod::LodSettings;
 use engine_tests::*;
@@ -168,6 +169,16 @@ fn thousands_of_spheres_in_two_tables_each_keep_their_own_object_slot_and_upload
             assert_own_colours(ctx, &mut r, &balls);
             let s = r.stats();
             assert_eq!((s.instances, s.culled), (100, 4999), "{mode:?}: {s:?}");
+            // The draw list names each mesh its items use once, gathered by
+            // the chunks in parallel (the mesh cache reads only these).
+            let draws = r.world().resource::<DrawList>();
+            let mut used: Vec<MeshKey> = draws.items.iter().map(|d| d.mesh).filter(MeshKey::has_mesh).collect();
+            used.sort();
+            used.dedup();
+            let mut named = draws.meshes.clone();
+            named.sort();
+            assert_eq!(named, used, "{mode:?}: the meshes named against those the items use");
+            assert!(mode == SphereMode::Exact || !used.is_empty(), "{mode:?}");
             // Moving one sphere of the second table uploads its object only,
             // and it is drawn where it went.
             let object = std::mem::size_of::<GpuObject>() as u64;
@@ -378,7 +389,6 @@ fn nearest_first(
 #[test]
 fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_no_pixel() {
     use engine::render::batches::Batches;
-    use engine::render::draw_list::DrawList;
     use engine::render::draw_order::DrawOrder;
     for ctx in &adapters() {
         for mode in SphereMode::ALL {

@@ -68,4 +68,8 @@ pub struct DrawList {
     /// items differ from the last frame's: what the batches are built from
     /// (a shadow box's contents aside, which the lights tell).
     pub membership_changed: bool,
+    /// The distinct meshes the items use, each once, in no set order (exact
+    /// spheres use none): gathered by the objects step's parallel chunks, so
+    /// the mesh cache is kept without another pass over every item.
+    pub meshes: Vec<MeshKey>,
 }

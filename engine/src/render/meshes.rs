@@ -44,20 +44,10 @@ pub fn prepare_meshes(
     mut work: MessageWriter<Work>,
 ) {
     let mut done = Work::default();
-    let mut failed: Option<MeshKey> = None;
-    let mut previous = None;
-    for item in &draws.items {
-        // Neighbours often share a mesh: it is marked used once.
-        if previous.replace(item.mesh) == Some(item.mesh) || !item.mesh.has_mesh() {
-            continue;
-        }
-        match meshes.ensure(&ctx, item.mesh, frame.0) {
+    for &mesh in &draws.meshes {
+        match meshes.ensure(&ctx, mesh, frame.0) {
             Ok(w) => done += w,
-            Err(e) if failed != Some(item.mesh) => {
-                failed = Some(item.mesh);
-                log::error!("the mesh {:?} cannot be built: {e}", item.mesh);
-            }
-            Err(_) => {}
+            Err(e) => log::error!("the mesh {mesh:?} cannot be built: {e}"),
         }
     }
     meshes.evict_unused(frame.0);

@@ -242,6 +242,7 @@ impl<'a> SlotsMut<'a> {
         let (item, member, changed) = match prepared {
             Ok((item, changed)) => {
                 tally.culled += u32::from(!item.in_view);
+                tally.uses(item.mesh);
                 (item, Membership::of(&item), all || moved || changed)
             }
             Err(e) => {
@@ -264,6 +265,9 @@ struct Tally {
     same_layout: bool,
     same_membership: bool,
     invalid: Vec<(Entity, crate::error::SceneError)>,
+    /// The distinct meshes its drawn items use (a few: the LOD ladder's
+    /// levels and the planes).
+    meshes: Vec<MeshKey>,
 }
 
 impl Tally {
@@ -272,13 +276,26 @@ impl Tally {
         same_layout: true,
         same_membership: true,
         invalid: Vec::new(),
+        meshes: Vec::new(),
     };
+
+    /// Notes that a drawn item uses `mesh` (none for an exact sphere).
+    #[inline]
+    fn uses(&mut self, mesh: MeshKey) {
+        // Neighbours mostly share a mesh: the last one first.
+        if mesh.has_mesh() && self.meshes.last() != Some(&mesh) && !self.meshes.contains(&mesh) {
+            self.meshes.push(mesh);
+        }
+    }
 
     fn add(&mut self, other: Tally) {
         self.culled += other.culled;
         self.same_layout &= other.same_layout;
         self.same_membership &= other.same_membership;
         self.invalid.extend(other.invalid);
+        for mesh in other.meshes {
+            self.uses(mesh);
+        }
     }
 }
 
@@ -476,6 +493,7 @@ pub fn prepare_objects(
         }
     }
     draws.membership_changed = !tally.same_layout || !tally.same_membership;
+    draws.meshes = std::mem::take(&mut tally.meshes);
     done.culled += tally.culled;
     let all_drawn = tally.invalid.is_empty();
     for (entity, e) in tally.invalid {
