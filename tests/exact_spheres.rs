@@ -2,18 +2,23 @@
 //! their silhouettes against the independent pinhole prediction (close, far,
 //! beside a sphere crossing the near plane, from inside another sphere),
 //! their per-sample anti-aliasing under MSAA, and the fallback to the mesh
-//! where a quad cannot be used. Their shadows are checked with the meshes' in
+//! where a quad cannot be used, and occlusion culling (hidden spheres left
+//! out of every pass, not a pixel changed). Their shadows are checked with the meshes' in
 //! `render.rs` (`plane_is_darker_exactly_where_the_sphere_blocks_the_light`).
 
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use bevy_ecs::prelude::*;
 use engine::core::components::*;
+use engine::core::spawner::SphereSpawner;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
+use engine::render::batches::Batches;
 use engine::render::capture::{Capture, CapturePixels};
 use engine::render::context::GpuContext;
+use engine::render::data::FrameStats;
 use engine::render::draw_list::{DrawList, MeshKey};
 use engine::render::lit::effective_samples;
+use engine::render::occlusion::OcclusionCulling;
 use engine_tests::*;
 use glam::Vec3;
 
@@ -368,5 +373,74 @@ fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
         }
         assert!(hits > 100, "{hits} hits");
         assert!(worst < 1e-5, "{}: worst relative error {worst:e}", ctx.describe());
+    }
+}
+
+/// Renders the default scene with `extra` spawned spheres at t = 1 (the
+/// spawner adds them on a first update at t = 0.9)
+/// under `culling`; its pixels, stats and (lit, per-layer shadow) exact
+/// instances drawn beside those the batches could have drawn.
+fn crowd(ctx: &GpuContext, extra: u32, culling: OcclusionCulling) -> (Vec<[f32; 4]>, FrameStats, Vec<(u32, u32)>) {
+    let mut r = renderer(ctx, 4);
+    engine::core::scene::spawn_default_scene(r.world());
+    r.world().insert_resource(culling);
+    r.world().resource_mut::<SphereSpawner>().spawn = extra;
+    r.render_at(0.9).unwrap();
+    let pixels = match r.render_at(1.0).unwrap().pixels {
+        CapturePixels::LinearF32(p) => p,
+        CapturePixels::Rgba8(_) => panic!("expected a float capture"),
+    };
+    let stats = *r.world().resource::<FrameStats>();
+    let items = &r.world().resource::<DrawList>().items;
+    let exact = |d: &&engine::render::draw_list::DrawItem| d.mesh == MeshKey::SphereExact;
+    let in_view = items.iter().filter(exact).filter(|d| d.in_view).count() as u32;
+    let casters = items.iter().filter(exact).filter(|d| d.casts_shadow).count() as u32;
+    let batches = r.world().resource::<Batches>();
+    let drawn = |pass: &[engine::render::batches::Batch]| {
+        pass.iter()
+            .filter(|b| b.mesh == MeshKey::SphereExact)
+            .map(|b| b.count)
+            .sum::<u32>()
+    };
+    let mut passes = vec![(drawn(&batches.lit), in_view)];
+    passes.extend(batches.shadow.iter().map(|s| (drawn(s), casters)));
+    (pixels, stats, passes)
+}
+
+#[test]
+fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixel() {
+    for ctx in adapters() {
+        let name = ctx.describe();
+        let (whole, whole_stats, whole_passes) = crowd(&ctx, 600, OcclusionCulling::Off);
+        let (culled, stats, passes) = crowd(&ctx, 600, OcclusionCulling::ExactSpheres);
+        eprintln!("{name}: drawn of all per pass {passes:?}");
+        // Off draws every exact sphere of every pass.
+        assert_eq!(whole_stats.occluded, 0, "{name}");
+        assert!(
+            whole_passes.iter().all(|(drawn, all)| drawn == all),
+            "{name}: {whole_passes:?}"
+        );
+        // On, each pass (the lit pass and both shadow maps) leaves some out,
+        // and the stats count them.
+        assert_eq!(passes.len(), 3, "{name}: a lit pass and two shadow maps");
+        assert!(passes.iter().all(|(drawn, all)| drawn < all), "{name}: {passes:?}");
+        let left_out: u32 = passes.iter().map(|(drawn, all)| all - drawn).sum();
+        assert_eq!(stats.occluded, left_out, "{name}");
+        assert!(
+            stats.occluded > 150,
+            "{name}: only {} hidden spheres left out: {passes:?}",
+            stats.occluded
+        );
+        // And the picture is the same, bit for bit.
+        let differ = whole.iter().zip(&culled).filter(|(a, b)| a != b).count();
+        if differ > 0 {
+            let image = |p: &[[f32; 4]]| {
+                let bytes = p.iter().flat_map(|c| c.map(|v| (v.clamp(0.0, 1.0) * 255.0) as u8));
+                image::RgbaImage::from_raw(W, H, bytes.collect()).unwrap()
+            };
+            save_failure_image("occlusion", "off.png", &image(&whole));
+            save_failure_image("occlusion", "on.png", &image(&culled));
+        }
+        assert_eq!(differ, 0, "{name}: {differ} pixels differ with occlusion culling");
     }
 }

@@ -8,8 +8,9 @@
 //! systems around those sets — the submit itself is left out, because a
 //! software adapter rasterises inside it; the target is 64 × 36 with 64²
 //! maps, since none of that CPU work depends on sizes, to keep that
-//! rasterising short. Again with the instances ordered front to back and
-//! the camera turning, so that every pass is ordered every frame.
+//! rasterising short. Again without occlusion culling (what the culling
+//! costs), and with the instances ordered front to back and the camera
+//! turning, so that every pass is ordered every frame.
 //! Beside them, the floor of any frame on this driver: an encoder, one render
 //! pass that only clears the same 1920 × 1080 target, and a submit.
 
@@ -33,6 +34,7 @@ use engine::core::spawner::SphereSpawner;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
 use engine::render::draw_order::DrawOrder;
+use engine::render::occlusion::OcclusionCulling;
 use engine::render::schedule::{PrepareSet, RenderSet};
 use steps::{Steps, mark_step};
 
@@ -138,8 +140,9 @@ fn frame_cpu(c: &mut Criterion) {
         .sampling_mode(criterion::SamplingMode::Flat)
         .warm_up_time(Duration::from_millis(1))
         .measurement_time(Duration::from_secs(1));
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed);
-    record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::ExactSpheres);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Off);
+    record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack, OcclusionCulling::ExactSpheres);
     group.finish();
     if let Some(sentence) = steal.sentence() {
         eprintln!("frame_cpu: {sentence}");
@@ -170,6 +173,7 @@ fn record_at_scale(
     ctx: &GpuContext,
     group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     order: DrawOrder,
+    occlusion: OcclusionCulling,
 ) {
     let mut r = renderer_with(
         ctx,
@@ -184,11 +188,12 @@ fn record_at_scale(
     );
     let world = r.world();
     world.insert_resource(order);
+    world.insert_resource(occlusion);
     let turning = order == DrawOrder::FrontToBack;
-    let name = if turning {
-        "update+record exact, front to back, turning"
-    } else {
-        "update+record exact"
+    let name = match (turning, occlusion) {
+        (true, _) => "update+record exact, front to back, turning",
+        (false, OcclusionCulling::Off) => "update+record exact, no occlusion culling",
+        (false, OcclusionCulling::ExactSpheres) => "update+record exact",
     };
     world.init_resource::<Marks>();
     world.init_resource::<Steps>();

@@ -99,8 +99,8 @@ fn stats_section(ui: &mut Ui, stats: &PanelStats) {
     }
     let f = &stats.frame;
     ui.label(format!(
-        "{} draws · {} triangles · {} passes · {} culled",
-        f.draws, f.triangles, f.passes, f.culled
+        "{} draws · {} triangles · {} passes · {} culled · {} hidden",
+        f.draws, f.triangles, f.passes, f.culled, f.occluded
     ));
     ui.label(format!(
         "{} B uploaded · {} pipelines · {} resources created",

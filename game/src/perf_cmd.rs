@@ -30,6 +30,7 @@ use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
 use engine::render::draw_order::DrawOrder;
 use engine::render::lod::LodSettings;
+use engine::render::occlusion::OcclusionCulling;
 use engine::render::{RenderSettings, SkipMode};
 
 use crate::cli::{BenchArgs, PerfPart};
@@ -108,6 +109,7 @@ struct Line {
 struct Knobs {
     msaa: u32,
     order: DrawOrder,
+    occlusion: OcclusionCulling,
 }
 
 /// [`engine::lab::perf::measure`], with its result printed as it comes, so a
@@ -122,16 +124,18 @@ fn measured(
     let setup = |w: &mut bevy_ecs::world::World| {
         setup(w);
         w.insert_resource(knobs.order);
+        w.insert_resource(knobs.occlusion);
     };
     let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
     eprintln!(
-        "  → GPU {} ms ({}), CPU {:.3} ms, {:.1} fps, {} triangles",
+        "  → GPU {} ms ({}), CPU {:.3} ms, {:.1} fps, {} triangles, {} hidden spheres left out",
         ms(c.gpu_ms),
         passes.join(", "),
         c.cpu_ms,
         c.fps,
-        c.stats.triangles
+        c.stats.triangles,
+        c.stats.occluded
     );
     Ok(c)
 }
@@ -367,6 +371,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let knobs = Knobs {
         msaa,
         order: args.order.draw_order(),
+        occlusion: args.occlusion.culling(),
     };
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -386,11 +391,15 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, instances {}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, instances {}, {}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         match knobs.order {
             DrawOrder::AsListed => "in storage order",
             DrawOrder::FrontToBack => "nearest first per pass",
+        },
+        match knobs.occlusion {
+            OcclusionCulling::Off => "every exact sphere drawn",
+            OcclusionCulling::ExactSpheres => "hidden exact spheres left out",
         },
         engine::lab::perf::WARM_UP,
         engine::lab::perf::WARM_UP_SECONDS,

@@ -10,7 +10,9 @@
 //! the draw list's order — with no sort over the items. Under
 //! [`DrawOrder::FrontToBack`] each batch's instances are then ordered
 //! nearest first for its pass ([`super::draw_order`]): on a rebuild, and
-//! again when the pass's view direction has turned.
+//! again when the pass's view direction has turned. Every frame, each
+//! pass's exact spheres that nearer exact spheres hide are then left out of
+//! the batches it draws ([`super::occlusion`]).
 
 use bevy_ecs::prelude::*;
 
@@ -24,8 +26,10 @@ use super::gpu_types::{GpuInstance, INSTANCE_STRIDE};
 use super::lights::PreparedLights;
 use super::meshes::MeshCache;
 use super::objects::ObjectBuffer;
+use super::occlusion::{self, CullView, Culler, OcclusionCulling, ShadowBias};
 use super::upload::DirtyUpload;
 use super::view::PreparedView;
+use crate::core::components::ShadowSettings;
 
 /// One instanced draw.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,13 +47,21 @@ pub struct Batch {
 /// This frame's draws, per pass, and the instance buffer they read.
 #[derive(Resource)]
 pub struct Batches {
-    /// The lit pass's draws, ordered by (variant, mesh).
+    /// The lit pass's draws, ordered by (variant, mesh): this frame's, with
+    /// the exact spheres that nearer ones hide left out ([`super::occlusion`]).
     pub lit: Vec<Batch>,
-    /// Per shadow layer, its draws, ordered by mesh.
+    /// Per shadow layer, its draws, ordered by mesh; culled the same way.
     pub shadow: Vec<Vec<Batch>>,
-    /// Object slots of every batch, back to back.
+    /// Object slots of every drawn batch, back to back.
     pub instances: DirtyUpload<GpuInstance>,
+    /// The batches as built and ordered, before culling, over `slots`.
+    built_lit: Vec<Batch>,
+    built_shadow: Vec<Vec<Batch>>,
     slots: Vec<GpuInstance>,
+    /// The culled batches' slots, when this frame culled.
+    drawn: Vec<GpuInstance>,
+    /// Whether the instance buffer holds `drawn` (else `slots`).
+    uploaded_drawn: bool,
     /// How the instances are ordered now.
     ordered: DrawOrder,
     /// Per pass (the lit pass, then each shadow layer), the view direction
@@ -58,6 +70,7 @@ pub struct Batches {
     /// Each slot's bounding sphere (centre, radius), gathered to order.
     bounds: Vec<glam::Vec4>,
     scratch: OrderScratch,
+    culler: Culler,
 }
 
 impl Batches {
@@ -67,18 +80,23 @@ impl Batches {
             lit: Vec::new(),
             shadow: Vec::new(),
             instances: DirtyUpload::new(ctx, "instance slots", wgpu::BufferUsages::VERTEX, 256),
+            built_lit: Vec::new(),
+            built_shadow: Vec::new(),
             slots: Vec::new(),
+            drawn: Vec::new(),
+            uploaded_drawn: false,
             ordered: DrawOrder::AsListed,
             directions: Vec::new(),
             bounds: Vec::new(),
             scratch: OrderScratch::default(),
+            culler: Culler::default(),
         }
     }
 
-    /// The object slots of every batch, back to back, as last uploaded:
-    /// batch `b`'s are `instance_slots()[b.first..b.first + b.count]`.
+    /// The object slots of every drawn batch, back to back, as last
+    /// uploaded: batch `b`'s are `instance_slots()[b.first..b.first + b.count]`.
     pub fn instance_slots(&self) -> &[GpuInstance] {
-        &self.slots
+        if self.uploaded_drawn { &self.drawn } else { &self.slots }
     }
 }
 
@@ -141,14 +159,18 @@ pub struct BatchInputs<'w> {
     ctx: Res<'w, GpuContext>,
     settings: Res<'w, RenderSettings>,
     order: Res<'w, DrawOrder>,
+    occlusion: Res<'w, OcclusionCulling>,
+    shadow: Res<'w, ShadowSettings>,
     view: Res<'w, PreparedView>,
 }
 
 /// Groups the draw list into batches for the lit pass (objects in view) and
 /// each shadow layer (casters inside its box; every caster when nothing is
 /// skipped), when what they are made of changed; orders them front to back
-/// when asked (nearest first per pass, [`super::draw_order`]); and uploads
-/// the instance slots when they differ from the last upload.
+/// when asked (nearest first per pass, [`super::draw_order`]); leaves out,
+/// every frame, the exact spheres each pass's nearer exact spheres hide
+/// (unless [`OcclusionCulling::Off`] or nothing is skipped); and uploads the
+/// instance slots when they differ from the last upload.
 pub fn prepare_batches(
     inputs: BatchInputs,
     draws: Res<DrawList>,
@@ -160,6 +182,8 @@ pub fn prepare_batches(
         ctx,
         settings,
         order,
+        occlusion,
+        shadow,
         view,
     } = inputs;
     let batches = &mut *batches;
@@ -168,20 +192,20 @@ pub fn prepare_batches(
     let rebuild = forced
         || draws.membership_changed
         || lights.holds_changed
-        || batches.shadow.len() != layers.len()
+        || batches.built_shadow.len() != layers.len()
         || batches.ordered != *order;
     let mut slots = std::mem::take(&mut batches.slots);
     if rebuild {
         slots.clear();
-        batches.lit.clear();
+        batches.built_lit.clear();
         let lit = draws
             .items
             .iter()
             .filter(|d| d.in_view)
             .map(|d| ((d.ripple, d.mesh), d.slot));
-        group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut batches.lit);
-        batches.shadow.resize_with(layers.len(), Vec::new);
-        for (layer, out) in layers.iter().zip(batches.shadow.iter_mut()) {
+        group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut batches.built_lit);
+        batches.built_shadow.resize_with(layers.len(), Vec::new);
+        for (layer, out) in layers.iter().zip(batches.built_shadow.iter_mut()) {
             out.clear();
             let held = draws
                 .items
@@ -200,10 +224,114 @@ pub fn prepare_batches(
         let directions: Vec<glam::Vec3> = passes.map(|m| draw_order::view_direction(&m)).collect();
         reordered = order_batches(batches, &draws, &directions, &mut slots);
     }
-    if rebuild || reordered {
-        batches.instances.write(&ctx, &slots, forced).send(&mut work);
+    let mut done = Work::default();
+    let culling = *occlusion == OcclusionCulling::ExactSpheres && !forced;
+    let views = culling.then(|| {
+        let eye = view
+            .camera
+            .map_or_else(crate::core::scene::default_camera, |(_, c)| c)
+            .eye;
+        let max_side = ctx.device.limits().max_texture_dimension_2d;
+        let lit = CullView::perspective(view.clip_from_world, eye);
+        let bias = |texels: u32| ShadowBias {
+            constant: shadow.constant_bias as f32,
+            slope: shadow.slope_bias,
+            texels: texels.min(max_side),
+        };
+        let maps = layers
+            .iter()
+            .map(|l| CullView::orthographic(l.map_from_world, bias(l.texels)));
+        std::iter::once(lit).chain(maps).collect::<Vec<_>>()
+    });
+    let culled = views.is_some_and(|views| cull_batches(batches, &draws, &views, &slots, &mut done));
+    if culled {
+        batches.instances.write(&ctx, &batches.drawn, forced).send(&mut work);
+    } else {
+        batches.lit.clone_from(&batches.built_lit);
+        batches.shadow.clone_from(&batches.built_shadow);
+        if rebuild || reordered || batches.uploaded_drawn {
+            batches.instances.write(&ctx, &slots, forced).send(&mut work);
+        }
     }
+    batches.uploaded_drawn = culled;
     batches.slots = slots;
+    done.send(&mut work);
+}
+
+/// Builds this frame's drawn batches (`lit`, `shadow`) and their slots
+/// (`drawn`) from the built ones over `slots`, each pass's exact spheres
+/// culled by its view (`views`: the lit pass's, then each shadow layer's;
+/// `None` for a pass that is not culled), counting what was left out into
+/// `done`. Returns false, having built nothing, when no pass has
+/// [`occlusion::MIN_SPHERES`] exact spheres to cull.
+fn cull_batches(
+    batches: &mut Batches,
+    draws: &DrawList,
+    views: &[Option<CullView>],
+    slots: &[GpuInstance],
+    done: &mut Work,
+) -> bool {
+    let exact_in = |pass: &[Batch]| -> usize {
+        pass.iter()
+            .filter(|b| b.mesh == MeshKey::SphereExact)
+            .map(|b| b.count as usize)
+            .sum()
+    };
+    let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
+    let worth = passes
+        .zip(views)
+        .map(|(pass, view)| view.is_some() && exact_in(pass) >= occlusion::MIN_SPHERES)
+        .collect::<Vec<bool>>();
+    if !worth.contains(&true) {
+        return false;
+    }
+    // A slot's sphere, from this frame's draw list (in slot order).
+    let bounds = |slot: u32| {
+        let item = draws.items.get(slot as usize).filter(|d| d.slot == slot)?;
+        (item.mesh == MeshKey::SphereExact).then(|| item.centre.extend(item.radius))
+    };
+    let Batches {
+        lit,
+        shadow,
+        built_lit,
+        built_shadow,
+        drawn,
+        culler,
+        ..
+    } = batches;
+    drawn.clear();
+    shadow.resize_with(built_shadow.len(), Vec::new);
+    let outs = std::iter::once(lit).chain(shadow.iter_mut());
+    let built = std::iter::once(&*built_lit).chain(built_shadow.iter());
+    for (((out, pass), view), worth) in outs.zip(built).zip(views).zip(&worth) {
+        out.clear();
+        let run = |b: &Batch| &slots[b.first as usize..(b.first + b.count) as usize];
+        let exact: Vec<&[GpuInstance]> = pass
+            .iter()
+            .filter(|b| b.mesh == MeshKey::SphereExact)
+            .map(run)
+            .collect();
+        let mut kept = match (view, worth) {
+            (Some(view), true) => culler.cull(view, &exact, &bounds).into_iter(),
+            _ => exact.iter().map(|r| r.to_vec()).collect::<Vec<_>>().into_iter(),
+        };
+        for b in pass {
+            let first = drawn.len() as u32;
+            if b.mesh == MeshKey::SphereExact {
+                let visible = kept.next().unwrap_or_default();
+                done.occluded += b.count - visible.len() as u32;
+                drawn.extend_from_slice(&visible);
+            } else {
+                drawn.extend_from_slice(run(b));
+            }
+            out.push(Batch {
+                first,
+                count: drawn.len() as u32 - first,
+                ..*b
+            });
+        }
+    }
+    true
 }
 
 /// Orders the instances of each pass's batches nearest first along its
@@ -239,7 +367,7 @@ fn order_batches(
         }
         bounds[slot] = d.centre.extend(d.radius);
     }
-    let passes = std::iter::once(&batches.lit).chain(batches.shadow.iter());
+    let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
     for ((pass_batches, direction), stale) in passes.zip(directions).zip(&stale) {
         if !stale {
             continue;

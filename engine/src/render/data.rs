@@ -318,6 +318,9 @@ pub struct Work {
     pub plain_draws: u32,
     /// Objects outside the camera frustum, not drawn in the lit pass.
     pub culled: u32,
+    /// Exact spheres left out of a pass because nearer exact spheres hide
+    /// them ([`super::occlusion`]), summed over passes.
+    pub occluded: u32,
     /// Compute dispatches.
     pub dispatches: u32,
     /// Bytes written with `queue.write_buffer` or at buffer creation.
@@ -382,6 +385,7 @@ impl std::ops::AddAssign for Work {
         self.ripple_draws += o.ripple_draws;
         self.plain_draws += o.plain_draws;
         self.culled += o.culled;
+        self.occluded += o.occluded;
         self.dispatches += o.dispatches;
         self.bytes_uploaded += o.bytes_uploaded;
         self.pipelines_created += o.pipelines_created;

@@ -9,8 +9,9 @@
 //! cycle): [`data`] (settings, target, encoder, need, work) and the device
 //! ([`context`]) at the bottom; [`upload`], [`gpu_types`], [`bindings`],
 //! [`shaders`], [`exact`] (the exact spheres' pipeline pieces),
-//! [`draw_order`] (instances nearest first) and [`parallel`] (per-object
-//! work over the compute pool) beside them; then the prepare steps in their
+//! [`draw_order`] (instances nearest first), [`occlusion`] (exact spheres
+//! hidden by nearer ones) and [`parallel`] (per-object work over the
+//! compute pool) beside them; then the prepare steps in their
 //! order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
 //! passes ([`shadow`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
@@ -34,6 +35,7 @@ pub mod lit;
 pub mod lod;
 pub mod meshes;
 pub mod objects;
+pub mod occlusion;
 pub mod overlay;
 pub mod parallel;
 pub mod quality;
@@ -69,6 +71,7 @@ impl Plugin for RenderPlugin {
         app.world.init_resource::<meshes::MeshCache>();
         app.world.init_resource::<draw_list::DrawList>();
         app.world.init_resource::<draw_order::DrawOrder>();
+        app.world.init_resource::<occlusion::OcclusionCulling>();
         app.world.init_resource::<view::PreparedView>();
         app.insert_resource(view::ViewUniform::new(&ctx))
             .insert_resource(objects::ObjectBuffer::new(&ctx))

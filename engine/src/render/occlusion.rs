@@ -1,0 +1,772 @@
+//! Occlusion culling of exact spheres: per pass, the exact spheres that
+//! nearer exact spheres hide entirely are left out of its draws, so a crowd
+//! seen through (the lit pass) or along (a shadow map) costs the spheres
+//! that can show, not every sphere behind them.
+//!
+//! The test is conservative and does not depend on the instances' order. A
+//! coarse grid of tiles over the pass's NDC square holds, per tile, the
+//! farthest depth key at which some exact sphere surely covers the whole
+//! tile: for each sphere, the tiles inside the inner rectangle of its disk
+//! through the centre, across the pass's view axis, get the key of that disk
+//! (rays through the disk meet the sphere before it). A sphere is hidden when
+//! every tile its bounding rectangle touches holds a key nearer, by a margin
+//! wider than the depth buffer's step, than the sphere's own nearest point.
+//! Whatever hides it is either drawn or hidden in turn by a sphere nearer
+//! still, so leaving hidden spheres out changes no sample: the image is the
+//! same bit for bit (`tests/occlusion.rs` renders both).
+//!
+//! Two phases, each parallel over the instances ([`super::parallel`]): every
+//! sphere lowers the keys of the tiles it covers (an atomic minimum), then
+//! every sphere is tested against the finished grid.
+//!
+//! Keys grow with depth along the view axis: for a perspective pass the
+//! clip-space w (the view depth), for an orthographic one the clip-space z
+//! (the stored depth itself). A pass whose matrix has skewed axes, an
+//! oblique depth or a negative shadow bias is not culled.
+
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use bevy_ecs::prelude::*;
+use glam::{Mat4, Vec3, Vec4};
+
+use super::parallel;
+
+/// Whether exact spheres hidden behind other exact spheres are drawn.
+/// Culled by default: no sample changes, and the crowded cloud of 10 000
+/// exact spheres costs a fraction of its draws (docs/performance.md,
+/// "Occlusion culling").
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OcclusionCulling {
+    /// Every exact sphere in a pass's batches is drawn.
+    Off,
+    /// Exact spheres hidden by nearer exact spheres are left out, per pass.
+    #[default]
+    ExactSpheres,
+}
+
+/// Tile columns of a pass's grid; its rows follow the pass's aspect, so
+/// tiles are about square in pixels (16 pixels at 1920 × 1080).
+pub const GRID_COLUMNS: u32 = 128;
+
+/// A pass with fewer exact spheres than this is drawn whole: too few to hide
+/// enough to pay for the test.
+pub const MIN_SPHERES: usize = 64;
+
+/// Fraction of the radius of the disk through a sphere's centre that a lit
+/// pass counts as covered: slack for the sample rays' reconstruction and the
+/// radius's rounding on the GPU.
+const LIT_DISK: f32 = 0.98;
+
+/// The same for a shadow map (at most: it also stays two texels inside the
+/// rim), whose slope-scaled bias grows without bound toward the silhouette;
+/// the disk's key is the sphere's front at its edge plus that bias there.
+/// 0.9 left out the most of the test crowd's casters of 0.7, 0.8 and 0.9.
+const SHADOW_DISK: f32 = 0.9;
+
+/// A shadow pass's depth bias as its pipeline writes it (see `shadow.wgsl`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShadowBias {
+    /// Constant bias in steps of the depth's resolution at its exponent.
+    pub constant: f32,
+    /// Slope-scaled bias.
+    pub slope: f32,
+    /// Texels across the map (the least the map has: fewer texels, bigger
+    /// texels, a bigger slope bound).
+    pub texels: u32,
+}
+
+/// How one pass sees a bounding sphere: its matrix, split into what the
+/// culling needs.
+#[derive(Debug, Clone, Copy)]
+pub struct CullView {
+    clip_from_world: Mat4,
+    /// The eye, for a perspective pass (its bounding quads are built from it).
+    eye: Option<Vec3>,
+    /// Key units per world unit along the axis.
+    key_per_unit: f32,
+    /// NDC half-extent per world unit across the axis, for x and y, at key 1.
+    across: [f32; 2],
+    /// NDC depth as `a + b / key` (perspective) or `key` (orthographic).
+    depth: (f32, f32),
+    /// Shadow bias, for an orthographic pass.
+    bias: Option<ShadowBias>,
+    columns: u32,
+    rows: u32,
+}
+
+/// `x > floor`, false for NaN (as are the next two).
+fn above(x: f32, floor: f32) -> bool {
+    x > floor
+}
+
+fn at_least(x: f32, floor: f32) -> bool {
+    x >= floor
+}
+
+fn at_most(x: f32, ceiling: f32) -> bool {
+    x <= ceiling
+}
+
+fn orthogonal(a: Vec3, b: Vec3) -> bool {
+    a.dot(b).abs() <= 1e-4 * a.length() * b.length()
+}
+
+fn grid_rows(across: [f32; 2]) -> u32 {
+    // NDC x spans the width, y the height; tiles square in pixels.
+    let rows = GRID_COLUMNS as f32 * across[0] / across[1];
+    if rows.is_finite() {
+        (rows.round() as u32).clamp(8, 4 * GRID_COLUMNS)
+    } else {
+        GRID_COLUMNS
+    }
+}
+
+impl CullView {
+    /// A perspective pass seen from `eye` through `clip_from_world`, whose
+    /// depth is a function of the view depth w alone; `None` for any other
+    /// matrix (skewed, oblique or degenerate).
+    pub fn perspective(clip_from_world: Mat4, eye: Vec3) -> Option<Self> {
+        let [r0, r1, r2, r3] = [0, 1, 2, 3].map(|i| clip_from_world.row(i));
+        let w_axis = r3.truncate();
+        let key_per_unit = w_axis.length();
+        if !above(key_per_unit, 0.0) || !key_per_unit.is_finite() {
+            return None;
+        }
+        let forward = w_axis / key_per_unit;
+        let perp = |r: Vec4| r.truncate() - r.truncate().dot(forward) * forward;
+        let (x, y) = (perp(r0), perp(r1));
+        // Depth a function of w alone: z = a·w + b, its row a multiple of w's
+        // plus a constant.
+        let a = r2.truncate().dot(forward) / key_per_unit;
+        let rest = r2.truncate() - a * w_axis;
+        if !orthogonal(x, y) || rest.length() > 1e-5 * r2.truncate().length().max(1e-20) {
+            return None;
+        }
+        let b = r2.w - a * r3.w;
+        let across = [x.length(), y.length()];
+        let view = Self {
+            clip_from_world,
+            eye: Some(eye),
+            key_per_unit,
+            across,
+            depth: (a, b),
+            bias: None,
+            columns: GRID_COLUMNS,
+            rows: grid_rows(across),
+        };
+        // The eye sits where w is 0.
+        let at_eye = clip_from_world * eye.extend(1.0);
+        (at_eye.w.abs() <= 1e-3 * (1.0 + eye.length() * key_per_unit) && view.finite()).then_some(view)
+    }
+
+    /// An orthographic pass (a shadow map) through `clip_from_world`, its
+    /// depth written with `bias`; `None` for a skewed, perspective or
+    /// degenerate matrix, or a negative bias.
+    pub fn orthographic(clip_from_world: Mat4, bias: ShadowBias) -> Option<Self> {
+        let [r0, r1, r2, r3] = [0, 1, 2, 3].map(|i| clip_from_world.row(i));
+        if r3 != Vec4::W || !at_least(bias.constant, 0.0) || !at_least(bias.slope, 0.0) || bias.texels == 0 {
+            return None;
+        }
+        let z_axis = r2.truncate();
+        let key_per_unit = z_axis.length();
+        if !above(key_per_unit, 0.0) || !key_per_unit.is_finite() {
+            return None;
+        }
+        let (x, y) = (r0.truncate(), r1.truncate());
+        if !orthogonal(x, y) || !orthogonal(x, z_axis) || !orthogonal(y, z_axis) {
+            return None;
+        }
+        let across = [x.length(), y.length()];
+        let view = Self {
+            clip_from_world,
+            eye: None,
+            key_per_unit,
+            across,
+            depth: (1.0, 0.0),
+            bias: Some(bias),
+            columns: GRID_COLUMNS,
+            rows: grid_rows(across),
+        };
+        view.finite().then_some(view)
+    }
+
+    fn finite(&self) -> bool {
+        self.clip_from_world.is_finite()
+            && self.across.iter().all(|a| a.is_finite() && *a > 0.0)
+            && self.depth.0.is_finite()
+            && self.depth.1.is_finite()
+    }
+
+    /// The grid's size: columns, rows.
+    pub fn grid(&self) -> (u32, u32) {
+        (self.columns, self.rows)
+    }
+
+    /// NDC depth at `key`.
+    fn depth_at(&self, key: f32) -> f32 {
+        if self.eye.is_some() {
+            self.depth.0 + self.depth.1 / key
+        } else {
+            key
+        }
+    }
+
+    /// How far apart two keys near `key` must be for the depth buffer to
+    /// hold them apart: several steps of a 24-bit depth, at least a
+    /// hundred-thousandth of the key, plus `radius`'s rounding.
+    fn margin(&self, key: f32, radius: f32) -> f32 {
+        // d(depth)/d(key): −b / key² in perspective, 1 orthographic.
+        let slope = if self.eye.is_some() {
+            (self.depth.1 / (key * key)).abs()
+        } else {
+            1.0
+        };
+        let step = 8.0 / 16_777_216.0 / slope.max(1e-30);
+        step.max(1e-5 * key.abs()) + 1e-6 + 1e-3 * radius * self.key_per_unit
+    }
+
+    /// What the grid needs of the sphere (`centre`, `radius`): the tiles its
+    /// silhouette may touch and its threshold key, and the tiles it surely
+    /// covers with their key. `None` when it is not to be culled (behind the
+    /// eye, outside the grid, before the near plane, not finite).
+    pub fn footprint(&self, centre: Vec3, radius: f32) -> Option<Footprint> {
+        if !above(radius, 0.0) || !centre.is_finite() || !radius.is_finite() {
+            return None;
+        }
+        let clip = self.clip_from_world * centre.extend(1.0);
+        let key = if self.eye.is_some() { clip.w } else { clip.z };
+        let reach = radius * self.key_per_unit;
+        let near = key - reach;
+        let scale = if self.eye.is_some() { clip.w } else { 1.0 };
+        if !above(near, 0.0) || !above(scale, 0.0) || !at_least(self.depth_at(near), 1e-6) {
+            return None;
+        }
+        let centre_ndc = glam::Vec2::new(clip.x, clip.y) / scale;
+        let touched = match self.eye {
+            // The bounding quad's rectangle: a perspective silhouette is an
+            // ellipse stretched away from the centre of the view.
+            Some(eye) => {
+                let (lo, hi) = self.perspective_bounds(eye, centre, radius)?;
+                let (a, b) = (self.tile_at(lo), self.tile_at(hi));
+                TileShape::rectangle((a + b) * 0.5, (b - a) * 0.5 + 1e-3)
+            }
+            // Along the axis, the silhouette is the disk of radius r.
+            None => TileShape::ellipse(self.tile_at(centre_ndc), self.tiles_across(radius * 1.001, 1.0) + 1e-3),
+        };
+        if !touched.meets(self.columns, self.rows) {
+            return None;
+        }
+        let threshold = near - self.margin(near, radius);
+        let covered = self.covered(centre_ndc, key, scale, radius);
+        Some(Footprint {
+            touched,
+            threshold: ordered(threshold),
+            covered,
+        })
+    }
+
+    /// The NDC rectangle of the bounding quad's corners (the quad the lit
+    /// pass draws: it holds the sphere's perspective silhouette), or `None`
+    /// when a corner is not in front of the eye.
+    fn perspective_bounds(&self, eye: Vec3, centre: Vec3, radius: f32) -> Option<(glam::Vec2, glam::Vec2)> {
+        let axis = centre - eye;
+        let d = axis.length();
+        let f = axis / d;
+        let near = d - radius;
+        if !above(near, 0.0) {
+            return None;
+        }
+        // The half-size of shaders/sphere.wgsl's quad, a little wider.
+        let half = near * radius / (near * (d + radius)).sqrt() * 1.01;
+        let helper = if f.y.abs() > 0.9 { Vec3::X } else { Vec3::Y };
+        let u = helper.cross(f).normalize();
+        let v = f.cross(u);
+        let mut lo = glam::Vec2::splat(f32::INFINITY);
+        let mut hi = glam::Vec2::splat(f32::NEG_INFINITY);
+        for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
+            let corner = eye + f * near + (u * su + v * sv) * half;
+            let clip = self.clip_from_world * corner.extend(1.0);
+            if !above(clip.w, 1e-6) {
+                return None;
+            }
+            let ndc = glam::Vec2::new(clip.x, clip.y) / clip.w;
+            lo = lo.min(ndc);
+            hi = hi.max(ndc);
+        }
+        (lo.is_finite() && hi.is_finite()).then_some((lo, hi))
+    }
+
+    /// Tile coordinates (x, y) of an NDC point, continuous.
+    fn tile_at(&self, ndc: glam::Vec2) -> glam::Vec2 {
+        (ndc + 1.0) * 0.5 * glam::Vec2::new(self.columns as f32, self.rows as f32)
+    }
+
+    /// Tiles across (x, y) of `length` world units across the axis at `scale`
+    /// (the clip w; 1 orthographic).
+    fn tiles_across(&self, length: f32, scale: f32) -> glam::Vec2 {
+        glam::Vec2::new(self.across[0], self.across[1])
+            * (length / scale)
+            * 0.5
+            * glam::Vec2::new(self.columns as f32, self.rows as f32)
+    }
+
+    /// The tiles inside the sphere's disk through its centre across the axis
+    /// (radius [`LIT_DISK`] × r; [`SHADOW_DISK`] × r in a shadow map, with
+    /// the key of the sphere's front over that disk plus the most bias the
+    /// pipeline adds there), and the key no sample's written depth there
+    /// exceeds; `None` when the disk's depth is past the far plane.
+    fn covered(&self, centre_ndc: glam::Vec2, key: f32, scale: f32, radius: f32) -> Option<(TileShape, u32)> {
+        let (disk, key) = match self.bias {
+            None => (LIT_DISK * radius, key),
+            Some(bias) => {
+                // World size of a texel, and where the slope is read: the
+                // derivatives span a texel's neighbour. The disk stays two
+                // texels inside the rim, where the slope is finite.
+                let texel = 2.0 / (bias.texels as f32 * self.across[0].min(self.across[1]));
+                let rho = (SHADOW_DISK * radius).min(0.98 * radius - 2.0 * texel);
+                let reach = rho + 2.0 * texel;
+                if !above(rho, 0.0) {
+                    return None;
+                }
+                let front = (radius * radius - rho * rho).sqrt();
+                // Depth per texel at `reach` on the sphere, in key units.
+                let slope = reach / (radius * radius - reach * reach).sqrt() * texel * self.key_per_unit;
+                let bias_key = bias.constant / 8_388_608.0 + bias.slope * slope;
+                (rho, key - front * self.key_per_unit + bias_key)
+            }
+        };
+        if !at_most(self.depth_at(key), 1.0 - 1e-6) || !key.is_finite() {
+            return None;
+        }
+        let shape = TileShape::ellipse(self.tile_at(centre_ndc), self.tiles_across(disk, scale) - 1e-3);
+        Some((shape, ordered(key)))
+    }
+}
+
+/// A region of the grid, in continuous tile coordinates (tile (x, y) spans
+/// x..x + 1, y..y + 1): an axis-aligned ellipse, or a rectangle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TileShape {
+    centre: glam::Vec2,
+    radii: glam::Vec2,
+    rectangle: bool,
+}
+
+impl TileShape {
+    /// The ellipse of `centre` and semi-axes `radii`.
+    pub fn ellipse(centre: glam::Vec2, radii: glam::Vec2) -> Self {
+        Self {
+            centre,
+            radii,
+            rectangle: false,
+        }
+    }
+
+    /// The rectangle of `centre` and half-sizes `radii`.
+    pub fn rectangle(centre: glam::Vec2, radii: glam::Vec2) -> Self {
+        Self {
+            centre,
+            radii,
+            rectangle: true,
+        }
+    }
+
+    /// Whether its bounding box overlaps a grid of `columns` × `rows`.
+    fn meets(&self, columns: u32, rows: u32) -> bool {
+        let (lo, hi) = (self.centre - self.radii, self.centre + self.radii);
+        lo.is_finite() && hi.is_finite() && hi.x > 0.0 && hi.y > 0.0 && lo.x < columns as f32 && lo.y < rows as f32
+    }
+
+    /// The rows it may reach, clamped to `rows`.
+    fn rows(&self, rows: u32) -> std::ops::Range<u32> {
+        let lo = (self.centre.y - self.radii.y).floor().max(0.0) as u32;
+        let hi = (self.centre.y + self.radii.y).ceil().clamp(0.0, rows as f32) as u32;
+        lo..hi.max(lo)
+    }
+
+    /// Row `y`'s columns `x0..x1` (clamped to `columns`) whose tiles it
+    /// touches, or with `inside` holds wholly.
+    fn span(&self, y: u32, inside: bool, columns: u32) -> std::ops::Range<u32> {
+        let (top, bottom) = (y as f32 - self.centre.y, y as f32 + 1.0 - self.centre.y);
+        let half = if self.rectangle {
+            let within = if inside {
+                top >= -self.radii.y && bottom <= self.radii.y
+            } else {
+                bottom > -self.radii.y && top < self.radii.y
+            };
+            if within { self.radii.x } else { -1.0 }
+        } else {
+            // The row's point farthest from the centre (inside) or nearest.
+            let dy = if inside {
+                top.abs().max(bottom.abs())
+            } else if top <= 0.0 && bottom >= 0.0 {
+                0.0
+            } else {
+                top.abs().min(bottom.abs())
+            };
+            let t = dy / self.radii.y;
+            if t < 1.0 {
+                self.radii.x * (1.0 - t * t).sqrt()
+            } else {
+                -1.0
+            }
+        };
+        if !at_least(half, 0.0) {
+            return 0..0;
+        }
+        let (lo, hi) = (self.centre.x - half, self.centre.x + half);
+        let (x0, x1) = if inside {
+            (lo.ceil(), hi.floor())
+        } else {
+            (lo.floor(), hi.ceil())
+        };
+        let x0 = x0.max(0.0) as u32;
+        let x1 = x1.clamp(0.0, columns as f32) as u32;
+        x0..x1.max(x0)
+    }
+}
+
+/// One sphere as the grid sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// Every tile its silhouette may touch.
+    pub touched: TileShape,
+    /// It is hidden where a tile's key is below this ([`ordered`]).
+    pub threshold: u32,
+    /// The tiles it surely covers, and their key ([`ordered`]).
+    pub covered: Option<(TileShape, u32)>,
+}
+
+/// `key` as a u32 whose order is the float's (negative keys below positive).
+pub fn ordered(key: f32) -> u32 {
+    let bits = key.to_bits();
+    if bits & 0x8000_0000 != 0 {
+        !bits
+    } else {
+        bits | 0x8000_0000
+    }
+}
+
+/// The grid of one pass: each tile's nearest covering key, [`ordered`].
+#[derive(Debug, Default)]
+pub struct OcclusionGrid {
+    columns: u32,
+    rows: u32,
+    tiles: Vec<AtomicU32>,
+}
+
+impl OcclusionGrid {
+    /// Empties the grid for `columns` × `rows` tiles: nothing covers anything.
+    pub fn reset(&mut self, (columns, rows): (u32, u32)) {
+        let n = (columns * rows) as usize;
+        (self.columns, self.rows) = (columns, rows);
+        self.tiles.truncate(n);
+        for t in &self.tiles {
+            t.store(u32::MAX, Ordering::Relaxed);
+        }
+        self.tiles.resize_with(n, || AtomicU32::new(u32::MAX));
+    }
+
+    fn row(&self, y: u32) -> &[AtomicU32] {
+        let start = (y * self.columns) as usize;
+        &self.tiles[start..start + self.columns as usize]
+    }
+
+    /// Lowers every tile wholly inside `shape` to `key` where it holds more.
+    pub fn cover(&self, shape: &TileShape, key: u32) {
+        for y in shape.rows(self.rows) {
+            let row = self.row(y);
+            for x in shape.span(y, true, self.columns) {
+                let tile = &row[x as usize];
+                if key < tile.load(Ordering::Relaxed) {
+                    tile.fetch_min(key, Ordering::Relaxed);
+                }
+            }
+        }
+    }
+
+    /// Whether every tile `shape` touches holds a key below `threshold`
+    /// (and it touches one).
+    pub fn hides(&self, shape: &TileShape, threshold: u32) -> bool {
+        let mut any = false;
+        for y in shape.rows(self.rows) {
+            let row = self.row(y);
+            for x in shape.span(y, false, self.columns) {
+                if row[x as usize].load(Ordering::Relaxed) >= threshold {
+                    return false;
+                }
+                any = true;
+            }
+        }
+        any
+    }
+}
+
+/// What culling keeps between frames: the grid and each instance's footprint.
+#[derive(Debug, Default)]
+pub struct Culler {
+    grid: OcclusionGrid,
+    slots: Vec<u32>,
+    footprints: Vec<Option<Footprint>>,
+}
+
+impl Culler {
+    /// The slots of each of `runs` that `view` may show, each run in its
+    /// order; every run's spheres may hide every run's. `bounds(slot)` is a
+    /// slot's sphere (centre, radius), `None` for one that is never culled
+    /// and hides nothing.
+    pub fn cull(
+        &mut self,
+        view: &CullView,
+        runs: &[&[u32]],
+        bounds: &(impl Fn(u32) -> Option<Vec4> + Sync),
+    ) -> Vec<Vec<u32>> {
+        self.grid.reset(view.grid());
+        self.slots.clear();
+        for run in runs {
+            self.slots.extend_from_slice(run);
+        }
+        self.footprints.clear();
+        let grid = &self.grid;
+        parallel::map_items_into(&self.slots, &mut self.footprints, |_, &slot| {
+            let footprint = bounds(slot).and_then(|b| view.footprint(b.truncate(), b.w));
+            if let Some((shape, key)) = footprint.and_then(|f| f.covered) {
+                grid.cover(&shape, key);
+            }
+            footprint
+        });
+        let mut out = Vec::with_capacity(runs.len());
+        let mut start = 0;
+        for run in runs {
+            let range = start..start + run.len();
+            start = range.end;
+            let (slots, footprints) = (&self.slots[range.clone()], &self.footprints[range]);
+            let kept = parallel::map_chunks(footprints, |first, chunk| {
+                let mut kept = Vec::with_capacity(chunk.len());
+                for (i, f) in chunk.iter().enumerate() {
+                    if !f.is_some_and(|f| grid.hides(&f.touched, f.threshold)) {
+                        kept.push(slots[first + i]);
+                    }
+                }
+                kept
+            });
+            out.push(kept.concat());
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::math::look_at;
+
+    fn camera(eye: Vec3, target: Vec3) -> CullView {
+        let clip =
+            glam::camera::rh::proj::directx::perspective(0.8, 16.0 / 9.0, 0.1, 100.0) * look_at(eye, target, Vec3::Y);
+        CullView::perspective(clip, eye).expect("a plain camera is culled")
+    }
+
+    fn light() -> CullView {
+        let eye = Vec3::new(0.0, 10.0, 0.0);
+        let clip = glam::camera::rh::proj::directx::orthographic(-10.0, 10.0, -10.0, 10.0, 0.1, 30.0)
+            * look_at(eye, Vec3::ZERO, Vec3::Z);
+        let bias = ShadowBias {
+            constant: 2.0,
+            slope: 2.0,
+            texels: 1024,
+        };
+        CullView::orthographic(clip, bias).expect("a plain light box is culled")
+    }
+
+    /// The slots `view` keeps of `spheres`, one run.
+    fn kept(view: &CullView, spheres: &[Vec4]) -> Vec<u32> {
+        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        let slots: Vec<u32> = (0..spheres.len() as u32).collect();
+        let bounds = |s: u32| spheres.get(s as usize).copied();
+        Culler::default().cull(view, &[&slots], &bounds).remove(0)
+    }
+
+    #[test]
+    fn a_sphere_right_behind_a_bigger_one_is_culled_and_the_front_one_kept() {
+        let view = camera(Vec3::new(0.0, 0.0, 10.0), Vec3::ZERO);
+        let spheres = [Vec4::new(0.0, 0.0, 0.0, 0.3), Vec4::new(0.0, 0.0, 4.0, 1.5)];
+        assert_eq!(kept(&view, &spheres), [1]);
+        // From above (the light), the small one sits beside the big one's
+        // footprint, not under it: both kept.
+        assert_eq!(kept(&light(), &spheres), [0, 1]);
+        // Under it along the light's axis, it is culled there too.
+        let stacked = [Vec4::new(0.0, 0.0, 0.0, 0.3), Vec4::new(0.0, 4.0, 0.0, 1.5)];
+        assert_eq!(kept(&light(), &stacked), [1]);
+    }
+
+    #[test]
+    fn a_sphere_peeking_past_an_edge_or_in_front_is_kept() {
+        let view = camera(Vec3::new(0.0, 0.0, 10.0), Vec3::ZERO);
+        // Off to the side enough for its edge to show past the big one.
+        let peeking = [Vec4::new(1.9, 0.0, 0.0, 1.0), Vec4::new(0.0, 0.0, 4.0, 1.5)];
+        assert_eq!(kept(&view, &peeking), [0, 1]);
+        // Past the big one's silhouette along its diagonal, where a square
+        // drawn around a disk any wider than the sphere's would reach.
+        let diagonal = [Vec4::new(2.0, 2.0, 0.0, 0.1), Vec4::new(0.0, 0.0, 4.0, 1.5)];
+        assert_eq!(kept(&view, &diagonal), [0, 1]);
+        // Inside the silhouette on the same diagonal, it is culled.
+        let within = [Vec4::new(1.2, 1.2, 0.0, 0.15), Vec4::new(0.0, 0.0, 4.0, 1.5)];
+        assert_eq!(kept(&view, &within), [1]);
+        // Two equal spheres side by side, neither behind the other.
+        let beside = [Vec4::new(-1.0, 0.0, 0.0, 0.9), Vec4::new(1.0, 0.0, 0.0, 0.9)];
+        assert_eq!(kept(&view, &beside), [0, 1]);
+        // Inside the front sphere, nearer than its disk through the centre:
+        // hidden in truth, but nothing proves it, so it is kept.
+        let inside = [Vec4::new(0.0, 0.0, 4.3, 0.2), Vec4::new(0.0, 0.0, 4.0, 1.5)];
+        assert_eq!(kept(&view, &inside), [0, 1]);
+    }
+
+    #[test]
+    fn what_cannot_be_projected_is_kept_and_hides_nothing() {
+        let view = camera(Vec3::new(0.0, 0.0, 10.0), Vec3::ZERO);
+        let spheres = [
+            Vec4::new(0.0, 0.0, 0.0, 0.3),
+            Vec4::new(0.0, 0.0, 4.0, f32::NAN),
+            Vec4::new(0.0, 0.0, 9.95, 0.2),
+            Vec4::new(0.0, 0.0, 20.0, 1.0),
+        ];
+        // NaN, one crossing the near plane and one behind the eye: none
+        // hides the small one, none is culled.
+        assert_eq!(kept(&view, &spheres), [0, 1, 2, 3]);
+        // A skewed matrix or a negative bias turns culling off for the pass.
+        let skew = Mat4::from_cols(Vec4::X, Vec4::new(0.5, 1.0, 0.0, 0.0), Vec4::Z, Vec4::W);
+        let clip = glam::camera::rh::proj::directx::perspective(0.8, 1.0, 0.1, 100.0) * skew;
+        assert!(CullView::perspective(clip, Vec3::ZERO).is_none());
+        let bias = ShadowBias {
+            constant: -1.0,
+            slope: 0.0,
+            texels: 64,
+        };
+        assert!(CullView::orthographic(Mat4::IDENTITY, bias).is_none());
+    }
+
+    /// Entry distance of the ray (`origin`, unit `dir`) into the sphere, in
+    /// f64, from the quadratic: the oracle the culling is checked against.
+    fn entry(origin: Vec3, dir: Vec3, sphere: Vec4) -> Option<f64> {
+        let (o, d) = (origin.as_dvec3(), dir.as_dvec3());
+        let oc = o - sphere.truncate().as_dvec3();
+        let b = oc.dot(d);
+        let c = oc.length_squared() - f64::from(sphere.w).powi(2);
+        let disc = b * b - c;
+        (disc >= 0.0).then(|| -b - disc.sqrt()).filter(|t| *t > 0.0)
+    }
+
+    /// A crowd of `n` spheres in a 10 × 4 × 10 box, radius 0.2–0.7.
+    fn crowd(n: u32) -> Vec<Vec4> {
+        let mut state = 0x9e37_79b9_u32;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            state as f32 / u32::MAX as f32
+        };
+        (0..n)
+            .map(|_| {
+                Vec4::new(
+                    10.0 * next() - 5.0,
+                    4.0 * next() - 2.0,
+                    10.0 * next() - 5.0,
+                    0.2 + 0.5 * next(),
+                )
+            })
+            .collect()
+    }
+
+    /// Every ray through a culled sphere (a grid over its disk across the
+    /// ray's axis, to just inside its rim) meets a kept sphere first.
+    fn assert_hidden_by_kept(spheres: &[Vec4], kept: &[u32], ray: impl Fn(Vec3) -> (Vec3, Vec3)) -> usize {
+        let kept_spheres: Vec<Vec4> = kept.iter().map(|&s| spheres[s as usize]).collect();
+        let mut culled = 0;
+        for (slot, s) in spheres.iter().enumerate() {
+            if kept.contains(&(slot as u32)) {
+                continue;
+            }
+            culled += 1;
+            let (_, axis) = ray(s.truncate());
+            let u = axis.any_orthonormal_vector();
+            let v = axis.cross(u);
+            for i in -6..=6 {
+                for j in -6..=6 {
+                    let (a, b) = (i as f32 / 6.0, j as f32 / 6.0);
+                    let len = (a * a + b * b).sqrt();
+                    let scale = if len > 1.0 { 0.999 / len } else { 0.999 };
+                    let through = s.truncate() + (u * a + v * b) * scale * s.w;
+                    let (origin, dir) = ray(through);
+                    let t = entry(origin, dir, *s).expect("the ray goes through the sphere");
+                    let nearest = kept_spheres
+                        .iter()
+                        .filter_map(|k| entry(origin, dir, *k))
+                        .fold(f64::INFINITY, f64::min);
+                    assert!(
+                        nearest < t,
+                        "culled sphere {slot} {s} shows along {dir} through {through}"
+                    );
+                }
+            }
+        }
+        culled
+    }
+
+    #[test]
+    fn every_culled_sphere_of_a_crowd_is_hidden_by_kept_ones_along_every_ray() {
+        let spheres = crowd(3000);
+        let eye = Vec3::new(0.0, 3.0, 14.0);
+        let view = camera(eye, Vec3::ZERO);
+        let kept_lit = kept(&view, &spheres);
+        let culled = assert_hidden_by_kept(&spheres, &kept_lit, |p| (eye, (p - eye).normalize()));
+        assert!(culled > 1000, "only {culled} of 3000 culled from the camera");
+        let down = Vec3::new(0.0, -1.0, 0.0);
+        let kept_shadow = kept(&light(), &spheres);
+        let culled = assert_hidden_by_kept(&spheres, &kept_shadow, |p| (p - down * 20.0, down));
+        assert!(culled > 300, "only {culled} of 3000 culled from the light");
+    }
+
+    #[test]
+    fn tiles_and_grid_agree_on_who_hides_whom() {
+        let mut grid = OcclusionGrid::default();
+        grid.reset((8, 6));
+        let v = glam::Vec2::new;
+        // A circle of radius 2.6 about (3, 3) holds columns 1–4 of rows 2
+        // and 3, and columns 2–3 of rows 1 and 4.
+        let circle = TileShape::ellipse(v(3.0, 3.0), v(2.6, 2.6));
+        grid.cover(&circle, ordered(2.0));
+        let rect = |x0: f32, y0: f32, x1: f32, y1: f32| {
+            TileShape::rectangle(v(x0 + x1, y0 + y1) * 0.5, v(x1 - x0, y1 - y0) * 0.5)
+        };
+        assert!(
+            grid.hides(&rect(2.0, 1.0, 4.0, 5.0), ordered(2.5)),
+            "the middle columns"
+        );
+        assert!(grid.hides(&rect(1.0, 2.0, 5.0, 4.0), ordered(2.5)), "the middle rows");
+        assert!(
+            !grid.hides(&rect(1.0, 1.0, 2.0, 2.0), ordered(2.5)),
+            "a corner tile is not wholly inside"
+        );
+        assert!(
+            !grid.hides(&rect(2.0, 2.0, 4.0, 4.0), ordered(2.0)),
+            "equal keys do not hide"
+        );
+        // A touched circle reaches the tiles its edge crosses: radius 0.9
+        // about (3, 3) touches the four tiles around it only.
+        assert!(grid.hides(&TileShape::ellipse(v(3.0, 3.0), v(0.9, 0.9)), ordered(2.5)));
+        assert!(
+            !grid.hides(&TileShape::ellipse(v(3.0, 3.0), v(2.1, 0.9)), ordered(2.5)),
+            "reaches column 0"
+        );
+        // Nearer cover wins; shapes past the grid's edge are clamped, and one
+        // wholly outside touches nothing, so hides nothing.
+        grid.cover(&TileShape::ellipse(v(7.0, 5.0), v(3.0, 3.0)), ordered(-1.0));
+        assert!(grid.hides(&rect(6.0, 4.0, 9.0, 7.0), ordered(-0.5)));
+        assert!(!grid.hides(&rect(9.0, 1.0, 10.0, 2.0), u32::MAX));
+        // A reset forgets everything.
+        grid.reset((2, 2));
+        assert!(!grid.hides(&rect(0.0, 0.0, 1.0, 1.0), u32::MAX));
+        assert!(ordered(-3.0) < ordered(-2.0) && ordered(-0.0) <= ordered(0.0) && ordered(1.0) < ordered(1.5));
+    }
+}
