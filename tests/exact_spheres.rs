@@ -412,7 +412,7 @@ fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixe
     for ctx in adapters() {
         let name = ctx.describe();
         let (whole, whole_stats, whole_passes) = crowd(&ctx, 600, OcclusionCulling::Off);
-        let (culled, stats, passes) = crowd(&ctx, 600, OcclusionCulling::ExactSpheres);
+        let (culled, stats, passes) = crowd(&ctx, 600, OcclusionCulling::Everywhere);
         eprintln!("{name}: drawn of all per pass {passes:?}");
         // Off draws every exact sphere of every pass.
         assert_eq!(whole_stats.occluded, 0, "{name}");
@@ -420,8 +420,8 @@ fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixe
             whole_passes.iter().all(|(drawn, all)| drawn == all),
             "{name}: {whole_passes:?}"
         );
-        // On, each pass (the lit pass and both shadow maps) leaves some out,
-        // and the stats count them.
+        // Everywhere, each pass (the lit pass and both shadow maps) leaves
+        // some out, and the stats count them.
         assert_eq!(passes.len(), 3, "{name}: a lit pass and two shadow maps");
         assert!(passes.iter().all(|(drawn, all)| drawn < all), "{name}: {passes:?}");
         let left_out: u32 = passes.iter().map(|(drawn, all)| all - drawn).sum();
@@ -431,6 +431,19 @@ fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixe
             "{name}: only {} hidden spheres left out: {passes:?}",
             stats.occluded
         );
+        // By default only the shadow maps are culled, the same way.
+        let (default, default_stats, default_passes) = crowd(&ctx, 600, OcclusionCulling::default());
+        assert_eq!(
+            default_passes[0].0, default_passes[0].1,
+            "{name}: the lit pass draws all"
+        );
+        assert_eq!(
+            &default_passes[1..],
+            &passes[1..],
+            "{name}: the shadow maps as culled everywhere"
+        );
+        assert_eq!(default_stats.occluded, left_out - (passes[0].1 - passes[0].0), "{name}");
+        assert_eq!(default, whole, "{name}: the default frame differs");
         // And the picture is the same, bit for bit.
         let differ = whole.iter().zip(&culled).filter(|(a, b)| a != b).count();
         if differ > 0 {

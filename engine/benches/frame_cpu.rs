@@ -8,8 +8,8 @@
 //! systems around those sets — the submit itself is left out, because a
 //! software adapter rasterises inside it; the target is 64 × 36 with 64²
 //! maps, since none of that CPU work depends on sizes, to keep that
-//! rasterising short. Again without occlusion culling (what the culling
-//! costs), and with the instances ordered front to back and the camera
+//! rasterising short. Again without occlusion culling and with it in
+//! every pass, not only the shadow maps (what the culling costs), and with the instances ordered front to back and the camera
 //! turning, so that every pass is ordered every frame.
 //! Beside them, the floor of any frame on this driver: an encoder, one render
 //! pass that only clears the same 1920 × 1080 target, and a submit.
@@ -140,9 +140,10 @@ fn frame_cpu(c: &mut Criterion) {
         .sampling_mode(criterion::SamplingMode::Flat)
         .warm_up_time(Duration::from_millis(1))
         .measurement_time(Duration::from_secs(1));
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::ExactSpheres);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::default());
     record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Off);
-    record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack, OcclusionCulling::ExactSpheres);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Everywhere);
+    record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack, OcclusionCulling::default());
     group.finish();
     if let Some(sentence) = steal.sentence() {
         eprintln!("frame_cpu: {sentence}");
@@ -193,7 +194,8 @@ fn record_at_scale(
     let name = match (turning, occlusion) {
         (true, _) => "update+record exact, front to back, turning",
         (false, OcclusionCulling::Off) => "update+record exact, no occlusion culling",
-        (false, OcclusionCulling::ExactSpheres) => "update+record exact",
+        (false, OcclusionCulling::Everywhere) => "update+record exact, occlusion culling everywhere",
+        (false, OcclusionCulling::ShadowMaps) => "update+record exact",
     };
     world.init_resource::<Marks>();
     world.init_resource::<Steps>();

@@ -318,21 +318,25 @@ impl PerfOrder {
     }
 }
 
-/// Whether `bench perf` culls hidden exact spheres.
+/// In which passes `bench perf` culls hidden exact spheres.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfOcclusion {
     /// Every exact sphere of a pass is drawn.
     Off,
-    /// Exact spheres hidden by nearer ones are left out of each pass.
-    On,
+    /// Hidden exact spheres are left out of the shadow maps (the default).
+    Shadows,
+    /// … and of the lit pass.
+    All,
 }
 
 impl PerfOcclusion {
     /// The renderer's setting.
     pub fn culling(self) -> engine::render::occlusion::OcclusionCulling {
+        use engine::render::occlusion::OcclusionCulling;
         match self {
-            Self::Off => engine::render::occlusion::OcclusionCulling::Off,
-            Self::On => engine::render::occlusion::OcclusionCulling::ExactSpheres,
+            Self::Off => OcclusionCulling::Off,
+            Self::Shadows => OcclusionCulling::ShadowMaps,
+            Self::All => OcclusionCulling::Everywhere,
         }
     }
 }
@@ -433,9 +437,10 @@ pub struct BenchArgs {
     /// they are shaded).
     #[arg(long, value_enum, default_value_t = PerfOrder::FrontToBack)]
     pub order: PerfOrder,
-    /// `perf`: whether each pass leaves out the exact spheres nearer ones
-    /// hide (`on`, the renderer's default) or draws them all (`off`).
-    #[arg(long, value_enum, default_value_t = PerfOcclusion::On)]
+    /// `perf`: where the exact spheres nearer ones hide are left out:
+    /// `shadows` (the shadow maps, the renderer's default), `all` (the lit
+    /// pass too) or `off`.
+    #[arg(long, value_enum, default_value_t = PerfOcclusion::Shadows)]
     pub occlusion: PerfOcclusion,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]

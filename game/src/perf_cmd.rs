@@ -399,7 +399,8 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         },
         match knobs.occlusion {
             OcclusionCulling::Off => "every exact sphere drawn",
-            OcclusionCulling::ExactSpheres => "hidden exact spheres left out",
+            OcclusionCulling::ShadowMaps => "hidden exact spheres left out of the shadow maps",
+            OcclusionCulling::Everywhere => "hidden exact spheres left out of every pass",
         },
         engine::lab::perf::WARM_UP,
         engine::lab::perf::WARM_UP_SECONDS,

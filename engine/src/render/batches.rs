@@ -67,8 +67,10 @@ pub struct Batches {
     /// Per pass (the lit pass, then each shadow layer), the view direction
     /// its batches were last ordered along.
     directions: Vec<glam::Vec3>,
-    /// Each slot's bounding sphere (centre, radius), gathered to order.
+    /// Each slot's bounding sphere (centre, radius), gathered to order and
+    /// to cull, and whether it is drawn as an exact sphere.
     bounds: Vec<glam::Vec4>,
+    exact: Vec<bool>,
     scratch: OrderScratch,
     culler: Culler,
 }
@@ -88,6 +90,7 @@ impl Batches {
             ordered: DrawOrder::AsListed,
             directions: Vec::new(),
             bounds: Vec::new(),
+            exact: Vec::new(),
             scratch: OrderScratch::default(),
             culler: Culler::default(),
         }
@@ -225,14 +228,16 @@ pub fn prepare_batches(
         reordered = order_batches(batches, &draws, &directions, &mut slots);
     }
     let mut done = Work::default();
-    let culling = *occlusion == OcclusionCulling::ExactSpheres && !forced;
+    let culling = *occlusion != OcclusionCulling::Off && !forced;
     let views = culling.then(|| {
         let eye = view
             .camera
             .map_or_else(crate::core::scene::default_camera, |(_, c)| c)
             .eye;
         let max_side = ctx.device.limits().max_texture_dimension_2d;
-        let lit = CullView::perspective(view.clip_from_world, eye);
+        let lit = (*occlusion == OcclusionCulling::Everywhere)
+            .then(|| CullView::perspective(view.clip_from_world, eye))
+            .flatten();
         let bias = |texels: u32| ShadowBias {
             constant: shadow.constant_bias as f32,
             slope: shadow.slope_bias,
@@ -285,10 +290,14 @@ fn cull_batches(
     if !worth.contains(&true) {
         return false;
     }
-    // A slot's sphere, from this frame's draw list (in slot order).
+    // A slot's sphere, from this frame's draw list, gathered once: the
+    // passes read it in their instances' order, not the list's.
+    gather_bounds(&mut batches.bounds, &mut batches.exact, draws);
+    let exact = &batches.exact;
     let bounds = |slot: u32| {
-        let item = draws.items.get(slot as usize).filter(|d| d.slot == slot)?;
-        (item.mesh == MeshKey::SphereExact).then(|| item.centre.extend(item.radius))
+        let s = slot as usize;
+        let bound = batches.bounds.get(s).copied()?;
+        (exact.get(s).copied() == Some(true)).then_some(bound)
     };
     let Batches {
         lit,
@@ -359,14 +368,8 @@ fn order_batches(
     if !stale.contains(&true) {
         return false;
     }
-    let bounds = &mut batches.bounds;
-    for d in &draws.items {
-        let slot = d.slot as usize;
-        if bounds.len() <= slot {
-            bounds.resize(slot + 1, glam::Vec4::ZERO);
-        }
-        bounds[slot] = d.centre.extend(d.radius);
-    }
+    gather_bounds(&mut batches.bounds, &mut batches.exact, draws);
+    let bounds = &batches.bounds;
     let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
     for ((pass_batches, direction), stale) in passes.zip(directions).zip(&stale) {
         if !stale {
@@ -384,6 +387,19 @@ fn order_batches(
     }
     batches.directions = directions.to_vec();
     true
+}
+
+/// Each slot's bounding sphere and exact-sphere flag, from the draw list
+/// (slots without an item keep what they had: no batch names them).
+fn gather_bounds(bounds: &mut Vec<glam::Vec4>, exact: &mut Vec<bool>, draws: &DrawList) {
+    let n = draws.items.iter().map(|d| d.slot as usize + 1).max().unwrap_or(0);
+    bounds.resize(n.max(bounds.len()), glam::Vec4::ZERO);
+    exact.resize(bounds.len(), false);
+    for d in &draws.items {
+        let slot = d.slot as usize;
+        bounds[slot] = d.centre.extend(d.radius);
+        exact[slot] = d.mesh == MeshKey::SphereExact;
+    }
 }
 
 /// What a pass records instanced draws from: the frame's batches, the

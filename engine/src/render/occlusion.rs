@@ -15,38 +15,47 @@
 //! still, so leaving hidden spheres out changes no sample: the image is the
 //! same bit for bit (`tests/occlusion.rs` renders both).
 //!
-//! Two phases, each parallel over the instances ([`super::parallel`]): every
-//! sphere lowers the keys of the tiles it covers (an atomic minimum), then
-//! every sphere is tested against the finished grid.
+//! Two phases, each parallel over the instances: every sphere lowers the
+//! keys of the tiles it covers (in a grid per task, merged by a minimum),
+//! then every sphere is tested against the finished grid.
 //!
 //! Keys grow with depth along the view axis: for a perspective pass the
 //! clip-space w (the view depth), for an orthographic one the clip-space z
 //! (the stored depth itself). A pass whose matrix has skewed axes, an
 //! oblique depth or a negative shadow bias is not culled.
 
-use std::sync::atomic::{AtomicU32, Ordering};
-
 use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3, Vec4};
 
 use super::parallel;
 
-/// Whether exact spheres hidden behind other exact spheres are drawn.
-/// Culled by default: no sample changes, and the crowded cloud of 10 000
-/// exact spheres costs a fraction of its draws (docs/performance.md,
-/// "Occlusion culling").
+/// In which passes exact spheres hidden behind other exact spheres are left
+/// out. No sample changes either way; what differs is the CPU the test costs
+/// against the GPU it saves (docs/performance.md, "Occlusion culling"): in
+/// the shadow maps, seen along the light through every layer of a crowd at
+/// a shadow map's resolution, the saving is large, while in the lit pass the
+/// front-to-back order already rejects most hidden fragments early.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum OcclusionCulling {
     /// Every exact sphere in a pass's batches is drawn.
     Off,
-    /// Exact spheres hidden by nearer exact spheres are left out, per pass.
+    /// Culled in the shadow maps only.
     #[default]
-    ExactSpheres,
+    ShadowMaps,
+    /// Culled in the shadow maps and the lit pass.
+    Everywhere,
 }
 
-/// Tile columns of a pass's grid; its rows follow the pass's aspect, so
-/// tiles are about square in pixels (16 pixels at 1920 × 1080).
+/// Tile columns of a pass's grid at most; its rows follow the pass's
+/// aspect, so tiles are about square in pixels (16 pixels at 1920 × 1080).
 pub const GRID_COLUMNS: u32 = 128;
+
+/// Tile columns at least.
+pub const MIN_COLUMNS: u32 = 16;
+
+/// The tiles a pass's median sphere is to be across its radius
+/// ([`CullView::fitted`]).
+pub const TILES_PER_RADIUS: f32 = 2.5;
 
 /// A pass with fewer exact spheres than this is drawn whole: too few to hide
 /// enough to pay for the test.
@@ -80,8 +89,13 @@ pub struct ShadowBias {
 #[derive(Debug, Clone, Copy)]
 pub struct CullView {
     clip_from_world: Mat4,
-    /// The eye, for a perspective pass (its bounding quads are built from it).
+    /// The eye, for a perspective pass.
     eye: Option<Vec3>,
+    /// A perspective pass's view axes (right, up, forward; unit, orthogonal)
+    /// and, per NDC axis, `ndc = scale · tan + offset` of a direction whose
+    /// tangent against the forward axis is `tan`.
+    basis: [Vec3; 3],
+    tan_to_ndc: [(f32, f32); 2],
     /// Key units per world unit along the axis.
     key_per_unit: f32,
     /// NDC half-extent per world unit across the axis, for x and y, at key 1.
@@ -111,13 +125,13 @@ fn orthogonal(a: Vec3, b: Vec3) -> bool {
     a.dot(b).abs() <= 1e-4 * a.length() * b.length()
 }
 
-fn grid_rows(across: [f32; 2]) -> u32 {
+fn grid_rows(columns: u32, across: [f32; 2]) -> u32 {
     // NDC x spans the width, y the height; tiles square in pixels.
-    let rows = GRID_COLUMNS as f32 * across[0] / across[1];
+    let rows = columns as f32 * across[0] / across[1];
     if rows.is_finite() {
-        (rows.round() as u32).clamp(8, 4 * GRID_COLUMNS)
+        (rows.round() as u32).clamp(4, 4 * GRID_COLUMNS)
     } else {
-        GRID_COLUMNS
+        columns
     }
 }
 
@@ -147,12 +161,17 @@ impl CullView {
         let view = Self {
             clip_from_world,
             eye: Some(eye),
+            basis: [x / across[0], y / across[1], forward],
+            tan_to_ndc: [
+                (across[0] / key_per_unit, r0.truncate().dot(forward) / key_per_unit),
+                (across[1] / key_per_unit, r1.truncate().dot(forward) / key_per_unit),
+            ],
             key_per_unit,
             across,
             depth: (a, b),
             bias: None,
             columns: GRID_COLUMNS,
-            rows: grid_rows(across),
+            rows: grid_rows(GRID_COLUMNS, across),
         };
         // The eye sits where w is 0.
         let at_eye = clip_from_world * eye.extend(1.0);
@@ -180,12 +199,14 @@ impl CullView {
         let view = Self {
             clip_from_world,
             eye: None,
+            basis: [x / x.length(), y / y.length(), z_axis / key_per_unit],
+            tan_to_ndc: [(0.0, 0.0); 2],
             key_per_unit,
             across,
             depth: (1.0, 0.0),
             bias: Some(bias),
             columns: GRID_COLUMNS,
-            rows: grid_rows(across),
+            rows: grid_rows(GRID_COLUMNS, across),
         };
         view.finite().then_some(view)
     }
@@ -195,6 +216,36 @@ impl CullView {
             && self.across.iter().all(|a| a.is_finite() && *a > 0.0)
             && self.depth.0.is_finite()
             && self.depth.1.is_finite()
+    }
+
+    /// The same view over a grid whose tiles are about [`TILES_PER_RADIUS`]
+    /// across the median radius of the spheres `sample` gives (centre,
+    /// radius), between [`MIN_COLUMNS`] and [`GRID_COLUMNS`] columns: finer
+    /// tiles would cost more per sphere and hide little more, coarser ones
+    /// would leave the crowd's spheres too small to cover a tile.
+    pub fn fitted(mut self, sample: impl Iterator<Item = Vec4>) -> Self {
+        let mut radii: Vec<f32> = sample
+            .filter_map(|b| {
+                let clip = self.clip_from_world * b.truncate().extend(1.0);
+                let scale = if self.eye.is_some() { clip.w } else { 1.0 };
+                let r = b.w * self.across[0] / scale;
+                (r.is_finite() && r > 0.0).then_some(r)
+            })
+            .collect();
+        if radii.is_empty() {
+            return self;
+        }
+        let middle = radii.len() / 2;
+        let median = *radii.select_nth_unstable_by(middle, f32::total_cmp).1;
+        // An NDC radius r is r · columns / 2 tiles.
+        let columns = (2.0 * TILES_PER_RADIUS / median).round();
+        self.columns = if columns.is_finite() {
+            (columns as u32).clamp(MIN_COLUMNS, GRID_COLUMNS)
+        } else {
+            GRID_COLUMNS
+        };
+        self.rows = grid_rows(self.columns, self.across);
+        self
     }
 
     /// The grid's size: columns, rows.
@@ -251,7 +302,7 @@ impl CullView {
                 TileShape::rectangle((a + b) * 0.5, (b - a) * 0.5 + 1e-3)
             }
             // Along the axis, the silhouette is the disk of radius r.
-            None => TileShape::ellipse(self.tile_at(centre_ndc), self.tiles_across(radius * 1.001, 1.0) + 1e-3),
+            None => TileShape::rectangle(self.tile_at(centre_ndc), self.tiles_across(radius * 1.001, 1.0) + 1e-3),
         };
         if !touched.meets(self.columns, self.rows) {
             return None;
@@ -265,34 +316,34 @@ impl CullView {
         })
     }
 
-    /// The NDC rectangle of the bounding quad's corners (the quad the lit
-    /// pass draws: it holds the sphere's perspective silhouette), or `None`
-    /// when a corner is not in front of the eye.
+    /// The NDC rectangle that holds the sphere's perspective silhouette:
+    /// per axis, the two planes through the eye and the other screen axis
+    /// that touch the sphere (the tangent of each against the forward axis,
+    /// `(x L ± r z) / (z L ∓ x r)` with `L = √(x² + z² − r²)` in view
+    /// coordinates), the radius widened a thousandth. `None` when the eye is
+    /// inside the sphere or a tangent plane is not in front of it.
     fn perspective_bounds(&self, eye: Vec3, centre: Vec3, radius: f32) -> Option<(glam::Vec2, glam::Vec2)> {
-        let axis = centre - eye;
-        let d = axis.length();
-        let f = axis / d;
-        let near = d - radius;
-        if !above(near, 0.0) {
-            return None;
-        }
-        // The half-size of shaders/sphere.wgsl's quad, a little wider.
-        let half = near * radius / (near * (d + radius)).sqrt() * 1.01;
-        let helper = if f.y.abs() > 0.9 { Vec3::X } else { Vec3::Y };
-        let u = helper.cross(f).normalize();
-        let v = f.cross(u);
-        let mut lo = glam::Vec2::splat(f32::INFINITY);
-        let mut hi = glam::Vec2::splat(f32::NEG_INFINITY);
-        for (su, sv) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
-            let corner = eye + f * near + (u * su + v * sv) * half;
-            let clip = self.clip_from_world * corner.extend(1.0);
-            if !above(clip.w, 1e-6) {
+        let d = centre - eye;
+        let [right, up, forward] = self.basis;
+        let z = d.dot(forward);
+        let r = radius * 1.001;
+        let mut lo = [0.0; 2];
+        let mut hi = [0.0; 2];
+        for (axis, x) in [d.dot(right), d.dot(up)].into_iter().enumerate() {
+            let l2 = x * x + z * z - r * r;
+            if !above(l2, 0.0) {
                 return None;
             }
-            let ndc = glam::Vec2::new(clip.x, clip.y) / clip.w;
-            lo = lo.min(ndc);
-            hi = hi.max(ndc);
+            let l = l2.sqrt();
+            let (top, bottom) = (z * l - x * r, z * l + x * r);
+            if !above(top, 0.0) || !above(bottom, 0.0) {
+                return None;
+            }
+            let (scale, offset) = self.tan_to_ndc[axis];
+            hi[axis] = scale * (x * l + r * z) / top + offset;
+            lo[axis] = scale * (x * l - r * z) / bottom + offset;
         }
+        let (lo, hi) = (glam::Vec2::from(lo), glam::Vec2::from(hi));
         (lo.is_finite() && hi.is_finite()).then_some((lo, hi))
     }
 
@@ -379,8 +430,8 @@ impl TileShape {
 
     /// The rows it may reach, clamped to `rows`.
     fn rows(&self, rows: u32) -> std::ops::Range<u32> {
-        let lo = (self.centre.y - self.radii.y).floor().max(0.0) as u32;
-        let hi = (self.centre.y + self.radii.y).ceil().clamp(0.0, rows as f32) as u32;
+        let lo = floor(self.centre.y - self.radii.y).max(0) as u32;
+        let hi = ceil(self.centre.y + self.radii.y).clamp(0, rows as i32) as u32;
         lo..hi.max(lo)
     }
 
@@ -404,9 +455,9 @@ impl TileShape {
             } else {
                 top.abs().min(bottom.abs())
             };
-            let t = dy / self.radii.y;
-            if t < 1.0 {
-                self.radii.x * (1.0 - t * t).sqrt()
+            let t2 = dy * dy / (self.radii.y * self.radii.y);
+            if t2 < 1.0 {
+                self.radii.x * (1.0 - t2).sqrt()
             } else {
                 -1.0
             }
@@ -416,14 +467,27 @@ impl TileShape {
         }
         let (lo, hi) = (self.centre.x - half, self.centre.x + half);
         let (x0, x1) = if inside {
-            (lo.ceil(), hi.floor())
+            (ceil(lo), floor(hi))
         } else {
-            (lo.floor(), hi.ceil())
+            (floor(lo), ceil(hi))
         };
-        let x0 = x0.max(0.0) as u32;
-        let x1 = x1.clamp(0.0, columns as f32) as u32;
+        let x0 = x0.max(0) as u32;
+        let x1 = x1.clamp(0, columns as i32) as u32;
         x0..x1.max(x0)
     }
+}
+
+/// `x.floor()` as an integer, without the library call `f32::floor` is on
+/// x86-64's baseline (no SSE4.1): tiles are small numbers. Saturates.
+fn floor(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) > x { i - 1 } else { i }
+}
+
+/// `x.ceil()` as an integer, the same way.
+fn ceil(x: f32) -> i32 {
+    let i = x as i32;
+    if (i as f32) < x { i + 1 } else { i }
 }
 
 /// One sphere as the grid sees it.
@@ -448,66 +512,105 @@ pub fn ordered(key: f32) -> u32 {
 }
 
 /// The grid of one pass: each tile's nearest covering key, [`ordered`].
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 pub struct OcclusionGrid {
     columns: u32,
     rows: u32,
-    tiles: Vec<AtomicU32>,
+    tiles: Vec<u32>,
 }
 
 impl OcclusionGrid {
     /// Empties the grid for `columns` × `rows` tiles: nothing covers anything.
     pub fn reset(&mut self, (columns, rows): (u32, u32)) {
-        let n = (columns * rows) as usize;
         (self.columns, self.rows) = (columns, rows);
-        self.tiles.truncate(n);
-        for t in &self.tiles {
-            t.store(u32::MAX, Ordering::Relaxed);
-        }
-        self.tiles.resize_with(n, || AtomicU32::new(u32::MAX));
+        self.tiles.clear();
+        self.tiles.resize((columns * rows) as usize, u32::MAX);
     }
 
-    fn row(&self, y: u32) -> &[AtomicU32] {
+    fn row(&self, y: u32) -> &[u32] {
         let start = (y * self.columns) as usize;
         &self.tiles[start..start + self.columns as usize]
     }
 
-    /// Lowers every tile wholly inside `shape` to `key` where it holds more.
-    pub fn cover(&self, shape: &TileShape, key: u32) {
-        for y in shape.rows(self.rows) {
-            let row = self.row(y);
-            for x in shape.span(y, true, self.columns) {
-                let tile = &row[x as usize];
-                if key < tile.load(Ordering::Relaxed) {
-                    tile.fetch_min(key, Ordering::Relaxed);
+    /// Lowers to `key`, where they hold more, the tiles wholly inside
+    /// `shape`'s two inscribed rectangles of half-sizes (0.851, 0.526) and
+    /// (0.526, 0.851) of its radii (cos and sin of 31.7°, the angle at which
+    /// the cross covers most of an ellipse: 79 % of it, against a square's 64 %).
+    /// Two loops over whole rows each, no square root per row.
+    pub fn cover(&mut self, shape: &TileShape, key: u32) {
+        const WIDE: f32 = 0.851;
+        const NARROW: f32 = 0.526;
+        let radii = shape.radii;
+        for half in [
+            radii * glam::Vec2::new(WIDE, NARROW),
+            radii * glam::Vec2::new(NARROW, WIDE),
+        ] {
+            let (lo, hi) = (shape.centre - half, shape.centre + half);
+            let x0 = ceil(lo.x).max(0) as usize;
+            let x1 = floor(hi.x).clamp(0, self.columns as i32) as usize;
+            let y0 = ceil(lo.y).max(0) as u32;
+            let y1 = floor(hi.y).clamp(0, self.rows as i32) as u32;
+            if x1 <= x0 {
+                continue;
+            }
+            for y in y0..y1 {
+                let start = (y * self.columns) as usize;
+                for tile in &mut self.tiles[start + x0..start + x1] {
+                    *tile = (*tile).min(key);
                 }
             }
+        }
+    }
+
+    /// Lowers each tile to `other`'s where that is nearer (the grids the
+    /// same size).
+    fn merge(&mut self, other: &OcclusionGrid) {
+        for (tile, theirs) in self.tiles.iter_mut().zip(&other.tiles) {
+            *tile = (*tile).min(*theirs);
         }
     }
 
     /// Whether every tile `shape` touches holds a key below `threshold`
     /// (and it touches one).
     pub fn hides(&self, shape: &TileShape, threshold: u32) -> bool {
+        let rows = shape.rows(self.rows);
+        if shape.rectangle {
+            // Every row of a rectangle has the same span.
+            let span = rows.clone().next().map_or(0..0, |y| shape.span(y, false, self.columns));
+            let (a, b) = (span.start as usize, span.end as usize);
+            return !span.is_empty() && rows.clone().all(|y| self.row(y)[a..b].iter().all(|&t| t < threshold));
+        }
         let mut any = false;
-        for y in shape.rows(self.rows) {
-            let row = self.row(y);
-            for x in shape.span(y, false, self.columns) {
-                if row[x as usize].load(Ordering::Relaxed) >= threshold {
-                    return false;
-                }
-                any = true;
+        for y in rows {
+            let span = shape.span(y, false, self.columns);
+            if span.is_empty() {
+                continue;
             }
+            if !self.row(y)[span.start as usize..span.end as usize]
+                .iter()
+                .all(|&t| t < threshold)
+            {
+                return false;
+            }
+            any = true;
         }
         any
     }
 }
 
-/// What culling keeps between frames: the grid and each instance's footprint.
+/// What the test of a sphere needs once the grid is built: the tiles its
+/// silhouette touches, and its threshold (0 for one never hidden).
+#[derive(Debug, Clone, Copy)]
+struct Probe {
+    touched: TileShape,
+    threshold: u32,
+}
+
+/// What culling keeps between frames: the pass's instances and the grid.
 #[derive(Debug, Default)]
 pub struct Culler {
     grid: OcclusionGrid,
     slots: Vec<u32>,
-    footprints: Vec<Option<Footprint>>,
 }
 
 impl Culler {
@@ -515,36 +618,80 @@ impl Culler {
     /// order; every run's spheres may hide every run's. `bounds(slot)` is a
     /// slot's sphere (centre, radius), `None` for one that is never culled
     /// and hides nothing.
+    ///
+    /// The grid is built by as many tasks as the compute pool has threads,
+    /// each into a grid of its own (no atomics, no shared cache lines),
+    /// merged after; then the spheres are tested in parallel chunks.
     pub fn cull(
         &mut self,
         view: &CullView,
         runs: &[&[u32]],
         bounds: &(impl Fn(u32) -> Option<Vec4> + Sync),
     ) -> Vec<Vec<u32>> {
-        self.grid.reset(view.grid());
         self.slots.clear();
         for run in runs {
             self.slots.extend_from_slice(run);
         }
-        self.footprints.clear();
+        let step = (self.slots.len() / 64).max(1);
+        let view = &view.fitted(self.slots.iter().step_by(step).filter_map(|&s| bounds(s)));
+        let size = view.grid();
+        let build = |slots: &[u32]| {
+            let mut grid = OcclusionGrid::default();
+            grid.reset(size);
+            let probes: Vec<Probe> = slots
+                .iter()
+                .map(
+                    |&slot| match bounds(slot).and_then(|b| view.footprint(b.truncate(), b.w)) {
+                        Some(f) => {
+                            if let Some((shape, key)) = f.covered {
+                                grid.cover(&shape, key);
+                            }
+                            Probe {
+                                touched: f.touched,
+                                threshold: f.threshold,
+                            }
+                        }
+                        None => Probe {
+                            touched: TileShape::rectangle(glam::Vec2::ZERO, glam::Vec2::ZERO),
+                            threshold: 0,
+                        },
+                    },
+                )
+                .collect();
+            (grid, probes)
+        };
+        let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        let chunk = self.slots.len().div_ceil(pool.thread_num().max(1)).max(parallel::CHUNK);
+        let parts: Vec<(OcclusionGrid, Vec<Probe>)> = if self.slots.len() <= chunk {
+            vec![build(&self.slots)]
+        } else {
+            let build = &build;
+            pool.scope(|scope| {
+                for part in self.slots.chunks(chunk) {
+                    scope.spawn(async move { build(part) });
+                }
+            })
+        };
+        let mut parts = parts.into_iter();
+        let Some((grid, mut probes)) = parts.next() else {
+            return runs.iter().map(|_| Vec::new()).collect();
+        };
+        self.grid = grid;
+        for (grid, more) in parts {
+            self.grid.merge(&grid);
+            probes.extend(more);
+        }
         let grid = &self.grid;
-        parallel::map_items_into(&self.slots, &mut self.footprints, |_, &slot| {
-            let footprint = bounds(slot).and_then(|b| view.footprint(b.truncate(), b.w));
-            if let Some((shape, key)) = footprint.and_then(|f| f.covered) {
-                grid.cover(&shape, key);
-            }
-            footprint
-        });
         let mut out = Vec::with_capacity(runs.len());
         let mut start = 0;
         for run in runs {
             let range = start..start + run.len();
             start = range.end;
-            let (slots, footprints) = (&self.slots[range.clone()], &self.footprints[range]);
-            let kept = parallel::map_chunks(footprints, |first, chunk| {
+            let (slots, probes) = (&self.slots[range.clone()], &probes[range]);
+            let kept = parallel::map_chunks(probes, |first, chunk| {
                 let mut kept = Vec::with_capacity(chunk.len());
-                for (i, f) in chunk.iter().enumerate() {
-                    if !f.is_some_and(|f| grid.hides(&f.touched, f.threshold)) {
+                for (i, p) in chunk.iter().enumerate() {
+                    if p.threshold == 0 || !grid.hides(&p.touched, p.threshold) {
                         kept.push(slots[first + i]);
                     }
                 }
@@ -611,7 +758,7 @@ mod tests {
         let diagonal = [Vec4::new(2.0, 2.0, 0.0, 0.1), Vec4::new(0.0, 0.0, 4.0, 1.5)];
         assert_eq!(kept(&view, &diagonal), [0, 1]);
         // Inside the silhouette on the same diagonal, it is culled.
-        let within = [Vec4::new(1.2, 1.2, 0.0, 0.15), Vec4::new(0.0, 0.0, 4.0, 1.5)];
+        let within = [Vec4::new(0.8, 0.8, 0.0, 0.1), Vec4::new(0.0, 0.0, 4.0, 1.5)];
         assert_eq!(kept(&view, &within), [1]);
         // Two equal spheres side by side, neither behind the other.
         let beside = [Vec4::new(-1.0, 0.0, 0.0, 0.9), Vec4::new(1.0, 0.0, 0.0, 0.9)];
