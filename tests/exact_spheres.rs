@@ -411,9 +411,8 @@ fn crowd(ctx: &GpuContext, extra: u32, culling: OcclusionCulling) -> (Vec<[f32; 
 fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixel() {
     for ctx in adapters() {
         let name = ctx.describe();
-        let (whole, whole_stats, whole_passes) = crowd(&ctx, 600, OcclusionCulling::Off);
-        let (culled, stats, passes) = crowd(&ctx, 600, OcclusionCulling::Everywhere);
-        eprintln!("{name}: drawn of all per pass {passes:?}");
+        let (whole, whole_stats, whole_passes) = crowd(&ctx, 1500, OcclusionCulling::Off);
+        let (culled, stats, passes) = crowd(&ctx, 1500, OcclusionCulling::Everywhere);
         // Off draws every exact sphere of every pass.
         assert_eq!(whole_stats.occluded, 0, "{name}");
         assert!(
@@ -427,12 +426,12 @@ fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixe
         let left_out: u32 = passes.iter().map(|(drawn, all)| all - drawn).sum();
         assert_eq!(stats.occluded, left_out, "{name}");
         assert!(
-            stats.occluded > 150,
+            stats.occluded > 1000,
             "{name}: only {} hidden spheres left out: {passes:?}",
             stats.occluded
         );
         // By default only the shadow maps are culled, the same way.
-        let (default, default_stats, default_passes) = crowd(&ctx, 600, OcclusionCulling::default());
+        let (default, default_stats, default_passes) = crowd(&ctx, 1500, OcclusionCulling::default());
         assert_eq!(
             default_passes[0].0, default_passes[0].1,
             "{name}: the lit pass draws all"

@@ -67,12 +67,13 @@ pub struct Batches {
     /// Per pass (the lit pass, then each shadow layer), the view direction
     /// its batches were last ordered along.
     directions: Vec<glam::Vec3>,
-    /// Each slot's bounding sphere (centre, radius), gathered to order and
-    /// to cull, and whether it is drawn as an exact sphere.
+    /// Each slot's bounding sphere (centre, radius), gathered to order.
     bounds: Vec<glam::Vec4>,
-    exact: Vec<bool>,
     scratch: OrderScratch,
     culler: Culler,
+    /// Per pass, the frames it goes untested after a test that hid fewer
+    /// than [`occlusion::MIN_HIDDEN`] of its exact spheres.
+    resting: Vec<u32>,
 }
 
 impl Batches {
@@ -90,7 +91,7 @@ impl Batches {
             ordered: DrawOrder::AsListed,
             directions: Vec::new(),
             bounds: Vec::new(),
-            exact: Vec::new(),
+            resting: Vec::new(),
             scratch: OrderScratch::default(),
             culler: Culler::default(),
         }
@@ -282,22 +283,25 @@ fn cull_batches(
             .map(|b| b.count as usize)
             .sum()
     };
+    // A pass whose last test hid too few waits before it is tested again.
+    batches.resting.resize(views.len(), 0);
     let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
     let worth = passes
         .zip(views)
-        .map(|(pass, view)| view.is_some() && exact_in(pass) >= occlusion::MIN_SPHERES)
+        .zip(batches.resting.iter_mut())
+        .map(|((pass, view), resting)| {
+            let due = *resting == 0;
+            *resting = resting.saturating_sub(1);
+            due && view.is_some() && exact_in(pass) >= occlusion::MIN_SPHERES
+        })
         .collect::<Vec<bool>>();
     if !worth.contains(&true) {
         return false;
     }
-    // A slot's sphere, from this frame's draw list, gathered once: the
-    // passes read it in their instances' order, not the list's.
-    gather_bounds(&mut batches.bounds, &mut batches.exact, draws);
-    let exact = &batches.exact;
+    // A slot's sphere, from this frame's draw list (in slot order).
     let bounds = |slot: u32| {
-        let s = slot as usize;
-        let bound = batches.bounds.get(s).copied()?;
-        (exact.get(s).copied() == Some(true)).then_some(bound)
+        let item = draws.items.get(slot as usize).filter(|d| d.slot == slot)?;
+        (item.mesh == MeshKey::SphereExact).then(|| item.centre.extend(item.radius))
     };
     let Batches {
         lit,
@@ -306,13 +310,15 @@ fn cull_batches(
         built_shadow,
         drawn,
         culler,
+        resting,
         ..
     } = batches;
     drawn.clear();
     shadow.resize_with(built_shadow.len(), Vec::new);
     let outs = std::iter::once(lit).chain(shadow.iter_mut());
     let built = std::iter::once(&*built_lit).chain(built_shadow.iter());
-    for (((out, pass), view), worth) in outs.zip(built).zip(views).zip(&worth) {
+    let passes = outs.zip(built).zip(views).zip(&worth).zip(resting.iter_mut());
+    for ((((out, pass), view), worth), resting) in passes {
         out.clear();
         let run = |b: &Batch| &slots[b.first as usize..(b.first + b.count) as usize];
         let exact: Vec<&[GpuInstance]> = pass
@@ -321,7 +327,15 @@ fn cull_batches(
             .map(run)
             .collect();
         let mut kept = match (view, worth) {
-            (Some(view), true) => culler.cull(view, &exact, &bounds).into_iter(),
+            (Some(view), true) => {
+                let kept = culler.cull(view, &exact, &bounds);
+                let all: usize = exact.iter().map(|r| r.len()).sum();
+                let shown: usize = kept.iter().map(Vec::len).sum();
+                if ((all - shown) as f32) < occlusion::MIN_HIDDEN * all as f32 {
+                    *resting = occlusion::REST_FRAMES;
+                }
+                kept.into_iter()
+            }
             _ => exact.iter().map(|r| r.to_vec()).collect::<Vec<_>>().into_iter(),
         };
         for b in pass {
@@ -368,7 +382,7 @@ fn order_batches(
     if !stale.contains(&true) {
         return false;
     }
-    gather_bounds(&mut batches.bounds, &mut batches.exact, draws);
+    gather_bounds(&mut batches.bounds, draws);
     let bounds = &batches.bounds;
     let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
     for ((pass_batches, direction), stale) in passes.zip(directions).zip(&stale) {
@@ -389,16 +403,15 @@ fn order_batches(
     true
 }
 
-/// Each slot's bounding sphere and exact-sphere flag, from the draw list
-/// (slots without an item keep what they had: no batch names them).
-fn gather_bounds(bounds: &mut Vec<glam::Vec4>, exact: &mut Vec<bool>, draws: &DrawList) {
-    let n = draws.items.iter().map(|d| d.slot as usize + 1).max().unwrap_or(0);
-    bounds.resize(n.max(bounds.len()), glam::Vec4::ZERO);
-    exact.resize(bounds.len(), false);
+/// Each slot's bounding sphere, from the draw list (slots without an item
+/// keep what they had: no batch names them).
+fn gather_bounds(bounds: &mut Vec<glam::Vec4>, draws: &DrawList) {
     for d in &draws.items {
         let slot = d.slot as usize;
+        if bounds.len() <= slot {
+            bounds.resize(slot + 1, glam::Vec4::ZERO);
+        }
         bounds[slot] = d.centre.extend(d.radius);
-        exact[slot] = d.mesh == MeshKey::SphereExact;
     }
 }
 

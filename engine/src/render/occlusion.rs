@@ -61,6 +61,15 @@ pub const TILES_PER_RADIUS: f32 = 2.5;
 /// enough to pay for the test.
 pub const MIN_SPHERES: usize = 64;
 
+/// A pass whose test hides less than this fraction of its exact spheres
+/// (a field in which none overlaps) is drawn whole for the next
+/// [`REST_FRAMES`] frames before it is tested again: the test costs CPU
+/// whether it hides anything or not.
+pub const MIN_HIDDEN: f32 = 0.05;
+
+/// See [`MIN_HIDDEN`].
+pub const REST_FRAMES: u32 = 15;
+
 /// Fraction of the radius of the disk through a sphere's centre that a lit
 /// pass counts as covered: slack for the sample rays' reconstruction and the
 /// radius's rounding on the GPU.
@@ -672,32 +681,55 @@ impl Culler {
                 }
             })
         };
-        let mut parts = parts.into_iter();
-        let Some((grid, mut probes)) = parts.next() else {
+        let (grids, probes): (Vec<OcclusionGrid>, Vec<Vec<Probe>>) = parts.into_iter().unzip();
+        let mut grids = grids.into_iter();
+        let Some(grid) = grids.next() else {
             return runs.iter().map(|_| Vec::new()).collect();
         };
         self.grid = grid;
-        for (grid, more) in parts {
+        for grid in grids {
             self.grid.merge(&grid);
-            probes.extend(more);
         }
-        let grid = &self.grid;
-        let mut out = Vec::with_capacity(runs.len());
+        // Each part tests its own probes, and gives each run's kept slots of
+        // its range; the runs are then those parts' lists end to end.
+        let mut bounds_of_runs = Vec::with_capacity(runs.len());
         let mut start = 0;
         for run in runs {
-            let range = start..start + run.len();
-            start = range.end;
-            let (slots, probes) = (&self.slots[range.clone()], &probes[range]);
-            let kept = parallel::map_chunks(probes, |first, chunk| {
-                let mut kept = Vec::with_capacity(chunk.len());
-                for (i, p) in chunk.iter().enumerate() {
-                    if p.threshold == 0 || !grid.hides(&p.touched, p.threshold) {
-                        kept.push(slots[first + i]);
-                    }
+            bounds_of_runs.push(start..start + run.len());
+            start += run.len();
+        }
+        let (grid, slots, runs_at) = (&self.grid, &self.slots, &bounds_of_runs);
+        let test = |part: usize, probes: &[Probe]| -> Vec<Vec<u32>> {
+            let first = part * chunk;
+            runs_at
+                .iter()
+                .map(|run| {
+                    let (a, b) = (run.start.max(first), run.end.min(first + probes.len()));
+                    (a..b)
+                        .filter(|&i| {
+                            let p = &probes[i - first];
+                            p.threshold == 0 || !grid.hides(&p.touched, p.threshold)
+                        })
+                        .map(|i| slots[i])
+                        .collect()
+                })
+                .collect()
+        };
+        let tested: Vec<Vec<Vec<u32>>> = if probes.len() == 1 {
+            vec![test(0, &probes[0])]
+        } else {
+            let test = &test;
+            pool.scope(|scope| {
+                for (part, probes) in probes.iter().enumerate() {
+                    scope.spawn(async move { test(part, probes) });
                 }
-                kept
-            });
-            out.push(kept.concat());
+            })
+        };
+        let mut out: Vec<Vec<u32>> = runs.iter().map(|r| Vec::with_capacity(r.len())).collect();
+        for part in tested {
+            for (run, kept) in out.iter_mut().zip(part) {
+                run.extend_from_slice(&kept);
+            }
         }
         out
     }
