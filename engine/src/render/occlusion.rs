@@ -67,8 +67,10 @@ pub const MIN_SPHERES: usize = 64;
 /// whether it hides anything or not.
 pub const MIN_HIDDEN: f32 = 0.05;
 
-/// See [`MIN_HIDDEN`].
-pub const REST_FRAMES: u32 = 15;
+/// See [`MIN_HIDDEN`]. Each test of a resting pass is a frame with the
+/// test's whole cost (about 2.5 ms a shadow map at 100 000 spheres on the
+/// H100 machine): every 30th frame, half a second at 60 fps.
+pub const REST_FRAMES: u32 = 30;
 
 /// Fraction of the radius of the disk through a sphere's centre that a lit
 /// pass counts as covered: slack for the sample rays' reconstruction and the
