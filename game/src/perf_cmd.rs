@@ -97,7 +97,8 @@ fn floor(w: &mut World) {
 #[derive(Clone)]
 struct Line {
     /// The series: `cloud mesh`, `cloud exact`, `field mesh`, `field exact`,
-    /// `cloud mesh without LOD`, `bands`, `peer cloud`.
+    /// `cloud mesh without LOD`, `bands`, `peer cloud` (and, read back by
+    /// `--replot` only, [`OCCLUSION_OFF`] and [`OCCLUSION_ALL`]).
     series: String,
     what: String,
     work: f64,
@@ -290,10 +291,28 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
     Ok(lines)
 }
 
-/// Whether a CSV series is one of the plot's (time against spheres).
+/// Whether a CSV series is one of the plot's (time against spheres). The
+/// two `--occlusion` series are never written by a run (its rows are `cloud
+/// exact` whatever `--occlusion` says): they are for a CSV put together from
+/// runs with `--occlusion off` and `all` beside the default, renamed, and
+/// drawn with `--replot` as one picture.
 fn is_scaling(series: &str) -> bool {
-    ["cloud mesh", "cloud exact", "field mesh", "field exact", "peer cloud"].contains(&series)
+    [
+        "cloud mesh",
+        "cloud exact",
+        "field mesh",
+        "field exact",
+        "peer cloud",
+        OCCLUSION_OFF,
+        OCCLUSION_ALL,
+    ]
+    .contains(&series)
 }
+
+/// The `--replot` series of a `--occlusion off` run's `cloud exact` rows.
+const OCCLUSION_OFF: &str = "cloud exact (occlusion off)";
+/// The `--replot` series of a `--occlusion all` run's `cloud exact` rows.
+const OCCLUSION_ALL: &str = "cloud exact (occlusion all)";
 
 /// `--replot`: the plot of an earlier run's CSV.
 fn replot(csv: &Path, png: &Path) -> Result<(), AppError> {
@@ -714,6 +733,8 @@ fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
         ("field mesh", RGBColor(44, 160, 44)),
         ("field exact", RGBColor(255, 127, 14)),
         ("peer cloud", RGBColor(80, 80, 80)),
+        (OCCLUSION_OFF, RGBColor(148, 103, 189)),
+        (OCCLUSION_ALL, RGBColor(23, 190, 207)),
     ];
     for (series, colour) in colours {
         let of: Vec<&Line> = lines.iter().filter(|l| l.series == series).collect();

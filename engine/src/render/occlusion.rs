@@ -1,19 +1,23 @@
 //! Occlusion culling of exact spheres: per pass, the exact spheres that
 //! nearer exact spheres hide entirely are left out of its draws, so a crowd
-//! seen through (the lit pass) or along (a shadow map) costs the spheres
-//! that can show, not every sphere behind them.
+//! seen along a light (a shadow map; by default only those, see
+//! [`OcclusionCulling`]) or through the camera costs the spheres that can
+//! show, not every sphere behind them.
 //!
 //! The test is conservative and does not depend on the instances' order. A
-//! coarse grid of tiles over the pass's NDC square holds, per tile, the
-//! farthest depth key at which some exact sphere surely covers the whole
-//! tile: for each sphere, the tiles inside the inner rectangle of its disk
-//! through the centre, across the pass's view axis, get the key of that disk
-//! (rays through the disk meet the sphere before it). A sphere is hidden when
-//! every tile its bounding rectangle touches holds a key nearer, by a margin
-//! wider than the depth buffer's step, than the sphere's own nearest point.
-//! Whatever hides it is either drawn or hidden in turn by a sphere nearer
-//! still, so leaving hidden spheres out changes no sample: the image is the
-//! same bit for bit (`tests/occlusion.rs` renders both).
+//! coarse grid of tiles over the pass's NDC square (sized to the pass's
+//! median sphere, [`CullView::fitted`]) holds, per tile, the farthest depth
+//! key at which some exact sphere surely covers the whole tile: for each
+//! sphere, the tiles inside two rectangles inscribed in its disk through the
+//! centre, across the pass's view axis, get the key of that disk (rays
+//! through the disk meet the sphere before it; in a shadow map, the front
+//! of the sphere at the disk's edge plus the most bias the pipeline adds
+//! there). A sphere is hidden when every tile its silhouette's bounding
+//! rectangle touches holds a key nearer, by a margin wider than the depth
+//! buffer's step, than the sphere's own nearest point. Whatever hides it is
+//! either drawn or hidden in turn by a sphere nearer still, so leaving
+//! hidden spheres out changes no sample: the image is the same bit for bit
+//! (`tests/exact_spheres.rs` renders both on every adapter present).
 //!
 //! Two phases, each parallel over the instances: every sphere lowers the
 //! keys of the tiles it covers (in a grid per task, merged by a minimum),
