@@ -129,8 +129,9 @@ struct SphereFragment {
 }
 
 // Casts the ray of each MSAA sample (its position from the quad point's
-// screen derivatives) and shades the hit of the pixel centre's ray, or of the
-// first sample's that hits when the centre's misses.
+// screen derivatives) where the pixel is near the silhouette, and shades the
+// hit of the pixel centre's ray, or of the first sample's that hits when the
+// centre's misses.
 #ifdef EARLY_DEPTH_TEST
 @early_depth_test(greater_equal)
 #endif
@@ -144,7 +145,19 @@ fn fs_lit_sphere(in: SphereOut) -> SphereFragment {
     var dir = normalize(in.world - eye);
     var t = ray_sphere(eye, dir, centre, radius);
     var mask = select(0u, 1u, t > 0.0);
-    if SAMPLES > 1u {
+    // Well inside the silhouette every sample's ray hits as the centre's
+    // does: a sample's ray leaves the centre's by at most its offset over
+    // the quad point's distance, so passes the sphere's centre at most that
+    // angle times the centre's distance farther out (with 5 % and 1 % to
+    // spare). There the samples' own casts are skipped.
+    let oc = eye - centre;
+    let miss = length(oc - dot(oc, dir) * dir);
+    let spread = (length(step_x) + length(step_y)) * 0.5 / length(in.world - eye) * length(oc);
+    let inside = t > 0.0 && miss + 1.05 * spread < 0.99 * radius;
+    if SAMPLES > 1u && inside {
+        let n = min(SAMPLES, 32u);
+        mask = select((1u << n) - 1u, 0xffffffffu, n == 32u);
+    } else if SAMPLES > 1u {
         mask = 0u;
         for (var i = 0u; i < min(SAMPLES, 32u); i++) {
             let offset = sample_offset(SAMPLES, i);
