@@ -9,18 +9,18 @@
 // SAMPLES the MSAA samples of the target, for the exact spheres' coverage.
 //
 // Two geometries share the shading: meshes (vs_lit, fs_lit) and exact
-// spheres (vs_lit_sphere, fs_lit_sphere), ray-cast over a bounding quad with
+// spheres (vs_lit_sphere, fs_lit_sphere), ray-cast over a bounding hexagon with
 // the hit point, normal and depth of the true sphere, and a coverage mask per
 // MSAA sample (written as the sample mask with the SAMPLE_MASK def, else as
 // alpha for alpha to coverage). With the EARLY_DEPTH_TEST shader def (the adapter has
 // SHADER_EARLY_DEPTH_TEST), the written depth is declared greater or equal
-// to the quad's, so the depth test can still run before the shader.
+// to the hexagon's, so the depth test can still run before the shader.
 
 #import engine::object::{objects, VertexIn, QuadIn, normal_to_world, sphere_of}
 #import engine::lights::{MAX_LIGHTS, view, lights, shadow_visibility}
 #import engine::noise::ripple_noise
 #import engine::brdf::cook_torrance
-#import engine::sphere::{quad_corner, perspective_quad_point, ray_sphere, sample_offset}
+#import engine::sphere::{polygon_corner, perspective_bound_point, ray_sphere, sample_offset}
 
 override RIPPLE: bool = true;
 override NOISE_KIND: u32 = 0u;
@@ -92,21 +92,21 @@ fn fs_lit(in: VertexOut) -> @location(0) vec4<f32> {
 
 struct SphereOut {
     @builtin(position) clip: vec4<f32>,
-    // The point of the bounding quad: the ray from the eye goes through it.
+    // The point of the bounding polygon: the ray from the eye goes through it.
     @location(0) world: vec3<f32>,
     @location(1) @interpolate(flat) centre_radius: vec4<f32>,
     @location(2) @interpolate(flat) base_color: vec3<f32>,
     @location(3) @interpolate(flat) roughness_metallic: vec2<f32>,
 }
 
-// One corner of the sphere's bounding quad (six vertices per instance). The
+// One corner of the sphere's bounding polygon (engine::sphere::SIDES). The
 // object's matrix is the sphere's: its translation the centre, its (uniform)
 // scale the radius.
 @vertex
 fn vs_lit_sphere(in: QuadIn) -> SphereOut {
     let object = objects[in.slot];
     let sphere = sphere_of(object);
-    let world = perspective_quad_point(view.eye.xyz, sphere.xyz, sphere.w, quad_corner(in.index));
+    let world = perspective_bound_point(view.eye.xyz, sphere.xyz, sphere.w, polygon_corner(in.index));
     var out: SphereOut;
     out.clip = view.clip_from_world * vec4<f32>(world, 1.0);
     out.world = world;
@@ -128,7 +128,7 @@ struct SphereFragment {
 #endif
 }
 
-// Casts the ray of each MSAA sample (its position from the quad point's
+// Casts the ray of each MSAA sample (its position from the polygon point's
 // screen derivatives) where the pixel is near the silhouette, and shades the
 // hit of the pixel centre's ray, or of the first sample's that hits when the
 // centre's misses.
@@ -147,7 +147,7 @@ fn fs_lit_sphere(in: SphereOut) -> SphereFragment {
     var mask = select(0u, 1u, t > 0.0);
     // Well inside the silhouette every sample's ray hits as the centre's
     // does: a sample's ray leaves the centre's by at most its offset over
-    // the quad point's distance, so passes the sphere's centre at most that
+    // the polygon point's distance, so passes the sphere's centre at most that
     // angle times the centre's distance farther out (with 5 % and 1 % to
     // spare). There the samples' own casts are skipped.
     let oc = eye - centre;

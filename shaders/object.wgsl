@@ -18,7 +18,7 @@ struct Object {
 
 @group(1) @binding(0) var<storage, read> objects: array<Object>;
 
-// What an exact sphere's quad vertex reads: which corner (six a quad), and
+// What an exact sphere's polygon vertex reads: which corner (engine::sphere::SIDES), and
 // per instance the object's slot.
 struct QuadIn {
     @builtin(vertex_index) index: u32,

@@ -1,7 +1,7 @@
 // Shadow pass: depth only, rendered once per shadow-casting light with that
 // light's orthographic clip_from_world (selected by a dynamic offset).
 // Meshes: vs_shadow, depth from the rasteriser, biased by the pipeline.
-// Exact spheres: vs_shadow_sphere / fs_shadow_sphere, a square around the
+// Exact spheres: vs_shadow_sphere / fs_shadow_sphere, a hexagon around the
 // sphere across the light's axis at its nearest depth, each texel's ray along
 // the axis ray-cast, the exact depth written with the pipeline's bias
 // (CONSTANT_BIAS, SLOPE_BIAS: the rasteriser's bias does not apply to a
@@ -9,7 +9,7 @@
 // Rust twin: GpuShadowView.
 
 #import engine::object::{objects, VertexIn, QuadIn, sphere_of}
-#import engine::sphere::quad_corner
+#import engine::sphere::polygon_corner
 
 // Constant bias in units of the depth's resolution at its exponent (D32 float:
 // 2^(e − 23)), and slope-scaled bias: what wgpu's DepthBiasState does to a
@@ -41,14 +41,14 @@ struct SphereOut {
     @location(1) @interpolate(flat) centre_radius: vec4<f32>,
 }
 
-// A corner of the square of side 2r across the light's axis, at the sphere's
+// A corner of the hexagon around the circle of radius r across the light's axis, at the sphere's
 // nearest depth (not before the box's near plane).
 @vertex
 fn vs_shadow_sphere(in: QuadIn) -> SphereOut {
     let sphere = sphere_of(objects[in.slot]);
     let centre = sphere.xyz;
     let radius = sphere.w;
-    let corner = quad_corner(in.index);
+    let corner = polygon_corner(in.index);
     let world = centre + (normalize(light_row(0u)) * corner.x + normalize(light_row(1u)) * corner.y) * radius
         - normalize(light_row(2u)) * radius;
     var out: SphereOut;
@@ -67,8 +67,8 @@ fn fs_shadow_sphere(in: SphereOut) -> @builtin(frag_depth) f32 {
     let centre = in.centre_radius.xyz;
     let radius = in.centre_radius.w;
     let axis = normalize(light_row(2u));
-    // The texel's ray along the axis, from the quad: its offset from the axis
-    // through the centre, and how far behind the quad it meets the sphere.
+    // The texel's ray along the axis, from the polygon: its offset from the axis
+    // through the centre, and how far behind the polygon it meets the sphere.
     let across = in.world - (centre - axis * radius);
     let off2 = dot(across, across);
     let behind = radius - sqrt(max(radius * radius - off2, 0.0));

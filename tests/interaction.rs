@@ -141,7 +141,7 @@ fn spawned_spheres_wander_and_are_drawn_then_removed() {
             "{base:?} → {grown:?}"
         );
         // ...in one instanced draw per mesh (LOD level) and pass, not one per
-        // sphere; exact spheres (the default) share one quad, so a pass gains at
+        // sphere; exact spheres (the default) share one hexagon, so a pass gains at
         // most a draw (the ripple and plain materials are separate draws).
         let meshes = r.world().resource::<MeshCache>().len() as u32;
         assert!(

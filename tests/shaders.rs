@@ -418,6 +418,43 @@ fn pipeline_constants_and_limits_are_the_rust_ones() {
 }
 
 #[test]
+fn the_exact_spheres_polygon_has_the_rust_sides() {
+    // The draw's vertex count comes from exact::SIDES, the corners from the
+    // WGSL constant: a mismatch would draw a polygon with missing or
+    // repeated triangles. (naga folds the constant into its uses, so it is
+    // read from the source.)
+    let (_, sphere) = LIBRARY
+        .iter()
+        .find(|(path, _)| *path == "engine::sphere")
+        .expect("engine::sphere in the library");
+    use engine::render::exact;
+    let declared: Vec<&str> = sphere
+        .source
+        .lines()
+        .filter(|l| {
+            ["const SIDES", "#if", "#else", "#endif"]
+                .iter()
+                .any(|p| l.starts_with(p))
+        })
+        .collect();
+    let sample_mask = format!("const SIDES: u32 = {}u;", exact::SIDES);
+    let alpha = format!("const SIDES: u32 = {}u;", exact::SIDES_ALPHA_TO_COVERAGE);
+    assert_eq!(
+        declared,
+        ["#ifdef SAMPLE_MASK", &sample_mask, "#else", &alpha, "#endif"],
+        "shaders/sphere.wgsl's SIDES against engine::render::exact's"
+    );
+    let all = shaders::ShaderFeatures::ALL;
+    assert_eq!(exact::sides(all), exact::SIDES);
+    let gl = shaders::ShaderFeatures {
+        sample_mask: false,
+        ..all
+    };
+    assert_eq!(exact::sides(gl), exact::SIDES_ALPHA_TO_COVERAGE);
+    assert_eq!(exact::vertices(6), 12);
+}
+
+#[test]
 fn every_module_composes_and_validates_with_every_optional_feature() {
     for entry in MODULES {
         let module = entry

@@ -1,4 +1,4 @@
-//! The exact mode's per-sphere near-plane test (`QuadNearTest::clears`,
+//! The exact mode's per-sphere near-plane test (`BoundNearTest::clears`,
 //! run by the objects step for every sphere every frame) over the first
 //! 100 000 spheres of the spawner where the default camera sees them, one
 //! thread, against the same test with every square root and the division
@@ -10,14 +10,14 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use engine::core::math::QuadNearTest;
+use engine::core::math::BoundNearTest;
 use engine::core::scene::default_camera;
 use engine::core::spawner::spawned_sphere;
 use glam::{DVec3, Vec3};
 
 fn near_test(c: &mut Criterion) {
     let camera = default_camera();
-    let test = QuadNearTest::new(&camera).unwrap();
+    let test = BoundNearTest::new(&camera).unwrap();
     let n = 100_000u32;
     // Where the wander puts each sphere at t = 1 s, and its radius.
     let spheres: Vec<(Vec3, f32)> = (0..n)

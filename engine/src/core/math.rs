@@ -86,28 +86,30 @@ pub fn sphere_in_frustum(planes: &[Vec4; 6], centre: Vec3, radius: f32) -> bool 
 }
 
 /// Whether the sphere (`centre`, `radius`) can be drawn exactly from its
-/// bounding quad seen through `camera`: the eye is outside the sphere, and
-/// the whole quad of `shaders/sphere.wgsl` (the square in the sphere's
-/// tangent plane nearest the eye that circumscribes the silhouette cone) lies
-/// beyond the near plane, so no part of it is clipped away. Every point of
-/// that square is within √(r² + 2h²) of the centre, h the square's half-size
-/// (d − r)·r / √(d² − r²), d the eye's distance; the test asks that ball to
-/// clear the near plane, with a margin. A sphere that fails is drawn as its mesh.
-pub fn sphere_quad_clears_near_plane(camera: &Camera, centre: Vec3, radius: f32) -> bool {
-    QuadNearTest::new(camera).is_some_and(|t| t.clears(centre, radius))
+/// bounding polygon seen through `camera`: the eye is outside the sphere,
+/// and the whole polygon of `shaders/sphere.wgsl` (the hexagon in the
+/// sphere's tangent plane nearest the eye that circumscribes the silhouette
+/// cone) lies beyond the near plane, so no part of it is clipped away. With
+/// h = (d − r)·r / √(d² − r²), d the eye's distance, the hexagon's corners
+/// are 2h/√3 from the tangent point, so every point of it is within
+/// √(r² + 4h²/3) of the centre, and within √(r² + 2h²) (a square's bound,
+/// margins included); the test asks that ball to clear the near plane, with
+/// a margin. A sphere that fails is drawn as its mesh.
+pub fn sphere_bound_clears_near_plane(camera: &Camera, centre: Vec3, radius: f32) -> bool {
+    BoundNearTest::new(camera).is_some_and(|t| t.clears(centre, radius))
 }
 
-/// [`sphere_quad_clears_near_plane`] for many spheres seen through one
+/// [`sphere_bound_clears_near_plane`] for many spheres seen through one
 /// camera: the camera's part (eye, unit view direction, near distance)
 /// computed once, the same arithmetic per sphere.
 #[derive(Debug, Clone, Copy)]
-pub struct QuadNearTest {
+pub struct BoundNearTest {
     eye: glam::DVec3,
     forward: glam::DVec3,
     near: f64,
 }
 
-impl QuadNearTest {
+impl BoundNearTest {
     /// The test for `camera`; none when it has no view direction (eye on
     /// its target), where no sphere can be drawn exactly.
     pub fn new(camera: &Camera) -> Option<Self> {
@@ -120,7 +122,7 @@ impl QuadNearTest {
         })
     }
 
-    /// Whether the sphere's quad lies wholly beyond the near plane.
+    /// Whether the sphere's polygon lies wholly beyond the near plane.
     ///
     /// The reach √(r² + 2h²) is r·√((3d − r)/(d + r)), which lies between r
     /// and √3·r for d > r: a sphere whose centre is further than √3·r past
@@ -190,7 +192,7 @@ mod tests {
         // against `clears` and its two shortcuts, for spheres on both sides
         // of every threshold.
         let camera = crate::core::scene::default_camera();
-        let test = QuadNearTest::new(&camera).expect("the default camera looks somewhere");
+        let test = BoundNearTest::new(&camera).expect("the default camera looks somewhere");
         let forward = (camera.target - camera.eye).normalize();
         let (mut agree, mut near_threshold, mut cleared) = (0, 0, 0u32);
         for i in 0..200_000u32 {
@@ -224,18 +226,19 @@ mod tests {
     }
 
     #[test]
-    fn a_sphere_quad_clears_the_near_plane_only_when_the_whole_square_does() {
+    fn a_sphere_bound_clears_the_near_plane_only_when_the_whole_hexagon_does() {
         let camera = crate::core::scene::default_camera();
         let forward = (camera.target - camera.eye).normalize();
         let at = |distance: f32| camera.eye + forward * distance;
         // Far in front: drawn exactly. Eye inside, or the sphere behind: not.
-        assert!(sphere_quad_clears_near_plane(&camera, at(10.0), 1.0));
-        assert!(!sphere_quad_clears_near_plane(&camera, at(0.5), 1.0));
-        assert!(!sphere_quad_clears_near_plane(&camera, at(-5.0), 1.0));
+        assert!(sphere_bound_clears_near_plane(&camera, at(10.0), 1.0));
+        assert!(!sphere_bound_clears_near_plane(&camera, at(0.5), 1.0));
+        assert!(!sphere_bound_clears_near_plane(&camera, at(-5.0), 1.0));
         // Just outside the sphere, but its nearest point is inside the near plane.
-        assert!(!sphere_quad_clears_near_plane(&camera, at(1.05), 1.0));
-        // Whenever it says so, every corner of the square (built here as
-        // the shader builds it) is beyond the near plane.
+        assert!(!sphere_bound_clears_near_plane(&camera, at(1.05), 1.0));
+        // Whenever it says so, every corner of the hexagon (built here as
+        // the shader builds it, margins included) is beyond the near plane:
+        // the polygon is convex, so its nearest point is a corner.
         let mut exact = 0;
         for step in 0..400 {
             let d = 1.01 + step as f32 * 0.01;
@@ -243,17 +246,24 @@ mod tests {
             let dir = (forward + Vec3::X * angle.tan()).normalize();
             let centre = camera.eye + dir * d;
             let (f, near) = (dir, d - 1.0);
-            let half = near / (near * (d + 1.0)).sqrt();
+            let half = near / (near * (d + 1.0)).sqrt() * 1.001;
             let helper = if f.y.abs() > 0.9 { Vec3::X } else { Vec3::Y };
             let u = helper.cross(f).normalize();
             let v = f.cross(u);
-            let corners = [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)]
-                .map(|(x, y)| camera.eye + f * near + (u * x + v * y) * half);
+            let step = std::f32::consts::TAU / 6.0;
+            let corners = [0.0f32, 1.0, 2.0, 3.0, 4.0, 5.0].map(|k| {
+                let a = (k + 0.5) * step;
+                let (x, y) = (
+                    a.cos() * 1.0001 / (0.5 * step).cos(),
+                    a.sin() * 1.0001 / (0.5 * step).cos(),
+                );
+                camera.eye + f * near + (u * x + v * y) * half
+            });
             let nearest = corners
                 .iter()
                 .map(|c| (*c - camera.eye).dot(forward))
                 .fold(f32::MAX, f32::min);
-            if sphere_quad_clears_near_plane(&camera, centre, 1.0) {
+            if sphere_bound_clears_near_plane(&camera, centre, 1.0) {
                 exact += 1;
                 assert!(nearest > camera.near, "d {d}, angle {angle}: a corner at {nearest}");
             }

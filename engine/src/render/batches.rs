@@ -425,6 +425,8 @@ pub struct InstancedDraws<'w> {
     pub meshes: Res<'w, MeshCache>,
     /// The objects storage buffer the instances index.
     pub objects: Res<'w, ObjectBuffer>,
+    /// The device, whose shader features pick the exact spheres' polygon.
+    pub ctx: Res<'w, GpuContext>,
 }
 
 impl InstancedDraws<'_> {
@@ -446,8 +448,8 @@ impl InstancedDraws<'_> {
 
     /// Binds the objects (group 1) and records the exact spheres of
     /// `batches` (those of [`MeshKey::SphereExact`]; the others are skipped)
-    /// as one instanced draw of quads each, counted into `work`. The
-    /// exact-sphere pipeline and group 0 are already set.
+    /// as one instanced draw of their polygons ([`exact::sides`]), counted
+    /// into `work`. The exact-sphere pipeline and group 0 are already set.
     pub fn draw_exact<'b>(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
@@ -455,12 +457,13 @@ impl InstancedDraws<'_> {
         work: &mut Work,
     ) {
         pass.set_bind_group(bindings::group::OBJECT, &self.objects.bind_group, &[]);
+        let sides = exact::sides(self.ctx.shader_features());
         for batch in batches.into_iter().filter(|b| b.mesh == MeshKey::SphereExact) {
             pass.set_vertex_buffer(1, self.instance_slice(batch));
-            pass.draw(0..exact::QUAD_VERTICES, 0..batch.count);
+            pass.draw(0..exact::vertices(sides), 0..batch.count);
             work.draws += 1;
             work.instances += batch.count;
-            work.triangles += exact::QUAD_TRIANGLES * u64::from(batch.count);
+            work.triangles += u64::from(sides - 2) * u64::from(batch.count);
         }
     }
 

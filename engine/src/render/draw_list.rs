@@ -18,7 +18,7 @@ pub enum MeshKey {
         /// Longitude bands.
         lon: u32,
     },
-    /// An exact sphere: no mesh, one bounding quad ray-cast in the
+    /// An exact sphere: no mesh, one bounding hexagon ray-cast in the
     /// fragment shader of each pass ([`crate::core::components::SphereMode::Exact`]).
     SphereExact,
     /// A plane.

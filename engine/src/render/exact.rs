@@ -1,18 +1,45 @@
 //! What the lit and shadow passes share to draw exact spheres
 //! ([`SphereMode::Exact`](crate::core::components::SphereMode::Exact)): no
-//! mesh, six vertices (two triangles: the sphere's bounding quad, built in
-//! the vertex shader from the object's centre and radius) per instance, the
-//! instance's object slot read from the same instance buffer as the meshes'
-//! (`@location(2) slot`, vertex buffer 1). The quad's fragments ray-cast the
-//! sphere (`shaders/sphere.wgsl`) and write its exact depth.
+//! mesh, a fan of triangles per instance (the regular hexagon that bounds
+//! the sphere's silhouette, a square on GL: [`sides`], built in the vertex
+//! shader from the object's centre and radius), the instance's object slot read from the
+//! same instance buffer as the meshes' (`@location(2) slot`, vertex buffer
+//! 1). The hexagon's fragments ray-cast the sphere (`shaders/sphere.wgsl`)
+//! and write its exact depth.
 
 use super::gpu_types::{INSTANCE_ATTRIBUTES, INSTANCE_STRIDE};
+use super::shaders::ShaderFeatures;
 
-/// Vertices per exact sphere: two triangles.
-pub const QUAD_VERTICES: u32 = 6;
+/// Sides of the polygon that bounds an exact sphere where fragments write
+/// their sample mask (WGSL twin: `engine::sphere::SIDES` under the
+/// `SAMPLE_MASK` def, checked by `tests/shaders.rs`). A hexagon covers 1.10
+/// times the circle it bounds, a square 1.27: on the H200 the crowded cloud
+/// of 10 000 spheres took 7.35 ms a frame with hexagons against 7.90 with
+/// squares, and octagons (1.05) were no faster for half again the vertices
+/// (docs/performance.md, "Hexagons").
+pub const SIDES: u32 = 6;
 
-/// Triangles per exact sphere.
-pub const QUAD_TRIANGLES: u64 = 2;
+/// Sides of the polygon without a sample mask (GL): a square. There the
+/// coverage goes through alpha to coverage, whose mask picks samples by the
+/// alpha alone, not by where they lie; the rasteriser's own coverage then
+/// drops those outside the polygon, and beside a hexagon's six tangent
+/// points that lost part of the silhouette (IoU 0.9900 → 0.98995 in the
+/// default scene at t = 3 on llvmpipe GL).
+pub const SIDES_ALPHA_TO_COVERAGE: u32 = 4;
+
+/// The polygon's sides on a device with `features`.
+pub fn sides(features: ShaderFeatures) -> u32 {
+    if features.sample_mask {
+        SIDES
+    } else {
+        SIDES_ALPHA_TO_COVERAGE
+    }
+}
+
+/// Vertices per exact sphere of a `sides`-gon: a fan of `sides − 2` triangles.
+pub const fn vertices(sides: u32) -> u32 {
+    3 * (sides - 2)
+}
 
 /// The vertex buffers of an exact-sphere pipeline: none per vertex (slot 0
 /// unused, so the instance slots sit in slot 1 as for meshes), the
@@ -36,7 +63,7 @@ pub fn vertex_state<'a>(module: &'a wgpu::ShaderModule, entry_point: &'a str) ->
     }
 }
 
-/// Triangle lists, nothing culled: the quad faces its viewer by construction.
+/// Triangle lists, nothing culled: the hexagon faces its viewer by construction.
 pub const PRIMITIVE: wgpu::PrimitiveState = wgpu::PrimitiveState {
     topology: wgpu::PrimitiveTopology::TriangleList,
     strip_index_format: None,

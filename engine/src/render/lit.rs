@@ -3,7 +3,7 @@
 //!
 //! Pipelines are specialised through WGSL `override` constants (`RIPPLE`,
 //! `NOISE_KIND`, `SHADOW_FILTER`, `SAMPLES`) and by geometry (meshes, or
-//! exact spheres ray-cast over a quad), and cached per [`LitKey`]; each is
+//! exact spheres ray-cast over a hexagon), and cached per [`LitKey`]; each is
 //! created once, when a frame first draws something that needs it.
 
 use std::collections::HashMap;

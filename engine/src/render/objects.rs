@@ -32,7 +32,7 @@ use super::parallel::CHUNK;
 use super::upload;
 use super::view::PreparedView;
 use crate::core::components::*;
-use crate::core::math::{QuadNearTest, sphere_in_frustum};
+use crate::core::math::{BoundNearTest, sphere_in_frustum};
 
 fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
     GpuObject {
@@ -356,7 +356,7 @@ pub fn prepare_objects(
     let view = &inputs.view;
     let camera = view.camera.map(|(_, c)| c);
     let exact_mode = *inputs.mode == SphereMode::Exact;
-    let near_test = camera.as_ref().and_then(QuadNearTest::new);
+    let near_test = camera.as_ref().and_then(BoundNearTest::new);
     let item = |slot: usize, entity, mesh, world_from_local: &Mat4, material: &Material, caster, radius| {
         let centre = world_from_local.w_axis.truncate();
         DrawItem {
