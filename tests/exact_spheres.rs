@@ -2,7 +2,7 @@
 //! their silhouettes against the independent pinhole prediction (close, far,
 //! beside a sphere crossing the near plane, from inside another sphere),
 //! their per-sample anti-aliasing under MSAA, and the fallback to the mesh
-//! where a quad cannot be used, and occlusion culling (hidden spheres left
+//! where a bounding polygon cannot be used, and occlusion culling (hidden spheres left
 //! out of every pass, not a pixel changed). Their shadows are checked with the meshes' in
 //! `render.rs` (`plane_is_darker_exactly_where_the_sphere_blocks_the_light`).
 
@@ -430,19 +430,21 @@ fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixe
             "{name}: only {} hidden spheres left out: {passes:?}",
             stats.occluded
         );
-        // By default only the shadow maps are culled, the same way.
-        let (default, default_stats, default_passes) = crowd(&ctx, 1500, OcclusionCulling::default());
+        // The default culls every pass.
+        assert_eq!(OcclusionCulling::default(), OcclusionCulling::Everywhere);
+        // Shadow maps only: those are culled the same way, the lit pass whole.
+        let (shadows, shadows_stats, shadows_passes) = crowd(&ctx, 1500, OcclusionCulling::ShadowMaps);
         assert_eq!(
-            default_passes[0].0, default_passes[0].1,
+            shadows_passes[0].0, shadows_passes[0].1,
             "{name}: the lit pass draws all"
         );
         assert_eq!(
-            &default_passes[1..],
+            &shadows_passes[1..],
             &passes[1..],
             "{name}: the shadow maps as culled everywhere"
         );
-        assert_eq!(default_stats.occluded, left_out - (passes[0].1 - passes[0].0), "{name}");
-        assert_eq!(default, whole, "{name}: the default frame differs");
+        assert_eq!(shadows_stats.occluded, left_out - (passes[0].1 - passes[0].0), "{name}");
+        assert_eq!(shadows, whole, "{name}: the frame with the shadow maps culled differs");
         // And the picture is the same, bit for bit.
         let differ = whole.iter().zip(&culled).filter(|(a, b)| a != b).count();
         if differ > 0 {

@@ -142,7 +142,7 @@ fn frame_cpu(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(1));
     record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::default());
     record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Off);
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Everywhere);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::ShadowMaps);
     record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack, OcclusionCulling::default());
     group.finish();
     if let Some(sentence) = steal.sentence() {
@@ -194,8 +194,8 @@ fn record_at_scale(
     let name = match (turning, occlusion) {
         (true, _) => "update+record exact, front to back, turning",
         (false, OcclusionCulling::Off) => "update+record exact, no occlusion culling",
-        (false, OcclusionCulling::Everywhere) => "update+record exact, occlusion culling everywhere",
-        (false, OcclusionCulling::ShadowMaps) => "update+record exact",
+        (false, OcclusionCulling::Everywhere) => "update+record exact",
+        (false, OcclusionCulling::ShadowMaps) => "update+record exact, occlusion culling in the shadow maps only",
     };
     world.init_resource::<Marks>();
     world.init_resource::<Steps>();

@@ -323,9 +323,9 @@ impl PerfOrder {
 pub enum PerfOcclusion {
     /// Every exact sphere of a pass is drawn.
     Off,
-    /// Hidden exact spheres are left out of the shadow maps (the default).
+    /// Hidden exact spheres are left out of the shadow maps.
     Shadows,
-    /// … and of the lit pass.
+    /// … and of the lit pass (the renderer's default).
     All,
 }
 
@@ -438,9 +438,9 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value_t = PerfOrder::FrontToBack)]
     pub order: PerfOrder,
     /// `perf`: where the exact spheres nearer ones hide are left out:
-    /// `shadows` (the shadow maps, the renderer's default), `all` (the lit
-    /// pass too) or `off`.
-    #[arg(long, value_enum, default_value_t = PerfOcclusion::Shadows)]
+    /// `all` (the shadow maps and the lit pass, the renderer's default),
+    /// `shadows` (the shadow maps only) or `off`.
+    #[arg(long, value_enum, default_value_t = PerfOcclusion::All)]
     pub occlusion: PerfOcclusion,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]

@@ -98,7 +98,7 @@ fn floor(w: &mut World) {
 struct Line {
     /// The series: `cloud mesh`, `cloud exact`, `field mesh`, `field exact`,
     /// `cloud mesh without LOD`, `bands`, `peer cloud` (and, read back by
-    /// `--replot` only, [`OCCLUSION_OFF`] and [`OCCLUSION_ALL`]).
+    /// `--replot` only, [`OCCLUSION_OFF`], [`OCCLUSION_SHADOWS`] and [`OCCLUSION_ALL`]).
     series: String,
     what: String,
     work: f64,
@@ -292,10 +292,11 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
 }
 
 /// Whether a CSV series is one of the plot's (time against spheres). The
-/// two `--occlusion` series are never written by a run (its rows are `cloud
+/// `--occlusion` series are never written by a run (its rows are `cloud
 /// exact` whatever `--occlusion` says): they are for a CSV put together from
-/// runs with `--occlusion off` and `all` beside the default, renamed, and
-/// drawn with `--replot` as one picture.
+/// runs with `--occlusion off` and `shadows` (or, before `all` was the
+/// default, `all`) beside the default, renamed, and drawn with `--replot`
+/// as one picture.
 fn is_scaling(series: &str) -> bool {
     [
         "cloud mesh",
@@ -304,6 +305,7 @@ fn is_scaling(series: &str) -> bool {
         "field exact",
         "peer cloud",
         OCCLUSION_OFF,
+        OCCLUSION_SHADOWS,
         OCCLUSION_ALL,
     ]
     .contains(&series)
@@ -311,7 +313,10 @@ fn is_scaling(series: &str) -> bool {
 
 /// The `--replot` series of a `--occlusion off` run's `cloud exact` rows.
 const OCCLUSION_OFF: &str = "cloud exact (occlusion off)";
-/// The `--replot` series of a `--occlusion all` run's `cloud exact` rows.
+/// The `--replot` series of a `--occlusion shadows` run's `cloud exact` rows.
+const OCCLUSION_SHADOWS: &str = "cloud exact (occlusion shadows)";
+/// The `--replot` series of a `--occlusion all` run's `cloud exact` rows
+/// (from before `all` was the default).
 const OCCLUSION_ALL: &str = "cloud exact (occlusion all)";
 
 /// `--replot`: the plot of an earlier run's CSV.
@@ -735,6 +740,7 @@ fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
         ("peer cloud", RGBColor(80, 80, 80)),
         (OCCLUSION_OFF, RGBColor(148, 103, 189)),
         (OCCLUSION_ALL, RGBColor(23, 190, 207)),
+        (OCCLUSION_SHADOWS, RGBColor(188, 189, 34)),
     ];
     for (series, colour) in colours {
         let of: Vec<&Line> = lines.iter().filter(|l| l.series == series).collect();

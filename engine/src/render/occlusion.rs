@@ -1,7 +1,7 @@
 //! Occlusion culling of exact spheres: per pass, the exact spheres that
 //! nearer exact spheres hide entirely are left out of its draws, so a crowd
-//! seen along a light (a shadow map; by default only those, see
-//! [`OcclusionCulling`]) or through the camera costs the spheres that can
+//! seen along a light (a shadow map) or through the camera (both by
+//! default, see [`OcclusionCulling`]) costs the spheres that can
 //! show, not every sphere behind them.
 //!
 //! The test is conservative and does not depend on the instances' order. A
@@ -35,18 +35,21 @@ use super::parallel;
 
 /// In which passes exact spheres hidden behind other exact spheres are left
 /// out. No sample changes either way; what differs is the CPU the test costs
-/// against the GPU it saves (docs/performance.md, "Occlusion culling"): in
+/// against the GPU it saves (docs/performance.md, "Occlusion culling"). In
 /// the shadow maps, seen along the light through every layer of a crowd at
-/// a shadow map's resolution, the saving is large, while in the lit pass the
-/// front-to-back order already rejects most hidden fragments early.
+/// a shadow map's resolution, the saving is large. In the lit pass the
+/// front-to-back order already rejects most hidden fragments early, but not
+/// their vertices: with hexagons (four triangles a sphere), culling it too
+/// took the crowded cloud of 100 000 spheres from 52.5 to 69.2 fps on the
+/// H200, for 1.6 ms more CPU, and changed nothing at 10 000.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum OcclusionCulling {
     /// Every exact sphere in a pass's batches is drawn.
     Off,
     /// Culled in the shadow maps only.
-    #[default]
     ShadowMaps,
-    /// Culled in the shadow maps and the lit pass.
+    /// Culled in the shadow maps and the lit pass (the default).
+    #[default]
     Everywhere,
 }
 
