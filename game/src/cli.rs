@@ -226,7 +226,7 @@ pub struct RenderArgs {
 pub enum SpheresArg {
     /// Tessellated UV meshes, with level of detail.
     Mesh,
-    /// Ray-cast over a bounding quad: the exact silhouette, normal and depth.
+    /// Ray-cast over a bounding hexagon: the exact silhouette, normal and depth.
     Exact,
 }
 
@@ -431,6 +431,11 @@ pub struct BenchArgs {
     /// LOD off), `bands`.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = PerfPart::ALL)]
     pub parts: Vec<PerfPart>,
+    /// `perf`: which sphere modes the targets, cloud and field rows
+    /// measure (default both): `exact` alone skips the meshes, whose
+    /// 100 000-sphere cloud takes seconds a frame on a software adapter.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = [SpheresArg::Mesh, SpheresArg::Exact])]
+    pub modes: Vec<SpheresArg>,
     /// `perf`: the order of each batch's instances in every measurement:
     /// `listed` (the objects' storage order) or `front-to-back` (nearest
     /// first per pass, so the depth test rejects hidden fragments before

@@ -411,6 +411,11 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         _ => ((1920, 1080), (1280, 720)),
     };
     let has = |part: PerfPart| args.parts.contains(&part);
+    // Each mode once, mesh first, whatever order --modes gives.
+    let modes: Vec<SphereMode> = SphereMode::ALL
+        .into_iter()
+        .filter(|m| args.modes.iter().any(|a| a.mode() == *m))
+        .collect();
     // A CPU figure from a shared host says how much of the machine the run had.
     let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
@@ -448,7 +453,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             f.gpu_ms = f.gpu_ms.map(|v| v - compute);
         }
         let mut costs = Vec::new();
-        for mode in SphereMode::ALL {
+        for mode in modes.iter().copied() {
             costs.push((
                 mode,
                 measured(&ctx, (w, h), knobs, frames, &scene(mode, 0, None, true))?,
@@ -504,7 +509,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let aspect = sphere_size.0 as f32 / sphere_size.1 as f32;
     let (mut scaling, mut peers) = (Vec::new(), Vec::new());
     for &n in &counts {
-        for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Cloud)) {
+        for mode in modes.iter().copied().filter(|_| has(PerfPart::Cloud)) {
             eprintln!("{n} spheres, cloud, {}", mode.label());
             let cost = measured(&ctx, sphere_size, knobs, frames, &scene(mode, n - 1, None, true))?;
             scaling.push(Line {
@@ -518,7 +523,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             eprintln!("{n} spheres, cloud, peer");
             peers.push((n, p.run(sphere_size, args.peer_frames, n - 1)));
         }
-        for mode in SphereMode::ALL.into_iter().filter(|_| has(PerfPart::Field)) {
+        for mode in modes.iter().copied().filter(|_| has(PerfPart::Field)) {
             eprintln!("{n} spheres, field, {}", mode.label());
             let cost = measured(&ctx, sphere_size, knobs, frames, &field(mode, n, aspect))?;
             scaling.push(Line {

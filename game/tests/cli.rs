@@ -748,6 +748,20 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    // One mode when asked: the exact rows, no mesh row.
+    let o = bench_perf_quick(&peer, &md, &["--parts", "targets", "--modes", "exact"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read_to_string(&md).unwrap();
+    assert!(table.contains("| 320×240 | exact |"), "{table}");
+    assert!(
+        !table.contains("| 320×240 | mesh |"),
+        "only exact was asked for: {table}"
+    );
+    let o = game()
+        .args(["bench", "perf", "--quick", "--modes", "voxels"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
 }
 
 #[test]
