@@ -21,7 +21,9 @@
 //!
 //! Two phases, each parallel over the instances: every sphere lowers the
 //! keys of the tiles it covers (in a grid per task, merged by a minimum),
-//! then every sphere is tested against the finished grid.
+//! then every sphere is tested against the finished grid — first against
+//! the farthest key of each block of 4 × 4 tiles under its rectangle, a few
+//! reads that settle most hidden spheres, then tile by tile.
 //!
 //! Keys grow with depth along the view axis: for a perspective pass the
 //! clip-space w (the view depth), for an orthographic one the clip-space z
@@ -529,12 +531,21 @@ pub fn ordered(key: f32) -> u32 {
     }
 }
 
-/// The grid of one pass: each tile's nearest covering key, [`ordered`].
+/// Tiles a side of a block of [`OcclusionGrid`]'s coarse level.
+const BLOCK: u32 = 4;
+
+/// The grid of one pass: each tile's nearest covering key, [`ordered`];
+/// once built, also each block of `BLOCK` × `BLOCK` tiles' farthest key, so
+/// a sphere whose touched rectangle lies under blocks all nearer than its
+/// threshold is hidden after a few reads instead of one per tile.
 #[derive(Debug, Default, Clone)]
 pub struct OcclusionGrid {
     columns: u32,
     rows: u32,
     tiles: Vec<u32>,
+    /// Per block, row by row, the greatest key of its tiles; empty until
+    /// [`Self::finish`] (and after a reset), when only the tiles are read.
+    blocks: Vec<u32>,
 }
 
 impl OcclusionGrid {
@@ -543,6 +554,23 @@ impl OcclusionGrid {
         (self.columns, self.rows) = (columns, rows);
         self.tiles.clear();
         self.tiles.resize((columns * rows) as usize, u32::MAX);
+        self.blocks.clear();
+    }
+
+    /// Builds the coarse level from the finished tiles: each block's
+    /// greatest key (blocks at the grid's edge over the tiles it has).
+    pub fn finish(&mut self) {
+        let block_columns = self.columns.div_ceil(BLOCK) as usize;
+        self.blocks.clear();
+        self.blocks
+            .resize(block_columns * self.rows.div_ceil(BLOCK) as usize, 0);
+        for y in 0..self.rows {
+            let blocks = &mut self.blocks[(y / BLOCK) as usize * block_columns..][..block_columns];
+            let row = &self.tiles[(y * self.columns) as usize..][..self.columns as usize];
+            for (block, tiles) in blocks.iter_mut().zip(row.chunks(BLOCK as usize)) {
+                *block = tiles.iter().fold(*block, |m, &t| m.max(t));
+            }
+        }
     }
 
     fn row(&self, y: u32) -> &[u32] {
@@ -596,7 +624,24 @@ impl OcclusionGrid {
             // Every row of a rectangle has the same span.
             let span = rows.clone().next().map_or(0..0, |y| shape.span(y, false, self.columns));
             let (a, b) = (span.start as usize, span.end as usize);
-            return !span.is_empty() && rows.clone().all(|y| self.row(y)[a..b].iter().all(|&t| t < threshold));
+            if span.is_empty() {
+                return false;
+            }
+            // The blocks over the rectangle hold at least its tiles' keys:
+            // all below the threshold, so are the tiles.
+            if !self.blocks.is_empty() {
+                let block_columns = self.columns.div_ceil(BLOCK) as usize;
+                let (bx0, bx1) = (a / BLOCK as usize, (b - 1) / BLOCK as usize);
+                let (by0, by1) = (rows.start / BLOCK, (rows.end - 1) / BLOCK);
+                let under = (by0..=by1).all(|by| {
+                    let start = by as usize * block_columns;
+                    self.blocks[start + bx0..=start + bx1].iter().all(|&m| m < threshold)
+                });
+                if under {
+                    return true;
+                }
+            }
+            return rows.clone().all(|y| self.row(y)[a..b].iter().all(|&t| t < threshold));
         }
         let mut any = false;
         for y in rows {
@@ -699,6 +744,7 @@ impl Culler {
         for grid in grids {
             self.grid.merge(&grid);
         }
+        self.grid.finish();
         // Each part tests its own probes, and gives each run's kept slots of
         // its range; the runs are then those parts' lists end to end.
         let mut bounds_of_runs = Vec::with_capacity(runs.len());
@@ -913,6 +959,42 @@ mod tests {
         let kept_shadow = kept(&light(), &spheres);
         let culled = assert_hidden_by_kept(&spheres, &kept_shadow, |p| (p - down * 20.0, down));
         assert!(culled > 300, "only {culled} of 3000 culled from the light");
+    }
+
+    #[test]
+    fn the_blocks_answer_only_what_the_tiles_would() {
+        // 10 × 9 tiles of key 10: blocks of 4 × 4, the last column and row of
+        // blocks partial.
+        let mut grid = OcclusionGrid::default();
+        grid.reset((10, 9));
+        let v = glam::Vec2::new;
+        let all = TileShape::rectangle(v(5.0, 4.5), v(5.0, 4.5));
+        grid.cover(&TileShape::ellipse(v(5.0, 4.5), v(100.0, 100.0)), 10);
+        let rect = |x0: f32, y0: f32, x1: f32, y1: f32| {
+            TileShape::rectangle(v(x0 + x1, y0 + y1) * 0.5, v(x1 - x0, y1 - y0) * 0.5 - 1e-3)
+        };
+        // One far tile (column 3, row 0) in the first block, outside a
+        // rectangle of columns 0–2, rows 0–2.
+        grid.tiles[3] = 1000;
+        grid.finish();
+        assert_eq!(grid.blocks.len(), 3 * 3);
+        assert_eq!(grid.blocks[0], 1000, "the first block holds its far tile");
+        assert_eq!(grid.blocks[1], 10);
+        // The block over the rectangle is too far, the tiles are not: hidden.
+        assert!(grid.hides(&rect(0.0, 0.0, 3.0, 3.0), 100));
+        // With the far tile inside it, not.
+        assert!(!grid.hides(&rect(0.0, 0.0, 4.0, 3.0), 100));
+        // Blocks all near (columns 4–9, rows 4–8, the partial ones included): hidden.
+        assert!(grid.hides(&rect(4.0, 4.0, 10.0, 9.0), 100));
+        // The whole grid: the far tile shows through.
+        assert!(!grid.hides(&all, 100));
+        // Unfinished (after a reset), the tiles alone answer the same.
+        let tiles = grid.tiles.clone();
+        grid.reset((10, 9));
+        grid.tiles = tiles;
+        assert!(grid.blocks.is_empty());
+        assert!(grid.hides(&rect(0.0, 0.0, 3.0, 3.0), 100));
+        assert!(!grid.hides(&rect(0.0, 0.0, 4.0, 3.0), 100));
     }
 
     #[test]
