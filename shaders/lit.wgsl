@@ -16,7 +16,7 @@
 // SHADER_EARLY_DEPTH_TEST), the written depth is declared greater or equal
 // to the hexagon's, so the depth test can still run before the shader.
 
-#import engine::object::{objects, VertexIn, QuadIn, normal_to_world, sphere_of}
+#import engine::object::{objects, VertexIn, QuadIn, normal_to_world, sphere_of, HIDDEN, COLLAPSED}
 #import engine::lights::{MAX_LIGHTS, view, lights, shadow_visibility}
 #import engine::noise::ripple_noise
 #import engine::brdf::cook_torrance
@@ -104,10 +104,14 @@ struct SphereOut {
 // scale the radius.
 @vertex
 fn vs_lit_sphere(in: QuadIn) -> SphereOut {
+    var out: SphereOut;
+    if (in.slot & HIDDEN) != 0u {
+        out.clip = COLLAPSED;
+        return out;
+    }
     let object = objects[in.slot];
     let sphere = sphere_of(object);
     let world = perspective_bound_point(view.eye.xyz, sphere.xyz, sphere.w, polygon_corner(in.index));
-    var out: SphereOut;
     out.clip = view.clip_from_world * vec4<f32>(world, 1.0);
     out.world = world;
     out.centre_radius = sphere;

@@ -18,6 +18,15 @@ struct Object {
 
 @group(1) @binding(0) var<storage, read> objects: array<Object>;
 
+// Set in an instance's slot by the GPU's occlusion test (cull.wgsl) on an
+// exact sphere nearer ones hide: its polygon is collapsed, off the view.
+// Rust twin: engine::render::gpu_types::HIDDEN_INSTANCE.
+const HIDDEN: u32 = 0x80000000u;
+
+// Where a hidden sphere's every corner goes: outside the clip volume, so
+// its triangles are clipped away before rasterisation.
+const COLLAPSED: vec4<f32> = vec4<f32>(2.0, 2.0, 2.0, 1.0);
+
 // What an exact sphere's polygon vertex reads: which corner (engine::sphere::SIDES), and
 // per instance the object's slot.
 struct QuadIn {

@@ -8,7 +8,7 @@
 // written depth).
 // Rust twin: GpuShadowView.
 
-#import engine::object::{objects, VertexIn, QuadIn, sphere_of}
+#import engine::object::{objects, VertexIn, QuadIn, sphere_of, HIDDEN, COLLAPSED}
 #import engine::sphere::polygon_corner
 
 // Constant bias in units of the depth's resolution at its exponent (D32 float:
@@ -45,13 +45,17 @@ struct SphereOut {
 // nearest depth (not before the box's near plane).
 @vertex
 fn vs_shadow_sphere(in: QuadIn) -> SphereOut {
+    var out: SphereOut;
+    if (in.slot & HIDDEN) != 0u {
+        out.clip = COLLAPSED;
+        return out;
+    }
     let sphere = sphere_of(objects[in.slot]);
     let centre = sphere.xyz;
     let radius = sphere.w;
     let corner = polygon_corner(in.index);
     let world = centre + (normalize(light_row(0u)) * corner.x + normalize(light_row(1u)) * corner.y) * radius
         - normalize(light_row(2u)) * radius;
-    var out: SphereOut;
     out.clip = shadow_view.clip_from_world * vec4<f32>(world, 1.0);
     out.clip.z = max(out.clip.z, 0.0);
     out.world = world;

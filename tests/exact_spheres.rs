@@ -17,8 +17,10 @@ use engine::render::capture::{Capture, CapturePixels};
 use engine::render::context::GpuContext;
 use engine::render::data::FrameStats;
 use engine::render::draw_list::{DrawList, MeshKey};
+use engine::render::gpu_occlusion::OcclusionCounts;
+use engine::render::gpu_types::HIDDEN_INSTANCE;
 use engine::render::lit::effective_samples;
-use engine::render::occlusion::OcclusionCulling;
+use engine::render::occlusion::{OcclusionCulling, OcclusionDevice};
 use engine_tests::*;
 use glam::Vec3;
 
@@ -376,14 +378,25 @@ fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
     }
 }
 
+/// What [`crowd`] gives back: the frame's pixels and stats, per pass (the
+/// lit pass, then each shadow layer) the exact instances drawn beside those
+/// the batches could have drawn, and the GPU's hidden counts.
+struct Crowd {
+    pixels: Vec<[f32; 4]>,
+    stats: FrameStats,
+    passes: Vec<(u32, u32)>,
+    gpu: OcclusionCounts,
+    frame: u64,
+}
+
 /// Renders the default scene with `extra` spawned spheres at t = 1 (the
-/// spawner adds them on a first update at t = 0.9)
-/// under `culling`; its pixels, stats and (lit, per-layer shadow) exact
-/// instances drawn beside those the batches could have drawn.
-fn crowd(ctx: &GpuContext, extra: u32, culling: OcclusionCulling) -> (Vec<[f32; 4]>, FrameStats, Vec<(u32, u32)>) {
+/// spawner adds them on a first update at t = 0.9) under `culling`, the
+/// test run on `device`.
+fn crowd(ctx: &GpuContext, extra: u32, culling: OcclusionCulling, device: OcclusionDevice) -> Crowd {
     let mut r = renderer(ctx, 4);
     engine::core::scene::spawn_default_scene(r.world());
     r.world().insert_resource(culling);
+    r.world().insert_resource(device);
     r.world().resource_mut::<SphereSpawner>().spawn = extra;
     r.render_at(0.9).unwrap();
     let pixels = match r.render_at(1.0).unwrap().pixels {
@@ -404,57 +417,172 @@ fn crowd(ctx: &GpuContext, extra: u32, culling: OcclusionCulling) -> (Vec<[f32; 
     };
     let mut passes = vec![(drawn(&batches.lit), in_view)];
     passes.extend(batches.shadow.iter().map(|s| (drawn(s), casters)));
-    (pixels, stats, passes)
+    let gpu = r.world().resource::<OcclusionCounts>().clone();
+    let frame = r.world().resource::<engine::render::data::FrameCount>().0;
+    Crowd {
+        pixels,
+        stats,
+        passes,
+        gpu,
+        frame,
+    }
+}
+
+/// Saves both frames when they differ, and says how many pixels do.
+fn pixels_differ(what: &str, whole: &[[f32; 4]], culled: &[[f32; 4]]) -> usize {
+    let differ = whole.iter().zip(culled).filter(|(a, b)| a != b).count();
+    if differ > 0 {
+        let image = |p: &[[f32; 4]]| {
+            let bytes = p.iter().flat_map(|c| c.map(|v| (v.clamp(0.0, 1.0) * 255.0) as u8));
+            image::RgbaImage::from_raw(W, H, bytes.collect()).unwrap()
+        };
+        save_failure_image("occlusion", &format!("{what}-off.png"), &image(whole));
+        save_failure_image("occlusion", &format!("{what}-on.png"), &image(culled));
+    }
+    differ
 }
 
 #[test]
 fn occlusion_culling_leaves_out_hidden_spheres_in_every_pass_and_changes_no_pixel() {
     for ctx in adapters() {
         let name = ctx.describe();
-        let (whole, whole_stats, whole_passes) = crowd(&ctx, 1500, OcclusionCulling::Off);
-        let (culled, stats, passes) = crowd(&ctx, 1500, OcclusionCulling::Everywhere);
+        let cpu = OcclusionDevice::Cpu;
+        let whole = crowd(&ctx, 1500, OcclusionCulling::Off, cpu);
+        let culled = crowd(&ctx, 1500, OcclusionCulling::Everywhere, cpu);
         // Off draws every exact sphere of every pass.
-        assert_eq!(whole_stats.occluded, 0, "{name}");
+        assert_eq!(whole.stats.occluded, 0, "{name}");
         assert!(
-            whole_passes.iter().all(|(drawn, all)| drawn == all),
-            "{name}: {whole_passes:?}"
+            whole.passes.iter().all(|(drawn, all)| drawn == all),
+            "{name}: {:?}",
+            whole.passes
         );
         // Everywhere, each pass (the lit pass and both shadow maps) leaves
         // some out, and the stats count them.
+        let passes = &culled.passes;
         assert_eq!(passes.len(), 3, "{name}: a lit pass and two shadow maps");
         assert!(passes.iter().all(|(drawn, all)| drawn < all), "{name}: {passes:?}");
         let left_out: u32 = passes.iter().map(|(drawn, all)| all - drawn).sum();
-        assert_eq!(stats.occluded, left_out, "{name}");
+        assert_eq!(culled.stats.occluded, left_out, "{name}");
         assert!(
-            stats.occluded > 1000,
+            culled.stats.occluded > 1000,
             "{name}: only {} hidden spheres left out: {passes:?}",
-            stats.occluded
+            culled.stats.occluded
         );
         // The default culls every pass.
         assert_eq!(OcclusionCulling::default(), OcclusionCulling::Everywhere);
         // Shadow maps only: those are culled the same way, the lit pass whole.
-        let (shadows, shadows_stats, shadows_passes) = crowd(&ctx, 1500, OcclusionCulling::ShadowMaps);
+        let shadows = crowd(&ctx, 1500, OcclusionCulling::ShadowMaps, cpu);
         assert_eq!(
-            shadows_passes[0].0, shadows_passes[0].1,
+            shadows.passes[0].0, shadows.passes[0].1,
             "{name}: the lit pass draws all"
         );
         assert_eq!(
-            &shadows_passes[1..],
+            &shadows.passes[1..],
             &passes[1..],
             "{name}: the shadow maps as culled everywhere"
         );
-        assert_eq!(shadows_stats.occluded, left_out - (passes[0].1 - passes[0].0), "{name}");
-        assert_eq!(shadows, whole, "{name}: the frame with the shadow maps culled differs");
+        assert_eq!(shadows.stats.occluded, left_out - (passes[0].1 - passes[0].0), "{name}");
+        assert_eq!(
+            pixels_differ("shadows", &whole.pixels, &shadows.pixels),
+            0,
+            "{name}: the frame with the shadow maps culled differs"
+        );
         // And the picture is the same, bit for bit.
-        let differ = whole.iter().zip(&culled).filter(|(a, b)| a != b).count();
-        if differ > 0 {
-            let image = |p: &[[f32; 4]]| {
-                let bytes = p.iter().flat_map(|c| c.map(|v| (v.clamp(0.0, 1.0) * 255.0) as u8));
-                image::RgbaImage::from_raw(W, H, bytes.collect()).unwrap()
-            };
-            save_failure_image("occlusion", "off.png", &image(&whole));
-            save_failure_image("occlusion", "on.png", &image(&culled));
-        }
+        let differ = pixels_differ("cpu", &whole.pixels, &culled.pixels);
         assert_eq!(differ, 0, "{name}: {differ} pixels differ with occlusion culling");
+    }
+}
+
+#[test]
+fn the_gpu_hides_what_the_cpu_hides_and_changes_no_pixel() {
+    for ctx in adapters() {
+        let name = ctx.describe();
+        assert!(ctx.supports_compute(), "{name}: both software adapters have compute");
+        assert_eq!(OcclusionDevice::default(), OcclusionDevice::Gpu);
+        let whole = crowd(&ctx, 1500, OcclusionCulling::Off, OcclusionDevice::Gpu);
+        let cpu = crowd(&ctx, 1500, OcclusionCulling::Everywhere, OcclusionDevice::Cpu);
+        let gpu = crowd(&ctx, 1500, OcclusionCulling::Everywhere, OcclusionDevice::Gpu);
+        // Off tests nothing anywhere.
+        assert!(whole.gpu.hidden.is_empty(), "{name}: {:?}", whole.gpu);
+        // The GPU's batches are drawn whole: its hidden spheres are flagged
+        // in their slots, not left out of the upload.
+        assert!(
+            gpu.passes.iter().all(|(drawn, all)| drawn == all),
+            "{name}: {:?}",
+            gpu.passes
+        );
+        // The counts are this frame's: its capture waited for them.
+        assert_eq!(gpu.gpu.frame, gpu.frame, "{name}");
+        assert_eq!(gpu.stats.occluded, gpu.gpu.total(), "{name}");
+        // Each pass hides about what the CPU's test hides (the same test;
+        // only the GPU's rounding differs), and the frame is the same.
+        for (pass, (drawn, all)) in cpu.passes.iter().enumerate() {
+            let (on_cpu, on_gpu) = (all - drawn, gpu.gpu.of(pass));
+            assert!(on_cpu > 0, "{name}: pass {pass}");
+            eprintln!("{name}: pass {pass}: hidden {on_cpu} on the CPU, {on_gpu} on the GPU");
+            let gap = on_cpu.abs_diff(on_gpu);
+            assert!(
+                gap <= 2 + on_cpu / 100,
+                "{name}: pass {pass} hides {on_gpu} on the GPU, {on_cpu} on the CPU"
+            );
+        }
+        let differ = pixels_differ("gpu", &whole.pixels, &gpu.pixels);
+        assert_eq!(differ, 0, "{name}: {differ} pixels differ with the GPU's culling");
+        // Shadow maps only: the lit pass untested, the same frame.
+        let shadows = crowd(&ctx, 1500, OcclusionCulling::ShadowMaps, OcclusionDevice::Gpu);
+        let tested: Vec<usize> = shadows.gpu.hidden.iter().map(|(p, _)| *p).collect();
+        assert_eq!(tested, [1, 2], "{name}");
+        assert_eq!(
+            pixels_differ("gpu-shadows", &whole.pixels, &shadows.pixels),
+            0,
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn a_pass_the_gpu_stops_testing_has_its_slots_cleared() {
+    // A flag left in an instance slot of a pass no longer tested would keep
+    // hiding its sphere wherever the view goes next: the slots the draws
+    // read must hold no flag once culling stops, and the flagged ones be
+    // exactly the hidden count while it runs.
+    for ctx in adapters() {
+        let name = ctx.describe();
+        let mut r = renderer(&ctx, 4);
+        engine::core::scene::spawn_default_scene(r.world());
+        r.world().resource_mut::<SphereSpawner>().spawn = 1500;
+        r.render_at(0.9).unwrap();
+        r.render_at(1.0).unwrap();
+        let flagged = |r: &mut HeadlessRenderer| {
+            let batches = r.world().resource::<Batches>();
+            let len = batches.instance_slots().len();
+            let slots = read_u32s(&ctx, batches.instances.buffer(), len);
+            slots.iter().filter(|&&s| s & HIDDEN_INSTANCE != 0).count() as u32
+        };
+        let hidden = r.world().resource::<OcclusionCounts>().total();
+        assert!(hidden > 1000, "{name}: {hidden}");
+        assert_eq!(flagged(&mut r), hidden, "{name}");
+        // New times, so that each is a frame drawn.
+        for (t, culling, untested) in [
+            (1.05, OcclusionCulling::ShadowMaps, "the lit pass"),
+            (1.1, OcclusionCulling::Off, "any pass"),
+        ] {
+            r.world().insert_resource(culling);
+            r.render_at(t).unwrap();
+            let counts = r.world().resource::<OcclusionCounts>().clone();
+            let frame = r.world().resource::<engine::render::data::FrameCount>().0;
+            let expected = if culling == OcclusionCulling::Off {
+                0
+            } else {
+                assert_eq!(counts.frame, frame, "{name}");
+                assert_eq!(counts.of(0), 0, "{name}: the lit pass is not tested");
+                counts.total()
+            };
+            assert_eq!(
+                flagged(&mut r),
+                expected,
+                "{name}: flags left in {untested} after it stopped being tested"
+            );
+        }
     }
 }

@@ -311,3 +311,23 @@ pub fn gpu_probe(ctx: &GpuContext, kernel: &str, inputs: &[[f32; 4]], outputs_pe
     ctx.take_errors("running a probe kernel").unwrap();
     out
 }
+
+/// The first `len` u32 of `buffer` (which must allow `COPY_SRC`), read
+/// back after everything submitted so far.
+pub fn read_u32s(ctx: &GpuContext, buffer: &wgpu::Buffer, len: usize) -> Vec<u32> {
+    let size = (len * 4) as u64;
+    let readback = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test readback"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = ctx.device.create_command_encoder(&Default::default());
+    encoder.copy_buffer_to_buffer(buffer, 0, &readback, 0, size);
+    ctx.queue.submit([encoder.finish()]);
+    readback.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
+    ctx.device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+    let out = bytemuck::cast_slice::<u8, u32>(&readback.get_mapped_range(..).unwrap()).to_vec();
+    ctx.take_errors("reading a buffer back").unwrap();
+    out
+}

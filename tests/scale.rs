@@ -197,6 +197,11 @@ fn thousands_of_spheres_in_two_tables_each_keep_their_own_object_slot_and_upload
 fn moving_one_of_a_hundred_uploads_one_object_and_despawning_reuses_its_slot() {
     for ctx in &adapters() {
         let mut r = renderer(ctx, 1);
+        // The count below is the objects' and instances' bytes: the GPU's
+        // occlusion test would add its view of the lit pass (64 exact
+        // spheres or more) whenever the instances' runs change.
+        r.world()
+            .insert_resource(engine::render::occlusion::OcclusionCulling::Off);
         let balls = grid_scene(r.world());
         stats(&mut r);
         let object = std::mem::size_of::<GpuObject>() as u64;

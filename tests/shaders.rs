@@ -248,6 +248,7 @@ fn wgsl_fields(module: &naga::Module, name: &str) -> (Vec<(String, u32, String)>
 fn gpu_twins_match_the_wgsl_structs_field_by_field() {
     let lit = module("lit");
     let shadow = module("shadow");
+    let cull = module("cull");
     let twins = [
         (
             &lit,
@@ -306,6 +307,35 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
             "ShadowView",
             size_of::<GpuShadowView>(),
             rust_fields!(GpuShadowView { clip_from_world }),
+        ),
+        (
+            &cull,
+            "CullView",
+            size_of::<GpuCullView>(),
+            rust_fields!(GpuCullView {
+                clip_from_world,
+                eye,
+                right,
+                up,
+                forward,
+                tan_to_ndc,
+                across_x,
+                across_y,
+                key_per_unit,
+                depth_a,
+                depth_b,
+                bias_constant,
+                bias_slope,
+                bias_texels,
+                columns,
+                rows,
+                first_tile,
+                count,
+                first0,
+                count0,
+                first1,
+                count1
+            }),
         ),
     ];
     for (module, name, rust_size, rust) in twins {
@@ -394,6 +424,46 @@ fn compute_workgroup_size_matches_the_dispatch() {
         .find(|e| e.name == "double_index")
         .expect("entry point");
     assert_eq!(ep.workgroup_size, [engine::render::compute::WORKGROUP_SIZE, 1, 1]);
+}
+
+/// The `const NAME: TYPE = VALUE;` lines of a shader file's source (naga
+/// folds constants into their uses, so they are read from the text).
+fn declared_consts(source: &str) -> Vec<String> {
+    source
+        .lines()
+        .filter(|l| l.starts_with("const "))
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn the_occlusion_tests_constants_are_the_rust_ones() {
+    use engine::render::{gpu_occlusion, occlusion};
+    let cull = MODULES.iter().find(|m| m.name == "cull").expect("the cull module");
+    let consts = declared_consts(cull.file.source);
+    for wanted in [
+        format!("const LIT_DISK: f32 = {:?};", occlusion::LIT_DISK),
+        format!("const SHADOW_DISK: f32 = {:?};", occlusion::SHADOW_DISK),
+        format!("const WIDE: f32 = {:?};", occlusion::CROSS_WIDE),
+        format!("const NARROW: f32 = {:?};", occlusion::CROSS_NARROW),
+        format!("const WORKGROUP_SIZE: u32 = {}u;", gpu_occlusion::WORKGROUP_SIZE),
+    ] {
+        assert!(consts.contains(&wanted), "cull.wgsl lacks `{wanted}`: has {consts:?}");
+    }
+    let m = module("cull");
+    for name in ["cover", "test"] {
+        let ep = m.entry_points.iter().find(|e| e.name == name).expect("entry point");
+        assert_eq!(ep.workgroup_size, [gpu_occlusion::WORKGROUP_SIZE, 1, 1], "{name}");
+    }
+    let (_, object) = LIBRARY
+        .iter()
+        .find(|(path, _)| *path == "engine::object")
+        .expect("engine::object in the library");
+    let hidden = format!("const HIDDEN: u32 = 0x{HIDDEN_INSTANCE:08x}u;");
+    assert!(
+        declared_consts(object.source).contains(&hidden),
+        "object.wgsl's HIDDEN against HIDDEN_INSTANCE: want `{hidden}`"
+    );
 }
 
 #[test]

@@ -34,7 +34,7 @@ use engine::core::spawner::SphereSpawner;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
 use engine::render::draw_order::DrawOrder;
-use engine::render::occlusion::OcclusionCulling;
+use engine::render::occlusion::{OcclusionCulling, OcclusionDevice};
 use engine::render::schedule::{PrepareSet, RenderSet};
 use steps::{Steps, mark_step};
 
@@ -140,10 +140,18 @@ fn frame_cpu(c: &mut Criterion) {
         .sampling_mode(criterion::SamplingMode::Flat)
         .warm_up_time(Duration::from_millis(1))
         .measurement_time(Duration::from_secs(1));
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::default());
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Off);
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::ShadowMaps);
-    record_at_scale(&ctx, &mut group, DrawOrder::FrontToBack, OcclusionCulling::default());
+    let (gpu, cpu) = (OcclusionDevice::Gpu, OcclusionDevice::Cpu);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::default(), gpu);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Off, gpu);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::default(), cpu);
+    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::ShadowMaps, cpu);
+    record_at_scale(
+        &ctx,
+        &mut group,
+        DrawOrder::FrontToBack,
+        OcclusionCulling::default(),
+        gpu,
+    );
     group.finish();
     if let Some(sentence) = steal.sentence() {
         eprintln!("frame_cpu: {sentence}");
@@ -166,7 +174,9 @@ fn mark_recorded(mut m: ResMut<Marks>) {
     m.recorded = Some(Instant::now());
 }
 
-/// The update and the render schedule up to the submit, 100 000 exact spheres.
+/// The update and the render schedule up to the submit, 100 000 exact spheres,
+/// hidden ones culled in the passes `occlusion` says, tested on `device`
+/// (the GPU's test costs the CPU only its recording).
 /// The prepare at scale; with `DrawOrder::FrontToBack` the camera also
 /// circles the scene by 6° a frame, so that every frame orders every pass
 /// again (the most the ordering can cost).
@@ -175,6 +185,7 @@ fn record_at_scale(
     group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
     order: DrawOrder,
     occlusion: OcclusionCulling,
+    device: OcclusionDevice,
 ) {
     let mut r = renderer_with(
         ctx,
@@ -190,12 +201,17 @@ fn record_at_scale(
     let world = r.world();
     world.insert_resource(order);
     world.insert_resource(occlusion);
+    world.insert_resource(device);
     let turning = order == DrawOrder::FrontToBack;
-    let name = match (turning, occlusion) {
-        (true, _) => "update+record exact, front to back, turning",
-        (false, OcclusionCulling::Off) => "update+record exact, no occlusion culling",
-        (false, OcclusionCulling::Everywhere) => "update+record exact",
-        (false, OcclusionCulling::ShadowMaps) => "update+record exact, occlusion culling in the shadow maps only",
+    let on_cpu = device == OcclusionDevice::Cpu;
+    let name = match (turning, occlusion, on_cpu) {
+        (true, _, _) => "update+record exact, front to back, turning",
+        (false, OcclusionCulling::Off, _) => "update+record exact, no occlusion culling",
+        (false, OcclusionCulling::Everywhere, false) => "update+record exact",
+        (false, OcclusionCulling::Everywhere, true) => "update+record exact, occlusion test on the CPU",
+        (false, OcclusionCulling::ShadowMaps, _) => {
+            "update+record exact, occlusion test on the CPU, in the shadow maps only"
+        }
     };
     world.init_resource::<Marks>();
     world.init_resource::<Steps>();
@@ -226,8 +242,9 @@ fn record_at_scale(
         s.add_systems(
             mark_step("bind groups")
                 .after(PrepareSet::BindGroups)
-                .before(RenderSet::Shadow),
+                .before(RenderSet::Cull),
         );
+        s.add_systems(mark_step("cull").after(RenderSet::Cull).before(RenderSet::Shadow));
         s.add_systems(mark_step("shadow").after(RenderSet::Shadow).before(RenderSet::Lit));
         s.add_systems(mark_step("lit").after(RenderSet::Lit).before(RenderSet::Overlay));
         s.add_systems(

@@ -341,6 +341,26 @@ impl PerfOcclusion {
     }
 }
 
+/// Where `bench perf` runs the occlusion test.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfOcclusionOn {
+    /// A compute pass flags the hidden spheres (the renderer's default).
+    Gpu,
+    /// The CPU leaves them out of the instances it uploads.
+    Cpu,
+}
+
+impl PerfOcclusionOn {
+    /// The renderer's setting.
+    pub fn device(self) -> engine::render::occlusion::OcclusionDevice {
+        use engine::render::occlusion::OcclusionDevice;
+        match self {
+            Self::Gpu => OcclusionDevice::Gpu,
+            Self::Cpu => OcclusionDevice::Cpu,
+        }
+    }
+}
+
 /// A part of `bench perf`.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfPart {
@@ -447,6 +467,10 @@ pub struct BenchArgs {
     /// `shadows` (the shadow maps only) or `off`.
     #[arg(long, value_enum, default_value_t = PerfOcclusion::All)]
     pub occlusion: PerfOcclusion,
+    /// `perf`: where that test runs: `gpu` (a compute pass, the renderer's
+    /// default where the adapter has compute shaders) or `cpu`.
+    #[arg(long, value_enum, default_value_t = PerfOcclusionOn::Gpu)]
+    pub occlusion_on: PerfOcclusionOn,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
     pub budgets: Vec<f64>,

@@ -30,7 +30,7 @@ use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
 use engine::render::draw_order::DrawOrder;
 use engine::render::lod::LodSettings;
-use engine::render::occlusion::OcclusionCulling;
+use engine::render::occlusion::{OcclusionCulling, OcclusionDevice};
 use engine::render::{RenderSettings, SkipMode};
 
 use crate::cli::{BenchArgs, PerfPart};
@@ -111,6 +111,7 @@ struct Knobs {
     msaa: u32,
     order: DrawOrder,
     occlusion: OcclusionCulling,
+    device: OcclusionDevice,
 }
 
 /// [`engine::lab::perf::measure`], with its result printed as it comes, so a
@@ -126,6 +127,7 @@ fn measured(
         setup(w);
         w.insert_resource(knobs.order);
         w.insert_resource(knobs.occlusion);
+        w.insert_resource(knobs.device);
     };
     let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
@@ -136,7 +138,7 @@ fn measured(
         c.cpu_ms,
         c.fps,
         c.stats.triangles,
-        c.stats.occluded
+        c.hidden
     );
     Ok(c)
 }
@@ -274,6 +276,7 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
             cpu_ms: num(3)?,
             fps: num(4)?,
             stats: Default::default(),
+            hidden: 0,
             timed_frames: 0,
         };
         cost.stats.work.draws = num(5)? as u32;
@@ -344,6 +347,7 @@ fn peer_line(run: PeerRun, n: u32) -> Line {
             cpu_ms: run.ms,
             fps: run.fps,
             stats: Default::default(),
+            hidden: 0,
             timed_frames: 0,
         },
     }
@@ -396,6 +400,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         msaa,
         order: args.order.draw_order(),
         occlusion: args.occlusion.culling(),
+        device: args.occlusion_on.device(),
     };
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -420,7 +425,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, instances {}, {}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         match knobs.order {
             DrawOrder::AsListed => "in storage order",
@@ -430,6 +435,11 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             OcclusionCulling::Off => "every exact sphere drawn",
             OcclusionCulling::ShadowMaps => "hidden exact spheres left out of the shadow maps",
             OcclusionCulling::Everywhere => "hidden exact spheres left out of every pass",
+        },
+        match (knobs.occlusion, knobs.device) {
+            (OcclusionCulling::Off, _) => "",
+            (_, OcclusionDevice::Gpu) => " (tested on the GPU where it has compute shaders)",
+            (_, OcclusionDevice::Cpu) => " (tested on the CPU)",
         },
         engine::lab::perf::WARM_UP,
         engine::lab::perf::WARM_UP_SECONDS,

@@ -16,6 +16,7 @@ use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::render::context::GpuContext;
 use crate::render::data::FrameStats;
+use crate::render::gpu_occlusion::OcclusionCounts;
 use crate::render::timing::GpuTimings;
 
 /// Warm-up frames before timing (pipelines, caches, first uploads).
@@ -47,6 +48,8 @@ pub struct FrameCost {
     pub fps: f64,
     /// Counters of the last frame (draws, triangles, passes).
     pub stats: FrameStats,
+    /// Exact spheres the occlusion test hid in a recent frame, over every pass.
+    pub hidden: u32,
     /// Timed frames whose GPU times arrived (0 without timestamp queries).
     pub timed_frames: u32,
 }
@@ -109,6 +112,12 @@ pub fn measure(
     }
     let _ = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     let wall = started.elapsed().as_secs_f64();
+    // The GPU's test counts arrive a frame or two late; the CPU's are the
+    // last frame's.
+    let hidden = match r.world().get_resource::<OcclusionCounts>() {
+        Some(counts) if counts.frame > 0 => counts.total(),
+        _ => r.stats().occluded,
+    };
     let n = f64::from(timed.max(1));
     for v in passes.values_mut() {
         *v /= n;
@@ -119,6 +128,7 @@ pub fn measure(
         cpu_ms: cpu / f64::from(frames),
         fps: f64::from(frames) / wall.max(1e-9),
         stats: r.stats(),
+        hidden,
         timed_frames: timed,
     })
 }

@@ -11,8 +11,11 @@
 //! [`DrawOrder::FrontToBack`] each batch's instances are then ordered
 //! nearest first for its pass ([`super::draw_order`]): on a rebuild, and
 //! again when the pass's view direction has turned. Every frame, each
-//! pass's exact spheres that nearer exact spheres hide are then left out of
-//! the batches it draws ([`super::occlusion`]).
+//! pass's exact spheres that nearer exact spheres hide are then culled
+//! ([`super::occlusion`]): by default the batches plan the test for the GPU
+//! ([`Batches::gpu_plan`], recorded by `gpu_occlusion`), which flags the
+//! hidden spheres' instance slots in place; with [`OcclusionDevice::Cpu`]
+//! they are left out of the instances uploaded.
 
 use bevy_ecs::prelude::*;
 
@@ -22,11 +25,11 @@ use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawList, MeshKey};
 use super::draw_order::{self, DrawOrder, OrderScratch};
 use super::exact;
-use super::gpu_types::{GpuInstance, INSTANCE_STRIDE};
+use super::gpu_types::{GpuCullView, GpuInstance, INSTANCE_STRIDE};
 use super::lights::PreparedLights;
 use super::meshes::MeshCache;
 use super::objects::ObjectBuffer;
-use super::occlusion::{self, CullView, Culler, OcclusionCulling, ShadowBias};
+use super::occlusion::{self, CullView, Culler, OcclusionCulling, OcclusionDevice, ShadowBias};
 use super::upload::DirtyUpload;
 use super::view::PreparedView;
 use crate::core::components::ShadowSettings;
@@ -74,7 +77,29 @@ pub struct Batches {
     /// Per pass, the frames it goes untested after a test that hid fewer
     /// than [`occlusion::MIN_HIDDEN`] of its exact spheres.
     resting: Vec<u32>,
+    /// This frame's occlusion test on the GPU ([`OcclusionDevice::Gpu`]),
+    /// for `gpu_occlusion` to record; empty when no pass is culled there.
+    pub gpu_plan: GpuCullPlan,
+    /// The passes whose instances the GPU flagged last frame: a pass that
+    /// stops being culled there needs its slots uploaded clean.
+    gpu_flagged: Vec<usize>,
 }
+
+/// The passes the GPU tests this frame.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct GpuCullPlan {
+    /// One view per culled pass, its runs over the built instances.
+    pub views: Vec<GpuCullView>,
+    /// Each view's pass: 0 the lit pass, 1 + k shadow layer k.
+    pub passes: Vec<usize>,
+    /// Words of the tiles buffer the views use (the counters included).
+    pub words: u32,
+}
+
+/// Words at the start of the GPU's tiles buffer that count each view's
+/// hidden spheres (at least one per pass: the lit pass and every shadow layer).
+pub const GPU_COUNTERS: u32 = 16;
+const _: () = assert!(GPU_COUNTERS as usize > crate::core::limits::MAX_SHADOW_LIGHTS);
 
 impl Batches {
     /// An empty set with a small instance buffer.
@@ -82,7 +107,13 @@ impl Batches {
         Self {
             lit: Vec::new(),
             shadow: Vec::new(),
-            instances: DirtyUpload::new(ctx, "instance slots", wgpu::BufferUsages::VERTEX, 256),
+            // STORAGE: the GPU's occlusion test flags hidden spheres in place.
+            instances: DirtyUpload::new(
+                ctx,
+                "instance slots",
+                wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+                256,
+            ),
             built_lit: Vec::new(),
             built_shadow: Vec::new(),
             slots: Vec::new(),
@@ -94,6 +125,8 @@ impl Batches {
             resting: Vec::new(),
             scratch: OrderScratch::default(),
             culler: Culler::default(),
+            gpu_plan: GpuCullPlan::default(),
+            gpu_flagged: Vec::new(),
         }
     }
 
@@ -164,6 +197,7 @@ pub struct BatchInputs<'w> {
     settings: Res<'w, RenderSettings>,
     order: Res<'w, DrawOrder>,
     occlusion: Res<'w, OcclusionCulling>,
+    device: Res<'w, OcclusionDevice>,
     shadow: Res<'w, ShadowSettings>,
     view: Res<'w, PreparedView>,
 }
@@ -171,10 +205,12 @@ pub struct BatchInputs<'w> {
 /// Groups the draw list into batches for the lit pass (objects in view) and
 /// each shadow layer (casters inside its box; every caster when nothing is
 /// skipped), when what they are made of changed; orders them front to back
-/// when asked (nearest first per pass, [`super::draw_order`]); leaves out,
+/// when asked (nearest first per pass, [`super::draw_order`]); culls,
 /// every frame, the exact spheres each pass's nearer exact spheres hide
-/// (unless [`OcclusionCulling::Off`] or nothing is skipped); and uploads the
-/// instance slots when they differ from the last upload.
+/// (unless [`OcclusionCulling::Off`] or nothing is skipped): plans the GPU's
+/// test, or on the CPU leaves them out; and uploads the instance slots when
+/// they differ from the last upload, or hold flags the GPU set in a pass it
+/// no longer tests.
 pub fn prepare_batches(
     inputs: BatchInputs,
     draws: Res<DrawList>,
@@ -187,6 +223,7 @@ pub fn prepare_batches(
         settings,
         order,
         occlusion,
+        device,
         shadow,
         view,
     } = inputs;
@@ -249,14 +286,30 @@ pub fn prepare_batches(
             .map(|l| CullView::orthographic(l.map_from_world, bias(l.texels)));
         std::iter::once(lit).chain(maps).collect::<Vec<_>>()
     });
-    let culled = views.is_some_and(|views| cull_batches(batches, &draws, &views, &slots, &mut done));
+    let on_gpu = *device == OcclusionDevice::Gpu && ctx.supports_compute();
+    batches.gpu_plan = GpuCullPlan::default();
+    let culled = match views {
+        Some(views) if on_gpu => {
+            plan_gpu(batches, &draws, &views, &slots);
+            false
+        }
+        Some(views) => cull_batches(batches, &draws, &views, &slots, &mut done),
+        None => false,
+    };
+    // Flags the GPU set in a pass it no longer tests would hide its spheres.
+    let plan = &batches.gpu_plan.passes;
+    let stale = batches.gpu_flagged.iter().any(|p| !plan.contains(p));
+    batches.gpu_flagged.clone_from(plan);
     if culled {
-        batches.instances.write(&ctx, &batches.drawn, forced).send(&mut work);
+        batches
+            .instances
+            .write(&ctx, &batches.drawn, forced || stale)
+            .send(&mut work);
     } else {
         batches.lit.clone_from(&batches.built_lit);
         batches.shadow.clone_from(&batches.built_shadow);
-        if rebuild || reordered || batches.uploaded_drawn {
-            batches.instances.write(&ctx, &slots, forced).send(&mut work);
+        if rebuild || reordered || batches.uploaded_drawn || stale {
+            batches.instances.write(&ctx, &slots, forced || stale).send(&mut work);
         }
     }
     batches.uploaded_drawn = culled;
@@ -355,6 +408,53 @@ fn cull_batches(
         }
     }
     true
+}
+
+/// Plans this frame's occlusion test on the GPU ([`Batches::gpu_plan`]):
+/// each pass with a view (`views`: the lit pass's, then each shadow
+/// layer's) and [`occlusion::MIN_SPHERES`] exact spheres or more gets its
+/// grid fitted to a sample of them and the runs of its exact batches (at
+/// most two: the lit pass's ripple and plain variants). The batches stay as
+/// built; the GPU flags the hidden spheres' slots in place.
+fn plan_gpu(batches: &mut Batches, draws: &DrawList, views: &[Option<CullView>], slots: &[GpuInstance]) {
+    let bounds = |slot: u32| {
+        let item = draws.items.get(slot as usize).filter(|d| d.slot == slot)?;
+        (item.mesh == MeshKey::SphereExact).then(|| item.centre.extend(item.radius))
+    };
+    let mut plan = GpuCullPlan {
+        words: GPU_COUNTERS,
+        ..GpuCullPlan::default()
+    };
+    let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
+    for (pass, (built, view)) in passes.zip(views).enumerate() {
+        let Some(view) = view else { continue };
+        let runs: Vec<(u32, u32)> = built
+            .iter()
+            .filter(|b| b.mesh == MeshKey::SphereExact && b.count > 0)
+            .map(|b| (b.first, b.count))
+            .collect();
+        let exact: u32 = runs.iter().map(|r| r.1).sum();
+        if runs.len() > 2 || (exact as usize) < occlusion::MIN_SPHERES {
+            continue;
+        }
+        let instances = runs
+            .iter()
+            .flat_map(|&(first, count)| &slots[first as usize..(first + count) as usize]);
+        let step = (exact as usize / 64).max(1);
+        let view = view.fitted(instances.step_by(step).filter_map(|&s| bounds(s)));
+        let (columns, rows) = view.grid();
+        let pair = [
+            runs.first().copied().unwrap_or_default(),
+            runs.get(1).copied().unwrap_or_default(),
+        ];
+        plan.views.push(view.gpu(plan.words, pair));
+        plan.passes.push(pass);
+        plan.words += columns * rows;
+    }
+    if plan.views.is_empty() {
+        plan.words = 0;
+    }
+    batches.gpu_plan = plan;
 }
 
 /// Orders the instances of each pass's batches nearest first along its

@@ -12,6 +12,9 @@ pub mod group {
     pub const OBJECT: u32 = 1;
     /// The compute job's storage.
     pub const COMPUTE: u32 = 0;
+    /// The GPU occlusion test's views, tiles and instances (group 1 is
+    /// [`OBJECT`], bound as in the passes).
+    pub const CULL: u32 = 0;
 }
 
 /// Bindings in [`group::VIEW`] of the lit pass.
@@ -42,6 +45,16 @@ pub mod object {
 pub mod compute {
     /// `result` storage buffer.
     pub const RESULT: u32 = 0;
+}
+
+/// Bindings in [`group::CULL`] of the GPU occlusion test.
+pub mod cull {
+    /// `views` storage buffer: one `CullView` per culled pass.
+    pub const VIEWS: u32 = 0;
+    /// `tiles` storage buffer: each pass's hidden count, then their grids.
+    pub const TILES: u32 = 1;
+    /// `instances`: the instance slots the draws read, flagged in place.
+    pub const INSTANCES: u32 = 2;
 }
 
 /// Bindings of the render-scale upscale (group 0).
@@ -103,6 +116,10 @@ pub const TABLE: &[Binding] = &[
     entry("shadow", None, "shadow_view", group::VIEW, shadow_view::SHADOW_VIEW),
     entry("shadow", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
     entry("compute", None, "result", group::COMPUTE, compute::RESULT),
+    entry("cull", None, "views", group::CULL, cull::VIEWS),
+    entry("cull", None, "tiles", group::CULL, cull::TILES),
+    entry("cull", None, "instances", group::CULL, cull::INSTANCES),
+    entry("cull", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
     entry("upscale", None, "source", 0, upscale::SOURCE),
     entry("upscale", None, "source_sampler", 0, upscale::SAMPLER),
 ];

@@ -77,6 +77,62 @@ pub const INSTANCE_ATTRIBUTES: [wgpu::VertexAttribute; 1] = [wgpu::VertexAttribu
 /// Bytes per instance: the size of [`GpuInstance`].
 pub const INSTANCE_STRIDE: u64 = size_of::<GpuInstance>() as u64;
 
+/// `HIDDEN` in `object.wgsl`: the bit of an instance slot that the GPU's
+/// occlusion test sets on an exact sphere it found hidden; the vertex
+/// shaders then collapse its polygon.
+pub const HIDDEN_INSTANCE: GpuInstance = 1 << 31;
+
+/// `CullView` in `cull.wgsl`: one pass of the GPU's occlusion test (built by
+/// `occlusion::CullView::gpu`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuCullView {
+    /// The pass's clip-from-world.
+    pub clip_from_world: Mat4,
+    /// The eye, w = 1, for a perspective pass; zero for an orthographic one.
+    pub eye: Vec4,
+    /// A perspective pass's right axis (unit), w = 0.
+    pub right: Vec4,
+    /// Its up axis.
+    pub up: Vec4,
+    /// Its forward axis.
+    pub forward: Vec4,
+    /// (scale x, offset x, scale y, offset y) from a tangent to NDC.
+    pub tan_to_ndc: Vec4,
+    /// NDC half-extent per world unit across the axis at key 1, x.
+    pub across_x: f32,
+    /// The same, y.
+    pub across_y: f32,
+    /// Key units per world unit along the axis.
+    pub key_per_unit: f32,
+    /// NDC depth is `depth_a + depth_b / key` in perspective.
+    pub depth_a: f32,
+    /// See `depth_a`.
+    pub depth_b: f32,
+    /// Shadow pass: constant bias.
+    pub bias_constant: f32,
+    /// Shadow pass: slope-scaled bias.
+    pub bias_slope: f32,
+    /// Shadow pass: texels across the map.
+    pub bias_texels: u32,
+    /// Grid columns.
+    pub columns: u32,
+    /// Grid rows.
+    pub rows: u32,
+    /// The grid's first tile in the tiles buffer.
+    pub first_tile: u32,
+    /// Exact spheres tested: `count0 + count1`.
+    pub count: u32,
+    /// First instance of the first run.
+    pub first0: u32,
+    /// Instances of the first run.
+    pub count0: u32,
+    /// First instance of the second run.
+    pub first1: u32,
+    /// Instances of the second run.
+    pub count1: u32,
+}
+
 /// `ShadowView` in `shadow.wgsl`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]

@@ -14,7 +14,7 @@
 //! compute pool) beside them; then the prepare steps in their
 //! order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
-//! passes ([`shadow`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
+//! passes ([`gpu_occlusion`], [`shadow`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
 //! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
 //! checks a size against the adapter before any target is created;
 //! [`quality`] bundles the knobs that trade time for error. This
@@ -29,6 +29,7 @@ pub mod data;
 pub mod draw_list;
 pub mod draw_order;
 pub mod exact;
+pub mod gpu_occlusion;
 pub mod gpu_types;
 pub mod lights;
 pub mod lit;
@@ -72,6 +73,7 @@ impl Plugin for RenderPlugin {
         app.world.init_resource::<draw_list::DrawList>();
         app.world.init_resource::<draw_order::DrawOrder>();
         app.world.init_resource::<occlusion::OcclusionCulling>();
+        app.world.init_resource::<occlusion::OcclusionDevice>();
         app.world.init_resource::<view::PreparedView>();
         app.insert_resource(view::ViewUniform::new(&ctx))
             .insert_resource(objects::ObjectBuffer::new(&ctx))
@@ -91,7 +93,8 @@ impl Plugin for RenderPlugin {
                 .in_set(PrepareSet::Lights),
         );
         app.add_systems(Render, batches::prepare_batches.in_set(PrepareSet::Batches));
-        app.add_plugin(shadow::ShadowPlugin)
+        app.add_plugin(gpu_occlusion::GpuOcclusionPlugin)
+            .add_plugin(shadow::ShadowPlugin)
             .add_plugin(lit::LitPlugin)
             .add_plugin(scale::ScalePlugin)
             .add_plugin(compute::ComputePlugin);

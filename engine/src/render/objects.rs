@@ -595,7 +595,8 @@ impl ObjectBuffer {
             label: Some("objects layout"),
             entries: &[wgpu::BindGroupLayoutEntry {
                 binding: bindings::object::OBJECTS,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+                // Compute: the GPU's occlusion test reads the spheres too.
+                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT | wgpu::ShaderStages::COMPUTE,
                 ty: wgpu::BindingType::Buffer {
                     ty: wgpu::BufferBindingType::Storage { read_only: true },
                     has_dynamic_offset: false,

@@ -25,6 +25,13 @@
 //! the farthest key of each block of 4 × 4 tiles under its rectangle, a few
 //! reads that settle most hidden spheres, then tile by tile.
 //!
+//! The same test runs on the GPU by default ([`OcclusionDevice`];
+//! `shaders/cull.wgsl`, a port of [`CullView::footprint`], `covered`,
+//! [`OcclusionGrid::cover`] and [`OcclusionGrid::hides`] over atomics, with no
+//! blocks): the CPU then only fits each pass's grid ([`CullView::fitted`]) and
+//! hands the view over ([`CullView::gpu`]). On both software adapters the
+//! GPU hides exactly the spheres the CPU does (`tests/exact_spheres.rs`).
+//!
 //! Keys grow with depth along the view axis: for a perspective pass the
 //! clip-space w (the view depth), for an orthographic one the clip-space z
 //! (the stored depth itself). A pass whose matrix has skewed axes, an
@@ -33,11 +40,13 @@
 use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3, Vec4};
 
+use super::gpu_types::GpuCullView;
 use super::parallel;
 
-/// In which passes exact spheres hidden behind other exact spheres are left
-/// out. No sample changes either way; what differs is the CPU the test costs
-/// against the GPU it saves (docs/performance.md, "Occlusion culling"). In
+/// In which passes exact spheres hidden behind other exact spheres are
+/// culled (where the test runs: [`OcclusionDevice`]). No sample changes
+/// either way; what differs is what the test costs against the GPU it saves
+/// (docs/performance.md, "Occlusion culling"). In
 /// the shadow maps, seen along the light through every layer of a crowd at
 /// a shadow map's resolution, the saving is large. In the lit pass the
 /// front-to-back order already rejects most hidden fragments early, but not
@@ -53,6 +62,23 @@ pub enum OcclusionCulling {
     /// Culled in the shadow maps and the lit pass (the default).
     #[default]
     Everywhere,
+}
+
+/// Where the test runs. Either way it is the same test and no sample
+/// changes; what differs is who pays for it.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum OcclusionDevice {
+    /// On the CPU, in parallel over the compute pool, the culled passes'
+    /// instances uploaded without the hidden spheres
+    /// ([`Culler::cull`]).
+    Cpu,
+    /// On the GPU (the default where the adapter has compute shaders): a
+    /// compute pass per frame over every culled pass
+    /// (`shaders/cull.wgsl`, `render::gpu_occlusion`) flags each hidden
+    /// sphere's instance slot, and the vertex shaders collapse its polygon.
+    /// The CPU only fits each pass's grid from a sample of 64 spheres.
+    #[default]
+    Gpu,
 }
 
 /// Tile columns of a pass's grid at most; its rows follow the pass's
@@ -84,13 +110,13 @@ pub const REST_FRAMES: u32 = 30;
 /// Fraction of the radius of the disk through a sphere's centre that a lit
 /// pass counts as covered: slack for the sample rays' reconstruction and the
 /// radius's rounding on the GPU.
-const LIT_DISK: f32 = 0.98;
+pub const LIT_DISK: f32 = 0.98;
 
 /// The same for a shadow map (at most: it also stays two texels inside the
 /// rim), whose slope-scaled bias grows without bound toward the silhouette;
 /// the disk's key is the sphere's front at its edge plus that bias there.
 /// 0.9 left out the most of the test crowd's casters of 0.7, 0.8 and 0.9.
-const SHADOW_DISK: f32 = 0.9;
+pub const SHADOW_DISK: f32 = 0.9;
 
 /// A shadow pass's depth bias as its pipeline writes it (see `shadow.wgsl`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -271,6 +297,43 @@ impl CullView {
     /// The grid's size: columns, rows.
     pub fn grid(&self) -> (u32, u32) {
         (self.columns, self.rows)
+    }
+
+    /// The view as `cull.wgsl` reads it: its grid's tiles from `first_tile`
+    /// of the tiles buffer, its exact spheres the instances of the `runs`
+    /// (first, count).
+    pub fn gpu(&self, first_tile: u32, runs: [(u32, u32); 2]) -> GpuCullView {
+        let bias = self.bias.unwrap_or(ShadowBias {
+            constant: 0.0,
+            slope: 0.0,
+            texels: 0,
+        });
+        let [right, up, forward] = self.basis.map(|v| v.extend(0.0));
+        let [(sx, ox), (sy, oy)] = self.tan_to_ndc;
+        GpuCullView {
+            clip_from_world: self.clip_from_world,
+            eye: self.eye.map_or(Vec4::ZERO, |e| e.extend(1.0)),
+            right,
+            up,
+            forward,
+            tan_to_ndc: Vec4::new(sx, ox, sy, oy),
+            across_x: self.across[0],
+            across_y: self.across[1],
+            key_per_unit: self.key_per_unit,
+            depth_a: self.depth.0,
+            depth_b: self.depth.1,
+            bias_constant: bias.constant,
+            bias_slope: bias.slope,
+            bias_texels: bias.texels,
+            columns: self.columns,
+            rows: self.rows,
+            first_tile,
+            count: runs[0].1 + runs[1].1,
+            first0: runs[0].0,
+            count0: runs[0].1,
+            first1: runs[1].0,
+            count1: runs[1].1,
+        }
     }
 
     /// NDC depth at `key`.
@@ -531,6 +594,12 @@ pub fn ordered(key: f32) -> u32 {
     }
 }
 
+/// The cross of rectangles a covering disk lowers ([`OcclusionGrid::cover`]):
+/// half-sizes of (WIDE, NARROW) and (NARROW, WIDE) of the ellipse's radii.
+pub const CROSS_WIDE: f32 = 0.851;
+/// See [`CROSS_WIDE`].
+pub const CROSS_NARROW: f32 = 0.526;
+
 /// Tiles a side of a block of [`OcclusionGrid`]'s coarse level.
 const BLOCK: u32 = 4;
 
@@ -584,12 +653,10 @@ impl OcclusionGrid {
     /// the cross covers most of an ellipse: 79 % of it, against a square's 64 %).
     /// Two loops over whole rows each, no square root per row.
     pub fn cover(&mut self, shape: &TileShape, key: u32) {
-        const WIDE: f32 = 0.851;
-        const NARROW: f32 = 0.526;
         let radii = shape.radii;
         for half in [
-            radii * glam::Vec2::new(WIDE, NARROW),
-            radii * glam::Vec2::new(NARROW, WIDE),
+            radii * glam::Vec2::new(CROSS_WIDE, CROSS_NARROW),
+            radii * glam::Vec2::new(CROSS_NARROW, CROSS_WIDE),
         ] {
             let (lo, hi) = (shape.centre - half, shape.centre + half);
             let x0 = ceil(lo.x).max(0) as usize;

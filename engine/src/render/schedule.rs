@@ -32,6 +32,8 @@ pub enum RenderSet {
     Begin,
     /// Components → `Gpu*` uploads, targets, pipelines, bind groups, in [`PrepareSet`] order.
     Prepare,
+    /// The GPU's occlusion test of exact spheres, before any pass draws them.
+    Cull,
     /// One depth pass per shadow map.
     Shadow,
     /// The lit ripple pass into the frame's output.
@@ -87,6 +89,7 @@ impl Plugin for SchedulePlugin {
                     RenderSet::Need,
                     RenderSet::Begin,
                     RenderSet::Prepare,
+                    RenderSet::Cull,
                     RenderSet::Shadow,
                     RenderSet::Lit,
                     RenderSet::Overlay,

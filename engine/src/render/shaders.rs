@@ -70,6 +70,12 @@ pub const COMPUTE_MODULE: ShaderEntry = ShaderEntry {
     file: shader_file!("compute.wgsl"),
 };
 
+/// The GPU's occlusion test of exact spheres (`cover`, `test`).
+pub const CULL_MODULE: ShaderEntry = ShaderEntry {
+    name: "cull",
+    file: shader_file!("cull.wgsl"),
+};
+
 /// The render-scale upscale: one full-screen triangle.
 pub const UPSCALE_MODULE: ShaderEntry = ShaderEntry {
     name: "upscale",
@@ -77,7 +83,7 @@ pub const UPSCALE_MODULE: ShaderEntry = ShaderEntry {
 };
 
 /// Every module.
-pub const MODULES: &[ShaderEntry] = &[SHADOW_MODULE, LIT_MODULE, COMPUTE_MODULE, UPSCALE_MODULE];
+pub const MODULES: &[ShaderEntry] = &[SHADOW_MODULE, LIT_MODULE, COMPUTE_MODULE, CULL_MODULE, UPSCALE_MODULE];
 
 /// A shader that does not compose, with naga_oil's report (file, line, what is wrong).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

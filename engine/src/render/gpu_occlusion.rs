@@ -1,0 +1,318 @@
+//! [`RenderSet::Cull`]: the occlusion test of exact spheres on the GPU
+//! ([`OcclusionDevice::Gpu`], the default where compute shaders exist). The
+//! batches plan it ([`Batches::gpu_plan`]: per culled pass its view, grid
+//! and runs of instances); this pass records it before any pass draws:
+//!
+//! 1. the tiles buffer cleared (each view's hidden count, then every grid);
+//! 2. `cover`: every culled pass's exact spheres lower their tiles' keys;
+//! 3. `test`: each sphere whose rectangle lies on nearer tiles gets
+//!    [`HIDDEN_INSTANCE`] set in its instance slot, the others it cleared,
+//!    and the hidden are counted per view.
+//!
+//! The draws are the batches as built; the vertex shaders collapse a flagged
+//! sphere's polygon, so the instances keep their order and no sample changes
+//! (`tests/exact_spheres.rs` compares the frames bit for bit). The counts
+//! are copied to a readback buffer and mapped after submit; a frame that
+//! waits for its capture has them at once, others a frame or two late
+//! ([`OcclusionCounts`], and [`Work::occluded`] of the frame that reads
+//! them).
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+use bevy_ecs::prelude::*;
+
+use super::batches::{Batches, GPU_COUNTERS};
+use super::bindings;
+use super::capture::finish_capture;
+use super::context::GpuContext;
+use super::data::{FrameCount, FrameEncoder, Work};
+use super::gpu_types::GpuCullView;
+#[cfg(doc)]
+use super::gpu_types::HIDDEN_INSTANCE;
+use super::objects::ObjectBuffer;
+#[cfg(doc)]
+use super::occlusion::OcclusionDevice;
+use super::schedule::RenderSet;
+use super::shaders;
+use super::timing::GpuTimer;
+use super::upload::DirtyUpload;
+use crate::app::{App, Plugin, Render};
+
+/// Threads per workgroup (`WORKGROUP_SIZE` in `cull.wgsl`).
+pub const WORKGROUP_SIZE: u32 = 64;
+
+/// Workgroups a dispatch has at most along x; a pass with more spheres than
+/// its threads loops over them in the shader.
+pub const MAX_GROUPS: u32 = 65_535;
+
+/// Adds the GPU occlusion test where the adapter has compute shaders
+/// (without them the batches test on the CPU).
+pub struct GpuOcclusionPlugin;
+
+impl Plugin for GpuOcclusionPlugin {
+    fn build(&self, app: &mut App) {
+        let ctx = app.world.resource::<GpuContext>().clone();
+        app.world.init_resource::<OcclusionCounts>();
+        if !ctx.supports_compute() {
+            return;
+        }
+        let objects = app.world.resource::<ObjectBuffer>();
+        let occlusion = GpuOcclusion::new(&ctx, &objects.layout);
+        app.insert_resource(occlusion);
+        app.add_systems(Render, record_occlusion.in_set(RenderSet::Cull));
+        app.add_systems(
+            Render,
+            (map_counts.before(finish_capture), collect_counts.after(finish_capture)).in_set(RenderSet::Readback),
+        );
+    }
+}
+
+/// Hidden exact spheres per pass, as the GPU counted them.
+#[derive(Resource, Debug, Default, Clone, PartialEq, Eq)]
+pub struct OcclusionCounts {
+    /// The frame they were counted in (0: none yet).
+    pub frame: u64,
+    /// (pass, hidden): pass 0 is the lit pass, 1 + k shadow layer k; only
+    /// the passes tested that frame.
+    pub hidden: Vec<(usize, u32)>,
+}
+
+impl OcclusionCounts {
+    /// Hidden spheres in `pass` (0 when it was not tested).
+    pub fn of(&self, pass: usize) -> u32 {
+        self.hidden.iter().find(|(p, _)| *p == pass).map_or(0, |(_, n)| *n)
+    }
+
+    /// Hidden spheres over every pass.
+    pub fn total(&self) -> u32 {
+        self.hidden.iter().map(|(_, n)| n).sum()
+    }
+}
+
+const FREE: u8 = 0;
+const MAPPING: u8 = 1;
+const MAPPED: u8 = 2;
+const FAILED: u8 = 3;
+
+/// The test's pipelines and buffers.
+#[derive(Resource)]
+pub struct GpuOcclusion {
+    layout: wgpu::BindGroupLayout,
+    cover: wgpu::ComputePipeline,
+    test: wgpu::ComputePipeline,
+    views: DirtyUpload<GpuCullView>,
+    tiles: wgpu::Buffer,
+    /// Words `tiles` holds.
+    tiles_words: u32,
+    readback: wgpu::Buffer,
+    state: Arc<AtomicU8>,
+    /// The frame and passes copied into `readback` this frame, to be mapped
+    /// after submit; then those being mapped.
+    copied: Option<(u64, Vec<usize>)>,
+    mapping: Option<(u64, Vec<usize>)>,
+}
+
+fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+fn tiles_buffer(ctx: &GpuContext, words: u32) -> wgpu::Buffer {
+    ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("occlusion tiles"),
+        size: u64::from(words) * 4,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+impl GpuOcclusion {
+    /// The pipelines, over `objects` (group 1, as in the passes).
+    pub fn new(ctx: &GpuContext, objects: &wgpu::BindGroupLayout) -> Self {
+        let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("occlusion layout"),
+            entries: &[
+                storage(bindings::cull::VIEWS, true),
+                storage(bindings::cull::TILES, false),
+                storage(bindings::cull::INSTANCES, false),
+            ],
+        });
+        let pipeline_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("occlusion pipeline layout"),
+            bind_group_layouts: &[Some(&layout), Some(objects)],
+            immediate_size: 0,
+        });
+        let module = shaders::CULL_MODULE.create(&ctx.device, ctx.shader_features());
+        let pipeline = |entry: &str| {
+            ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(&pipeline_layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let words = GPU_COUNTERS * 2;
+        Self {
+            cover: pipeline("cover"),
+            test: pipeline("test"),
+            layout,
+            views: DirtyUpload::new(ctx, "occlusion views", wgpu::BufferUsages::STORAGE, 4),
+            tiles: tiles_buffer(ctx, words),
+            tiles_words: words,
+            readback: ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("occlusion counts"),
+                size: u64::from(GPU_COUNTERS) * 4,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }),
+            state: Arc::new(AtomicU8::new(FREE)),
+            copied: None,
+            mapping: None,
+        }
+    }
+}
+
+/// What [`record_occlusion`] reads.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct CullInputs<'w> {
+    ctx: Res<'w, GpuContext>,
+    batches: Res<'w, Batches>,
+    objects: Res<'w, ObjectBuffer>,
+    frame: Res<'w, FrameCount>,
+}
+
+/// Records this frame's test (clear, `cover`, `test`) and the copy of its
+/// counts, when the batches planned one.
+pub fn record_occlusion(
+    inputs: CullInputs,
+    mut occlusion: ResMut<GpuOcclusion>,
+    mut encoder: ResMut<FrameEncoder>,
+    mut timer: ResMut<GpuTimer>,
+    mut work: MessageWriter<Work>,
+) {
+    let CullInputs {
+        ctx,
+        batches,
+        objects,
+        frame,
+    } = inputs;
+    let plan = &batches.gpu_plan;
+    let Some(encoder) = encoder.get() else { return };
+    if plan.views.is_empty() {
+        return;
+    }
+    let occlusion = &mut *occlusion;
+    let mut done = occlusion.views.write(&ctx, &plan.views, false);
+    if plan.words > occlusion.tiles_words {
+        occlusion.tiles_words = plan.words.next_power_of_two();
+        occlusion.tiles = tiles_buffer(&ctx, occlusion.tiles_words);
+        done.resources_created += 1;
+    }
+    let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("occlusion"),
+        layout: &occlusion.layout,
+        entries: &[
+            wgpu::BindGroupEntry {
+                binding: bindings::cull::VIEWS,
+                resource: occlusion.views.buffer().as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: bindings::cull::TILES,
+                resource: occlusion.tiles.as_entire_binding(),
+            },
+            wgpu::BindGroupEntry {
+                binding: bindings::cull::INSTANCES,
+                resource: batches.instances.buffer().as_entire_binding(),
+            },
+        ],
+    });
+    encoder.clear_buffer(&occlusion.tiles, 0, Some(u64::from(plan.words) * 4));
+    let most = plan.views.iter().map(|v| v.count).max().unwrap_or(0);
+    let groups = most.div_ceil(WORKGROUP_SIZE).clamp(1, MAX_GROUPS);
+    let passes = plan.views.len() as u32;
+    {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("occlusion"),
+            timestamp_writes: timer.compute_pass("cull"),
+        });
+        pass.set_bind_group(bindings::group::CULL, &bind_group, &[]);
+        pass.set_bind_group(bindings::group::OBJECT, &objects.bind_group, &[]);
+        pass.set_pipeline(&occlusion.cover);
+        pass.dispatch_workgroups(groups, passes, 1);
+        pass.set_pipeline(&occlusion.test);
+        pass.dispatch_workgroups(groups, passes, 1);
+    }
+    done.passes += 1;
+    done.dispatches += 2;
+    if occlusion.state.load(Ordering::Acquire) == FREE && occlusion.mapping.is_none() {
+        encoder.copy_buffer_to_buffer(&occlusion.tiles, 0, &occlusion.readback, 0, u64::from(passes) * 4);
+        occlusion.copied = Some((frame.0, plan.passes.clone()));
+        done.readbacks_recorded += 1;
+    }
+    work.write(done);
+}
+
+/// Readback, after submit: starts mapping the counts this frame copied.
+pub fn map_counts(mut occlusion: ResMut<GpuOcclusion>) {
+    let occlusion = &mut *occlusion;
+    let Some(copied) = occlusion.copied.take() else { return };
+    occlusion.state.store(MAPPING, Ordering::Release);
+    let state = occlusion.state.clone();
+    occlusion.readback.map_async(wgpu::MapMode::Read, .., move |r| {
+        state.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
+    });
+    occlusion.mapping = Some(copied);
+}
+
+/// Readback, after the capture (whose wait completes a mapping started in
+/// the same frame): the counts, once mapped, into [`OcclusionCounts`] and
+/// [`Work::occluded`]. Never waits.
+pub fn collect_counts(
+    ctx: Res<GpuContext>,
+    mut occlusion: ResMut<GpuOcclusion>,
+    mut counts: ResMut<OcclusionCounts>,
+    mut work: MessageWriter<Work>,
+) {
+    let occlusion = &mut *occlusion;
+    if occlusion.mapping.is_none() {
+        return;
+    }
+    if occlusion.state.load(Ordering::Acquire) == MAPPING {
+        let _ = ctx.device.poll(wgpu::PollType::Poll);
+    }
+    match occlusion.state.load(Ordering::Acquire) {
+        MAPPED => {
+            let Some((frame, passes)) = occlusion.mapping.take() else {
+                return;
+            };
+            if let Ok(view) = occlusion.readback.get_mapped_range(..) {
+                let word = |i: usize| bytemuck::pod_read_unaligned::<u32>(&view[i * 4..i * 4 + 4]);
+                counts.frame = frame;
+                counts.hidden = passes.iter().enumerate().map(|(i, &p)| (p, word(i))).collect();
+            }
+            occlusion.readback.unmap();
+            occlusion.state.store(FREE, Ordering::Release);
+            work.write(Work {
+                occluded: counts.total(),
+                readbacks: 1,
+                ..Work::default()
+            });
+        }
+        FAILED => {
+            occlusion.mapping = None;
+            occlusion.state.store(FREE, Ordering::Release);
+        }
+        _ => {}
+    }
+}
