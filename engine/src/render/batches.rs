@@ -421,11 +421,22 @@ fn plan_gpu(batches: &mut Batches, draws: &DrawList, views: &[Option<CullView>],
         let item = draws.items.get(slot as usize).filter(|d| d.slot == slot)?;
         (item.mesh == MeshKey::SphereExact).then(|| item.centre.extend(item.radius))
     };
+    let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
+    batches.gpu_plan = plan(passes, views, slots, bounds);
+}
+
+/// [`plan_gpu`]'s plan over each pass's built batches (`passes`, beside
+/// `views`), whose slots index `slots`; `bounds(slot)` is a slot's sphere.
+fn plan<'a>(
+    passes: impl Iterator<Item = &'a Vec<Batch>>,
+    views: &[Option<CullView>],
+    slots: &[GpuInstance],
+    bounds: impl Fn(u32) -> Option<glam::Vec4>,
+) -> GpuCullPlan {
     let mut plan = GpuCullPlan {
         words: GPU_COUNTERS,
         ..GpuCullPlan::default()
     };
-    let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
     for (pass, (built, view)) in passes.zip(views).enumerate() {
         let Some(view) = view else { continue };
         let runs: Vec<(u32, u32)> = built
@@ -454,7 +465,7 @@ fn plan_gpu(batches: &mut Batches, draws: &DrawList, views: &[Option<CullView>],
     if plan.views.is_empty() {
         plan.words = 0;
     }
-    batches.gpu_plan = plan;
+    plan
 }
 
 /// Orders the instances of each pass's batches nearest first along its
@@ -590,6 +601,7 @@ impl InstancedDraws<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::math::look_at;
 
     fn sphere(bands: u32) -> MeshKey {
         MeshKey::Sphere { lat: bands, lon: bands }
@@ -619,5 +631,51 @@ mod tests {
                 (sphere(16), 5, 2, true)
             ]
         );
+    }
+
+    #[test]
+    fn the_gpu_plan_takes_each_culled_pass_with_enough_exact_spheres_and_packs_their_grids() {
+        let exact = |first, count, ripple| Batch {
+            mesh: MeshKey::SphereExact,
+            ripple,
+            first,
+            count,
+        };
+        let mesh = |first, count| Batch {
+            mesh: sphere(16),
+            ripple: false,
+            first,
+            count,
+        };
+        // Slots 0..300 are exact spheres on a line in front of the camera;
+        // the lit pass has a mesh batch and both variants, layer 0 too few
+        // exact spheres, layer 1 enough, layer 2 no view.
+        let lit = vec![mesh(0, 5), exact(5, 100, false), exact(105, 50, true)];
+        let few = vec![exact(155, occlusion::MIN_SPHERES as u32 - 1, false)];
+        let enough = vec![exact(200, 100, false)];
+        let unviewed = vec![exact(0, 300, false)];
+        let passes = [lit, few, enough, unviewed];
+        let slots: Vec<GpuInstance> = (0..300).collect();
+        let bounds = |s: u32| Some(glam::Vec3::new(s as f32 * 0.01 - 1.5, 0.0, 0.0).extend(0.05));
+        let clip = glam::camera::rh::proj::directx::perspective(0.8, 16.0 / 9.0, 0.1, 100.0)
+            * look_at(glam::Vec3::new(0.0, 0.0, -10.0), glam::Vec3::ZERO, glam::Vec3::Y);
+        let view = CullView::perspective(clip, glam::Vec3::new(0.0, 0.0, -10.0));
+        assert!(view.is_some());
+        let views = [view, view, view, None];
+        let p = plan(passes.iter(), &views, &slots, bounds);
+        assert_eq!(p.passes, [0, 2], "the lit pass and layer 1");
+        let (a, b) = (p.views[0], p.views[1]);
+        assert_eq!(
+            (a.first0, a.count0, a.first1, a.count1, a.count),
+            (5, 100, 105, 50, 150)
+        );
+        assert_eq!((b.first0, b.count0, b.count1, b.count), (200, 100, 0, 100));
+        // The grids follow the counters and each other, and fill the words.
+        assert_eq!(a.first_tile, GPU_COUNTERS);
+        assert_eq!(b.first_tile, a.first_tile + a.columns * a.rows);
+        assert_eq!(p.words, b.first_tile + b.columns * b.rows);
+        // Nothing to cull: no plan at all, and no tiles.
+        let none = plan(passes.iter(), &[None, None, None, None], &slots, bounds);
+        assert_eq!(none, GpuCullPlan::default());
     }
 }
