@@ -7,15 +7,13 @@
 //! The CPU never waits for it inside a frame: [`collect_compute`] polls. A
 //! caller that needs the values now calls [`ComputeJob::wait`].
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU8, Ordering};
-
 use bevy_ecs::prelude::*;
 
 use super::bindings;
 use super::capture::finish_capture;
 use super::context::GpuContext;
 use super::data::{FrameEncoder, FrameNeed, RenderSettings, Work};
+use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use super::shaders;
 use super::timing::GpuTimer;
@@ -48,11 +46,6 @@ impl Plugin for ComputePlugin {
     }
 }
 
-const IDLE: u8 = 0;
-const MAPPING: u8 = 1;
-const MAPPED: u8 = 2;
-const FAILED: u8 = 3;
-
 #[derive(Debug, PartialEq, Eq)]
 enum JobState {
     /// Nothing in flight.
@@ -74,7 +67,7 @@ pub struct ComputeJob {
     storage: wgpu::Buffer,
     readback: wgpu::Buffer,
     state: JobState,
-    flag: Arc<AtomicU8>,
+    flag: MapFlag,
 }
 
 /// The job's last result, read back from the GPU.
@@ -161,7 +154,7 @@ impl ComputeJob {
             storage,
             readback,
             state: JobState::Idle,
-            flag: Arc::new(AtomicU8::new(IDLE)),
+            flag: MapFlag::default(),
         }
     }
 
@@ -186,11 +179,7 @@ impl ComputeJob {
     }
 
     fn start_mapping(&mut self) {
-        self.flag.store(MAPPING, Ordering::Release);
-        let flag = self.flag.clone();
-        self.readback.map_async(wgpu::MapMode::Read, .., move |r| {
-            flag.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
-        });
+        self.flag.start(&self.readback);
         self.state = JobState::Mapping;
     }
 
@@ -212,26 +201,27 @@ impl ComputeJob {
         if let Err(e) = ctx.device.poll(poll) {
             log::error!("polling the device for the compute readback failed: {e}");
         }
-        match self.flag.load(Ordering::Acquire) {
-            MAPPED => {
+        match self.flag.state() {
+            MapState::Mapped => {
                 let values = self
                     .readback
                     .get_mapped_range(..)
                     .map(|view| bytemuck::cast_slice::<u8, u32>(&view).to_vec())
                     .map_err(|e| log::error!("compute readback: {e}"))
                     .ok();
-                self.readback.unmap();
+                self.flag.unmap(&self.readback);
                 self.state = JobState::Idle;
                 work.readbacks += 1;
                 values
             }
-            FAILED => {
+            MapState::Failed => {
                 log::error!("compute readback mapping failed; the job will run again");
+                self.flag.release();
                 self.state = JobState::Idle;
                 self.dirty = true;
                 None
             }
-            _ => None,
+            MapState::Free | MapState::Mapping => None,
         }
     }
 

@@ -17,9 +17,6 @@
 //! ([`OcclusionCounts`], and [`Work::occluded`] of the frame that reads
 //! them).
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU8, Ordering};
-
 use bevy_ecs::prelude::*;
 
 use super::batches::{Batches, GPU_COUNTERS};
@@ -33,6 +30,7 @@ use super::gpu_types::HIDDEN_INSTANCE;
 use super::objects::ObjectBuffer;
 #[cfg(doc)]
 use super::occlusion::OcclusionDevice;
+use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use super::shaders;
 use super::timing::GpuTimer;
@@ -90,11 +88,6 @@ impl OcclusionCounts {
     }
 }
 
-const FREE: u8 = 0;
-const MAPPING: u8 = 1;
-const MAPPED: u8 = 2;
-const FAILED: u8 = 3;
-
 /// The test's pipelines and buffers.
 #[derive(Resource)]
 pub struct GpuOcclusion {
@@ -106,7 +99,7 @@ pub struct GpuOcclusion {
     /// Words `tiles` holds.
     tiles_words: u32,
     readback: wgpu::Buffer,
-    state: Arc<AtomicU8>,
+    state: MapFlag,
     /// The frame and passes copied into `readback` this frame, to be mapped
     /// after submit; then those being mapped.
     copied: Option<(u64, Vec<usize>)>,
@@ -176,7 +169,7 @@ impl GpuOcclusion {
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             }),
-            state: Arc::new(AtomicU8::new(FREE)),
+            state: MapFlag::default(),
             copied: None,
             mapping: None,
         }
@@ -255,7 +248,7 @@ pub fn record_occlusion(
     }
     done.passes += 1;
     done.dispatches += 2;
-    if occlusion.state.load(Ordering::Acquire) == FREE && occlusion.mapping.is_none() {
+    if occlusion.state.state() == MapState::Free && occlusion.mapping.is_none() {
         encoder.copy_buffer_to_buffer(&occlusion.tiles, 0, &occlusion.readback, 0, u64::from(passes) * 4);
         occlusion.copied = Some((frame.0, plan.passes.clone()));
         done.readbacks_recorded += 1;
@@ -267,11 +260,7 @@ pub fn record_occlusion(
 pub fn map_counts(mut occlusion: ResMut<GpuOcclusion>) {
     let occlusion = &mut *occlusion;
     let Some(copied) = occlusion.copied.take() else { return };
-    occlusion.state.store(MAPPING, Ordering::Release);
-    let state = occlusion.state.clone();
-    occlusion.readback.map_async(wgpu::MapMode::Read, .., move |r| {
-        state.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
-    });
+    occlusion.state.start(&occlusion.readback);
     occlusion.mapping = Some(copied);
 }
 
@@ -288,11 +277,11 @@ pub fn collect_counts(
     if occlusion.mapping.is_none() {
         return;
     }
-    if occlusion.state.load(Ordering::Acquire) == MAPPING {
+    if occlusion.state.state() == MapState::Mapping {
         let _ = ctx.device.poll(wgpu::PollType::Poll);
     }
-    match occlusion.state.load(Ordering::Acquire) {
-        MAPPED => {
+    match occlusion.state.state() {
+        MapState::Mapped => {
             let Some((frame, passes)) = occlusion.mapping.take() else {
                 return;
             };
@@ -301,18 +290,17 @@ pub fn collect_counts(
                 counts.frame = frame;
                 counts.hidden = passes.iter().enumerate().map(|(i, &p)| (p, word(i))).collect();
             }
-            occlusion.readback.unmap();
-            occlusion.state.store(FREE, Ordering::Release);
+            occlusion.state.unmap(&occlusion.readback);
             work.write(Work {
                 occluded: counts.total(),
                 readbacks: 1,
                 ..Work::default()
             });
         }
-        FAILED => {
+        MapState::Failed => {
             occlusion.mapping = None;
-            occlusion.state.store(FREE, Ordering::Release);
+            occlusion.state.release();
         }
-        _ => {}
+        MapState::Free | MapState::Mapping => {}
     }
 }

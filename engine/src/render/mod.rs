@@ -8,7 +8,7 @@
 //! The modules depend on each other one way (a test checks there is no
 //! cycle): [`data`] (settings, target, encoder, need, work) and the device
 //! ([`context`]) at the bottom; [`upload`], [`gpu_types`], [`bindings`],
-//! [`shaders`], [`exact`] (the exact spheres' pipeline pieces),
+//! [`shaders`], [`readback`] (mapping a readback buffer), [`exact`] (the exact spheres' pipeline pieces),
 //! [`draw_order`] (instances nearest first), [`occlusion`] (exact spheres
 //! hidden by nearer ones) and [`parallel`] (per-object work over the
 //! compute pool) beside them; then the prepare steps in their
@@ -40,6 +40,7 @@ pub mod occlusion;
 pub mod overlay;
 pub mod parallel;
 pub mod quality;
+pub mod readback;
 pub mod scale;
 pub mod schedule;
 pub mod shaders;

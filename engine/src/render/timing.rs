@@ -5,14 +5,12 @@
 //! adapter has no timestamp queries, or every readback buffer is still in
 //! flight, the frame is simply not timed.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU8, Ordering};
-
 use bevy_ecs::prelude::*;
 
 use super::capture::encode_capture;
 use super::context::GpuContext;
 use super::data::{FrameCount, FrameEncoder};
+use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use crate::app::{App, Plugin, Render};
 
@@ -36,14 +34,9 @@ pub const MAX_TIMED_PASSES: usize = 16;
 /// Readback buffers in flight: timings arrive this many frames late at most.
 const RING: usize = 3;
 
-const FREE: u8 = 0;
-const MAPPING: u8 = 1;
-const MAPPED: u8 = 2;
-const FAILED: u8 = 3;
-
 struct Readback {
     buffer: wgpu::Buffer,
-    state: Arc<AtomicU8>,
+    state: MapFlag,
     /// Labels of the passes resolved into it, in slot order; empty when free.
     labels: Vec<&'static str>,
     /// The frame it measured.
@@ -124,7 +117,7 @@ impl GpuTimer {
                         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                         mapped_at_creation: false,
                     }),
-                    state: Arc::new(AtomicU8::new(FREE)),
+                    state: MapFlag::default(),
                     labels: Vec::new(),
                     frame: 0,
                     pending: false,
@@ -185,7 +178,7 @@ pub fn begin_timing(mut timer: ResMut<GpuTimer>) {
     timer.current = timer
         .ring
         .iter()
-        .position(|r| r.state.load(Ordering::Acquire) == FREE && r.labels.is_empty());
+        .position(|r| r.state.state() == MapState::Free && r.labels.is_empty());
 }
 
 /// Submit, before the queue submission: resolve the frame's timestamps into its readback buffer.
@@ -217,21 +210,17 @@ pub fn collect_timing(ctx: Res<GpuContext>, mut timer: ResMut<GpuTimer>, mut tim
     for readback in &mut timer.ring {
         if readback.pending {
             readback.pending = false;
-            readback.state.store(MAPPING, Ordering::Release);
-            let state = readback.state.clone();
-            readback.buffer.map_async(wgpu::MapMode::Read, .., move |r| {
-                state.store(if r.is_ok() { MAPPED } else { FAILED }, Ordering::Release);
-            });
+            readback.state.start(&readback.buffer);
             started = true;
         }
     }
-    if started || timer.ring.iter().any(|r| r.state.load(Ordering::Acquire) == MAPPING) {
+    if started || timer.ring.iter().any(|r| r.state.state() == MapState::Mapping) {
         let _ = ctx.device.poll(wgpu::PollType::Poll);
     }
     let mut newest: Option<GpuTimings> = None;
     for readback in &mut timer.ring {
-        match readback.state.load(Ordering::Acquire) {
-            MAPPED => {
+        match readback.state.state() {
+            MapState::Mapped => {
                 if let Ok(view) = readback.buffer.get_mapped_range(..) {
                     let tick = |i: usize| bytemuck::pod_read_unaligned::<u64>(&view[i * 8..i * 8 + 8]);
                     let passes = readback
@@ -251,15 +240,14 @@ pub fn collect_timing(ctx: Res<GpuContext>, mut timer: ResMut<GpuTimer>, mut tim
                         });
                     }
                 }
-                readback.buffer.unmap();
+                readback.state.unmap(&readback.buffer);
                 readback.labels.clear();
-                readback.state.store(FREE, Ordering::Release);
             }
-            FAILED => {
+            MapState::Failed => {
                 readback.labels.clear();
-                readback.state.store(FREE, Ordering::Release);
+                readback.state.release();
             }
-            _ => {}
+            MapState::Free | MapState::Mapping => {}
         }
     }
     if let Some(newest) = newest
