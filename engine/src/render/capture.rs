@@ -4,13 +4,11 @@
 //! capture of an unchanged frame hands back the pixels of the last drawn
 //! frame when it was captured, and needs a frame drawn when it was not.
 
-use std::sync::Arc;
-use std::sync::atomic::{AtomicU8, Ordering};
-
 use bevy_ecs::prelude::*;
 
 use super::context::GpuContext;
 use super::data::{FrameEncoder, FrameNeed, FrameTarget, NeedReason, Work};
+use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use crate::app::{App, Plugin, Render};
 use crate::core::color::linear_to_srgb;
@@ -210,11 +208,8 @@ pub fn finish_capture(
         return;
     };
 
-    let flag = Arc::new(AtomicU8::new(0));
-    let done = flag.clone();
-    buffer.map_async(wgpu::MapMode::Read, .., move |r| {
-        done.store(if r.is_ok() { 1 } else { 2 }, Ordering::Release);
-    });
+    let flag = MapFlag::default();
+    flag.start(&buffer);
     let waited = ctx.device.poll(wgpu::PollType::wait_indefinitely());
     work.write(Work {
         gpu_waits: 1,
@@ -224,7 +219,7 @@ pub fn finish_capture(
         log::error!("waiting for the capture failed: {e}");
         return;
     }
-    if flag.load(Ordering::Acquire) != 1 {
+    if flag.state() != MapState::Mapped {
         log::error!("mapping the capture buffer failed");
         return;
     }

@@ -1,7 +1,8 @@
 //! The one way a readback buffer is mapped: [`MapFlag`] starts
 //! `map_async` and tells, without waiting, whether the mapping finished.
-//! The pass timings, the compute job and the GPU's occlusion counts each
-//! keep their own buffers and decide when to poll; this is what they share.
+//! The pass timings, the compute job, the GPU's occlusion counts and the
+//! captures each keep their own buffers and decide when to poll (only a
+//! capture waits); this is what they share.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU8, Ordering};
