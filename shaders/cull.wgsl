@@ -8,6 +8,11 @@
 //          its threshold gets HIDDEN set in its instance slot, every other
 //          its flag cleared; the vertex shaders collapse a hidden sphere's
 //          polygon. Each pass's hidden spheres are counted in tiles[its view].
+//   tally, offsets, pack: where the pass draws indirectly, each run's
+//          unhidden slots copied, in order, to the front of the same range
+//          of `packed`, and the run's instance count written into `draws`
+//          (a stable compaction: per block of 256 a count, then each run's
+//          blocks scanned, then each block's slots scattered).
 // A tile holds the bitwise complement of the ordered key (see `ordered`) and
 // keeps the greatest, so a cleared buffer (zeros) means "nothing covers it".
 // Rust twin: engine::render::gpu_types::GpuCullView, built by
@@ -47,6 +52,8 @@ struct CullView {
     count0: u32,
     first1: u32,
     count1: u32,
+    // Its first block sum in `blocks` (pack).
+    first_block: u32,
 }
 
 @group(0) @binding(0) var<storage, read> views: array<CullView>;
@@ -54,6 +61,13 @@ struct CullView {
 // passes' grids (CullView::first_tile).
 @group(0) @binding(1) var<storage, read_write> tiles: array<atomic<u32>>;
 @group(0) @binding(2) var<storage, read_write> instances: array<u32>;
+// The unhidden slots of each run, packed to the front of its range.
+@group(0) @binding(3) var<storage, read_write> packed: array<u32>;
+// Per view, a count and then an offset per block of its runs.
+@group(0) @binding(4) var<storage, read_write> blocks: array<u32>;
+// Per view and run, an indirect draw's (vertex count, instance count,
+// first vertex, first instance); the CPU writes it, `offsets` the count.
+@group(0) @binding(5) var<storage, read_write> draws: array<u32>;
 
 // Fractions of the disk through the centre counted as covered (Rust:
 // LIT_DISK, SHADOW_DISK) and the cross's rectangles (OcclusionGrid::cover).
@@ -290,5 +304,120 @@ fn test_one(v: CullView, view_index: u32, i: u32) {
     instances[at] = select(slot, slot | HIDDEN, hide);
     if hide {
         atomicAdd(&tiles[view_index], 1u);
+    }
+}
+
+// Slots per block of the compaction (Rust: gpu_occlusion::PACK_BLOCK).
+const PACK_BLOCK: u32 = 256u;
+
+var<workgroup> shown: atomic<u32>;
+var<workgroup> sums: array<u32, 256>;
+
+fn blocks_of(count: u32) -> u32 {
+    return (count + PACK_BLOCK - 1u) / PACK_BLOCK;
+}
+
+// Block b of a view (run 0's blocks, then run 1's): its run, and the index
+// in the run of its thread t's slot.
+struct BlockSlot {
+    run: u32,
+    index: u32,
+    // Whether that slot exists and is not hidden.
+    shown: bool,
+    slot: u32,
+}
+
+fn block_slot(v: CullView, b: u32, t: u32) -> BlockSlot {
+    let blocks0 = blocks_of(v.count0);
+    var out: BlockSlot;
+    out.run = select(1u, 0u, b < blocks0);
+    let first_block = select(blocks0, 0u, out.run == 0u);
+    out.index = (b - first_block) * PACK_BLOCK + t;
+    let count = select(v.count1, v.count0, out.run == 0u);
+    let first = select(v.first1, v.first0, out.run == 0u);
+    out.shown = false;
+    if b < blocks0 + blocks_of(v.count1) && out.index < count {
+        out.slot = instances[first + out.index];
+        out.shown = (out.slot & HIDDEN) == 0u;
+    }
+    return out;
+}
+
+// Workgroup (block, view): the block's unhidden slots, counted.
+@compute @workgroup_size(256, 1, 1)
+fn tally(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_index) t: u32) {
+    let v = views[group.y];
+    let s = block_slot(v, group.x, t);
+    if t == 0u {
+        atomicStore(&shown, 0u);
+    }
+    workgroupBarrier();
+    if s.shown {
+        atomicAdd(&shown, 1u);
+    }
+    workgroupBarrier();
+    if t == 0u && group.x < blocks_of(v.count0) + blocks_of(v.count1) {
+        blocks[v.first_block + group.x] = atomicLoad(&shown);
+    }
+}
+
+// Inclusive prefix sums of `sums` across the workgroup, in place.
+fn scan_sums(t: u32) {
+    for (var step = 1u; step < PACK_BLOCK; step <<= 1u) {
+        var add = 0u;
+        if t >= step {
+            add = sums[t - step];
+        }
+        workgroupBarrier();
+        sums[t] += add;
+        workgroupBarrier();
+    }
+}
+
+// Workgroup (0, view): each run's block counts turned into the offsets of
+// the blocks in the run, and the run's unhidden slots into its draw.
+@compute @workgroup_size(256, 1, 1)
+fn offsets(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_index) t: u32) {
+    let v = views[group.y];
+    let blocks0 = blocks_of(v.count0);
+    for (var run = 0u; run < 2u; run++) {
+        let start = v.first_block + select(blocks0, 0u, run == 0u);
+        let n = blocks_of(select(v.count1, v.count0, run == 0u));
+        // Thread t sums its own stretch of `per` blocks.
+        let per = (n + PACK_BLOCK - 1u) / PACK_BLOCK;
+        let lo = min(t * per, n);
+        let hi = min(lo + per, n);
+        var own = 0u;
+        for (var b = lo; b < hi; b++) {
+            own += blocks[start + b];
+        }
+        sums[t] = own;
+        workgroupBarrier();
+        scan_sums(t);
+        var offset = sums[t] - own;
+        for (var b = lo; b < hi; b++) {
+            let count = blocks[start + b];
+            blocks[start + b] = offset;
+            offset += count;
+        }
+        if t == PACK_BLOCK - 1u {
+            draws[(group.y * 2u + run) * 4u + 1u] = sums[t];
+        }
+        workgroupBarrier();
+    }
+}
+
+// Workgroup (block, view): the block's unhidden slots written, in order,
+// after the slots of the run's earlier blocks.
+@compute @workgroup_size(256, 1, 1)
+fn pack(@builtin(workgroup_id) group: vec3<u32>, @builtin(local_invocation_index) t: u32) {
+    let v = views[group.y];
+    let s = block_slot(v, group.x, t);
+    sums[t] = u32(s.shown);
+    workgroupBarrier();
+    scan_sums(t);
+    if s.shown {
+        let first = select(v.first1, v.first0, s.run == 0u);
+        packed[first + blocks[v.first_block + group.x] + sums[t] - 1u] = s.slot;
     }
 }

@@ -17,10 +17,14 @@ use engine::render::capture::{Capture, CapturePixels};
 use engine::render::context::GpuContext;
 use engine::render::data::FrameStats;
 use engine::render::draw_list::{DrawList, MeshKey};
-use engine::render::gpu_occlusion::OcclusionCounts;
+use engine::render::draw_order::DrawOrder;
+use engine::render::gpu_occlusion::{HiddenSpheres, OcclusionCounts};
 use engine::render::gpu_types::HIDDEN_INSTANCE;
 use engine::render::lit::effective_samples;
 use engine::render::occlusion::{OcclusionCulling, OcclusionDevice};
+use engine::render::packed::PackedDraws;
+use engine::render::shadow::{ShadowMaps, ShadowMerge};
+use engine::render::shadow_disks::ShadowRaster;
 use engine_tests::*;
 use glam::Vec3;
 
@@ -393,10 +397,22 @@ struct Crowd {
 /// spawner adds them on a first update at t = 0.9) under `culling`, the
 /// test run on `device`.
 fn crowd(ctx: &GpuContext, extra: u32, culling: OcclusionCulling, device: OcclusionDevice) -> Crowd {
+    crowd_with(ctx, extra, culling, device, HiddenSpheres::default())
+}
+
+/// [`crowd`], with the GPU's hidden spheres `hidden`.
+fn crowd_with(
+    ctx: &GpuContext,
+    extra: u32,
+    culling: OcclusionCulling,
+    device: OcclusionDevice,
+    hidden: HiddenSpheres,
+) -> Crowd {
     let mut r = renderer(ctx, 4);
     engine::core::scene::spawn_default_scene(r.world());
     r.world().insert_resource(culling);
     r.world().insert_resource(device);
+    r.world().insert_resource(hidden);
     r.world().resource_mut::<SphereSpawner>().spawn = extra;
     r.render_at(0.9).unwrap();
     let pixels = match r.render_at(1.0).unwrap().pixels {
@@ -528,6 +544,18 @@ fn the_gpu_hides_what_the_cpu_hides_and_changes_no_pixel() {
         }
         let differ = pixels_differ("gpu", &whole.pixels, &gpu.pixels);
         assert_eq!(differ, 0, "{name}: {differ} pixels differ with the GPU's culling");
+        // Drawn collapsed instead of packed: the same hidden, the same frame.
+        assert_eq!(HiddenSpheres::default(), HiddenSpheres::Packed);
+        let collapsed = crowd_with(
+            &ctx,
+            1500,
+            OcclusionCulling::Everywhere,
+            OcclusionDevice::Gpu,
+            HiddenSpheres::Collapsed,
+        );
+        assert_eq!(collapsed.gpu.hidden, gpu.gpu.hidden, "{name}");
+        let differ = pixels_differ("gpu-collapsed", &whole.pixels, &collapsed.pixels);
+        assert_eq!(differ, 0, "{name}: {differ} pixels differ with the hidden collapsed");
         // Shadow maps only: the lit pass untested, the same frame.
         let shadows = crowd(&ctx, 1500, OcclusionCulling::ShadowMaps, OcclusionDevice::Gpu);
         let tested: Vec<usize> = shadows.gpu.hidden.iter().map(|(p, _)| *p).collect();
@@ -537,6 +565,135 @@ fn the_gpu_hides_what_the_cpu_hides_and_changes_no_pixel() {
             0,
             "{name}"
         );
+    }
+}
+
+#[test]
+fn the_packed_draws_hold_each_runs_unhidden_slots_in_order() {
+    // Each run the GPU tests is drawn indirectly from the packed slots: its
+    // draw's instance count must be the run's unflagged slots, and the
+    // packed range hold exactly those, in the instance buffer's order (the
+    // order the draws keep for depth ties and front-to-back ordering).
+    for ctx in adapters() {
+        let name = ctx.describe();
+        let mut r = renderer(&ctx, 4);
+        engine::core::scene::spawn_default_scene(r.world());
+        r.world().insert_resource(DrawOrder::FrontToBack);
+        r.world().resource_mut::<SphereSpawner>().spawn = 1500;
+        r.render_at(0.9).unwrap();
+        r.render_at(1.0).unwrap();
+        let batches = r.world().resource::<Batches>();
+        let plan = batches.gpu_plan.clone();
+        let len = batches.instance_slots().len();
+        let slots = read_u32s(&ctx, batches.instances.buffer(), len);
+        let packing = r.world().resource::<PackedDraws>();
+        let packed = read_u32s(&ctx, packing.slots(), len);
+        let args = read_u32s(&ctx, packing.draw_args(), plan.views.len() * 8);
+        assert_eq!(plan.passes, [0, 1, 2], "{name}: every pass tested");
+        let packed_passes: Vec<usize> = packing.passes().iter().map(|p| p.pass).collect();
+        assert_eq!(packed_passes, plan.passes, "{name}: every tested pass packed");
+        let sides = engine::render::exact::sides(ctx.shader_features());
+        let mut hidden = 0;
+        for (view, v) in plan.views.iter().enumerate() {
+            for (run, (first, count)) in [(v.first0, v.count0), (v.first1, v.count1)].into_iter().enumerate() {
+                let range = first as usize..(first + count) as usize;
+                let shown: Vec<u32> = slots[range]
+                    .iter()
+                    .copied()
+                    .filter(|s| s & HIDDEN_INSTANCE == 0)
+                    .collect();
+                hidden += count - shown.len() as u32;
+                let draw = &args[(view * 2 + run) * 4..][..4];
+                let at = format!("{name}: pass {}, run {run}", plan.passes[view]);
+                assert_eq!(draw[0], engine::render::exact::vertices(sides), "{at}: vertices");
+                assert_eq!(draw[1] as usize, shown.len(), "{at}: instances");
+                assert_eq!(&draw[2..], [0, 0], "{at}: first vertex and instance");
+                let start = first as usize;
+                assert!(
+                    packed[start..start + shown.len()] == shown[..],
+                    "{at}: the packed slots are not the unhidden ones in order"
+                );
+            }
+        }
+        let counted = r.world().resource::<OcclusionCounts>().total();
+        assert!(counted > 1000, "{name}: {counted}");
+        assert_eq!(hidden, counted, "{name}");
+        // The lit pass has both variants, each with spheres shown and hidden.
+        let lit = plan.views[0];
+        assert!(lit.count0 > 0 && lit.count1 > 0, "{name}: {lit:?}");
+    }
+}
+
+#[test]
+fn the_shadow_disks_write_the_depths_the_fragments_write() {
+    // In compute, a shadow layer's exact spheres must get the depth, and
+    // the bias, their fragments would: the maps agree texel by texel (the
+    // slope comes from the quad partners either way, but the fragments'
+    // positions are interpolated, the disks' exact), and the frame keeps
+    // its shadows.
+    for ctx in adapters() {
+        let name = ctx.describe();
+        let run = |raster: ShadowRaster| {
+            let mut r = renderer(&ctx, 4);
+            engine::core::scene::spawn_default_scene(r.world());
+            r.world().insert_resource(raster);
+            r.world().resource_mut::<SphereSpawner>().spawn = 1500;
+            r.render_at(0.9).unwrap();
+            let pixels = match r.render_at(1.0).unwrap().pixels {
+                CapturePixels::LinearF32(p) => p,
+                CapturePixels::Rgba8(_) => panic!("expected a float capture"),
+            };
+            let merged = r.world().get_resource::<ShadowMerge>().map(|m| m.layers.clone());
+            let maps = r.world().resource::<ShadowMaps>();
+            let depths = read_depth_layers(&ctx, &maps.texture, maps.size, maps.active_layers);
+            (pixels, merged.unwrap_or_default(), depths)
+        };
+        // The default leaves 1 500 casters a map to the fragments.
+        let (_, auto_layers, _) = run(ShadowRaster::default());
+        assert!(auto_layers.is_empty(), "{name}: {auto_layers:?}");
+        let (fragment_pixels, fragment_layers, fragment) = run(ShadowRaster::Fragment);
+        let (compute_pixels, compute_layers, compute) = run(ShadowRaster::Compute);
+        assert!(fragment_layers.is_empty(), "{name}: {fragment_layers:?}");
+        assert_eq!(compute_layers, [0, 1], "{name}: both maps' spheres in compute");
+        // GL cannot copy a depth map out: there only the frames are compared.
+        let maps = fragment.zip(compute);
+        assert!(maps.is_some() || ctx.info.backend == wgpu::Backend::Gl, "{name}");
+        for (layer, (f, c)) in maps.iter().flat_map(|(f, c)| f.iter().zip(c)).enumerate() {
+            let covered = f.iter().filter(|&&d| d < 1.0).count();
+            let coverage_differs = f.iter().zip(c).filter(|(a, b)| (**a < 1.0) != (**b < 1.0)).count();
+            let both: Vec<f32> = f
+                .iter()
+                .zip(c)
+                .filter(|(a, b)| **a < 1.0 && **b < 1.0)
+                .map(|(a, b)| (a - b).abs())
+                .collect();
+            let depth_differs = both.iter().filter(|&&d| d > 1e-5).count();
+            let most = both.iter().copied().fold(0.0_f32, f32::max);
+            eprintln!(
+                "{name}: layer {layer}: {covered} of {} texels covered, coverage differs at {coverage_differs}, depth by > 1e-5 at {depth_differs} (at most {most:e})",
+                f.len()
+            );
+            assert!(covered > f.len() / 20, "{name}: layer {layer}: {covered} covered");
+            assert!(
+                coverage_differs <= covered / 1000,
+                "{name}: layer {layer}: {coverage_differs}"
+            );
+            assert!(
+                depth_differs <= covered / 1000,
+                "{name}: layer {layer}: {depth_differs}"
+            );
+        }
+        let differ = fragment_pixels
+            .iter()
+            .zip(&compute_pixels)
+            .filter(|(a, b)| {
+                a.iter()
+                    .zip(b.iter())
+                    .any(|(x, y)| (x - y).abs() > 1e-3 * x.abs().max(1e-2))
+            })
+            .count();
+        eprintln!("{name}: {differ} of {} pixels differ", fragment_pixels.len());
+        assert!(differ <= fragment_pixels.len() / 1000, "{name}: {differ} pixels differ");
     }
 }
 

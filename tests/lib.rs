@@ -331,3 +331,61 @@ pub fn read_u32s(ctx: &GpuContext, buffer: &wgpu::Buffer, len: usize) -> Vec<u32
     ctx.take_errors("reading a buffer back").unwrap();
     out
 }
+
+/// Each of the first `layers` layers of a square `Depth32Float` array
+/// texture of side `size` (which must allow `COPY_SRC`), read back after
+/// everything submitted so far, row by row; `None` where the adapter cannot
+/// copy a depth texture to a buffer (GL).
+pub fn read_depth_layers(ctx: &GpuContext, texture: &wgpu::Texture, size: u32, layers: u32) -> Option<Vec<Vec<f32>>> {
+    let copies = wgpu::DownlevelFlags::DEPTH_TEXTURE_AND_BUFFER_COPIES;
+    if !ctx.adapter.get_downlevel_capabilities().flags.contains(copies) {
+        return None;
+    }
+    let row = (size * 4).div_ceil(256) * 256;
+    let bytes = u64::from(row) * u64::from(size);
+    (0..layers)
+        .map(|layer| {
+            let readback = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("test depth readback"),
+                size: bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let mut encoder = ctx.device.create_command_encoder(&Default::default());
+            encoder.copy_texture_to_buffer(
+                wgpu::TexelCopyTextureInfo {
+                    texture,
+                    mip_level: 0,
+                    origin: wgpu::Origin3d { x: 0, y: 0, z: layer },
+                    aspect: wgpu::TextureAspect::DepthOnly,
+                },
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &readback,
+                    layout: wgpu::TexelCopyBufferLayout {
+                        offset: 0,
+                        bytes_per_row: Some(row),
+                        rows_per_image: Some(size),
+                    },
+                },
+                wgpu::Extent3d {
+                    width: size,
+                    height: size,
+                    depth_or_array_layers: 1,
+                },
+            );
+            ctx.queue.submit([encoder.finish()]);
+            readback.map_async(wgpu::MapMode::Read, .., |r| r.unwrap());
+            ctx.device.poll(wgpu::PollType::wait_indefinitely()).unwrap();
+            let data = readback.get_mapped_range(..).unwrap();
+            let texels = (0..size as usize)
+                .flat_map(|y| {
+                    let start = y * row as usize;
+                    bytemuck::cast_slice::<u8, f32>(&data[start..start + size as usize * 4]).to_vec()
+                })
+                .collect();
+            ctx.take_errors("reading a depth texture back").unwrap();
+            texels
+        })
+        .collect::<Vec<_>>()
+        .into()
+}

@@ -249,7 +249,33 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
     let lit = module("lit");
     let shadow = module("shadow");
     let cull = module("cull");
+    let disks = module("disks");
     let twins = [
+        (
+            &disks,
+            "DiskJob",
+            size_of::<GpuDiskJob>(),
+            rust_fields!(GpuDiskJob {
+                clip_from_world,
+                first,
+                count,
+                layer,
+                size,
+                constant_bias,
+                slope_bias
+            }),
+        ),
+        (
+            &disks,
+            "MergeView",
+            size_of::<GpuMergeView>(),
+            rust_fields!(GpuMergeView {
+                layer,
+                size,
+                pad_a,
+                pad_b
+            }),
+        ),
         (
             &lit,
             "Object",
@@ -334,7 +360,8 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
                 first0,
                 count0,
                 first1,
-                count1
+                count1,
+                first_block
             }),
         ),
     ];
@@ -447,6 +474,7 @@ fn the_occlusion_tests_constants_are_the_rust_ones() {
         format!("const WIDE: f32 = {:?};", occlusion::CROSS_WIDE),
         format!("const NARROW: f32 = {:?};", occlusion::CROSS_NARROW),
         format!("const WORKGROUP_SIZE: u32 = {}u;", gpu_occlusion::WORKGROUP_SIZE),
+        format!("const PACK_BLOCK: u32 = {}u;", engine::render::batches::PACK_BLOCK),
     ] {
         assert!(consts.contains(&wanted), "cull.wgsl lacks `{wanted}`: has {consts:?}");
     }
@@ -454,6 +482,11 @@ fn the_occlusion_tests_constants_are_the_rust_ones() {
     for name in ["cover", "test"] {
         let ep = m.entry_points.iter().find(|e| e.name == name).expect("entry point");
         assert_eq!(ep.workgroup_size, [gpu_occlusion::WORKGROUP_SIZE, 1, 1], "{name}");
+    }
+    // The compaction's workgroup is a block (its scan is over `sums`, one per thread).
+    for name in ["tally", "offsets", "pack"] {
+        let ep = m.entry_points.iter().find(|e| e.name == name).expect("entry point");
+        assert_eq!(ep.workgroup_size, [engine::render::batches::PACK_BLOCK, 1, 1], "{name}");
     }
     let (_, object) = LIBRARY
         .iter()
@@ -464,6 +497,20 @@ fn the_occlusion_tests_constants_are_the_rust_ones() {
         declared_consts(object.source).contains(&hidden),
         "object.wgsl's HIDDEN against HIDDEN_INSTANCE: want `{hidden}`"
     );
+}
+
+#[test]
+fn the_shadow_disks_workgroup_is_the_rust_one() {
+    use engine::render::shadow_disks::WORKGROUP_SIZE;
+    let disks = MODULES.iter().find(|m| m.name == "disks").expect("the disks module");
+    let wanted = format!("const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;");
+    assert!(
+        declared_consts(disks.file.source).contains(&wanted),
+        "disks.wgsl lacks `{wanted}`"
+    );
+    let m = module("disks");
+    let ep = m.entry_points.iter().find(|e| e.name == "disks").expect("entry point");
+    assert_eq!(ep.workgroup_size, [WORKGROUP_SIZE, 1, 1]);
 }
 
 #[test]

@@ -361,6 +361,49 @@ impl PerfOcclusionOn {
     }
 }
 
+/// What `bench perf`'s draws do with the spheres the GPU's test hides.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfHidden {
+    /// Left out of indirect draws over the packed slots (the default).
+    Packed,
+    /// Drawn, their polygons collapsed in the vertex shader.
+    Collapsed,
+}
+
+impl PerfHidden {
+    /// The renderer's setting.
+    pub fn hidden(self) -> engine::render::gpu_occlusion::HiddenSpheres {
+        use engine::render::gpu_occlusion::HiddenSpheres;
+        match self {
+            Self::Packed => HiddenSpheres::Packed,
+            Self::Collapsed => HiddenSpheres::Collapsed,
+        }
+    }
+}
+
+/// Where `bench perf` rasterises the exact spheres' shadow depths.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfShadowRaster {
+    /// In compute for maps with very many exact casters, on a GPU (the default).
+    Auto,
+    /// In compute for maps with a few hundred exact casters or more.
+    Compute,
+    /// As fragments, always.
+    Fragment,
+}
+
+impl PerfShadowRaster {
+    /// The renderer's setting.
+    pub fn raster(self) -> engine::render::shadow_disks::ShadowRaster {
+        use engine::render::shadow_disks::ShadowRaster;
+        match self {
+            Self::Auto => ShadowRaster::Auto,
+            Self::Compute => ShadowRaster::Compute,
+            Self::Fragment => ShadowRaster::Fragment,
+        }
+    }
+}
+
 /// A part of `bench perf`.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfPart {
@@ -471,6 +514,18 @@ pub struct BenchArgs {
     /// default where the adapter has compute shaders) or `cpu`.
     #[arg(long, value_enum, default_value_t = PerfOcclusionOn::Gpu)]
     pub occlusion_on: PerfOcclusionOn,
+    /// `perf`: what the draws do with the spheres the GPU's test hides:
+    /// `packed` (left out of indirect draws, the renderer's default where
+    /// the adapter draws indirectly) or `collapsed` (drawn, their polygons
+    /// collapsed in the vertex shader).
+    #[arg(long, value_enum, default_value_t = PerfHidden::Packed)]
+    pub hidden: PerfHidden,
+    /// `perf`: where the exact spheres' shadow depths are rasterised:
+    /// `auto` (in compute for each shadow map with 32 768 exact casters or
+    /// more, on a GPU: the renderer's default), `compute` (for each map with
+    /// 256 or more) or `fragment`.
+    #[arg(long, value_enum, default_value_t = PerfShadowRaster::Auto)]
+    pub shadow_raster: PerfShadowRaster,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
     pub budgets: Vec<f64>,

@@ -29,8 +29,10 @@ use engine::core::spawner::SphereSpawner;
 use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
 use engine::render::draw_order::DrawOrder;
+use engine::render::gpu_occlusion::HiddenSpheres;
 use engine::render::lod::LodSettings;
 use engine::render::occlusion::{OcclusionCulling, OcclusionDevice};
+use engine::render::shadow_disks::ShadowRaster;
 use engine::render::{RenderSettings, SkipMode};
 
 use crate::cli::{BenchArgs, PerfPart};
@@ -112,6 +114,8 @@ struct Knobs {
     order: DrawOrder,
     occlusion: OcclusionCulling,
     device: OcclusionDevice,
+    hidden: HiddenSpheres,
+    shadow_raster: ShadowRaster,
 }
 
 /// [`engine::lab::perf::measure`], with its result printed as it comes, so a
@@ -128,6 +132,8 @@ fn measured(
         w.insert_resource(knobs.order);
         w.insert_resource(knobs.occlusion);
         w.insert_resource(knobs.device);
+        w.insert_resource(knobs.hidden);
+        w.insert_resource(knobs.shadow_raster);
     };
     let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
@@ -401,6 +407,8 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         order: args.order.draw_order(),
         occlusion: args.occlusion.culling(),
         device: args.occlusion_on.device(),
+        hidden: args.hidden.hidden(),
+        shadow_raster: args.shadow_raster.raster(),
     };
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -425,8 +433,13 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps, instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
+        match knobs.shadow_raster {
+            ShadowRaster::Auto => "rasterised in compute where a map has 32 768 or more, on a GPU",
+            ShadowRaster::Compute => "rasterised in compute where a map has 256 or more",
+            ShadowRaster::Fragment => "as fragments",
+        },
         match knobs.order {
             DrawOrder::AsListed => "in storage order",
             DrawOrder::FrontToBack => "nearest first per pass",
@@ -438,7 +451,11 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         },
         match (knobs.occlusion, knobs.device) {
             (OcclusionCulling::Off, _) => "",
-            (_, OcclusionDevice::Gpu) => " (tested on the GPU where it has compute shaders)",
+            (_, OcclusionDevice::Gpu) => match knobs.hidden {
+                HiddenSpheres::Packed =>
+                    " (tested on the GPU where it has compute shaders, the rest packed into indirect draws)",
+                HiddenSpheres::Collapsed => " (tested on the GPU where it has compute shaders, drawn collapsed)",
+            },
             (_, OcclusionDevice::Cpu) => " (tested on the CPU)",
         },
         engine::lab::perf::WARM_UP,

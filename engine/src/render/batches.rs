@@ -30,6 +30,7 @@ use super::lights::PreparedLights;
 use super::meshes::MeshCache;
 use super::objects::ObjectBuffer;
 use super::occlusion::{self, CullView, Culler, OcclusionCulling, OcclusionDevice, ShadowBias};
+use super::packed::PackedDraws;
 use super::upload::DirtyUpload;
 use super::view::PreparedView;
 use crate::core::components::ShadowSettings;
@@ -94,7 +95,13 @@ pub struct GpuCullPlan {
     pub passes: Vec<usize>,
     /// Words of the tiles buffer the views use (the counters included).
     pub words: u32,
+    /// Words of the compaction's block sums the views use: one per
+    /// [`PACK_BLOCK`] instances of each run, rounded up.
+    pub blocks: u32,
 }
+
+/// Instances per block of the GPU's compaction (`PACK_BLOCK` in `cull.wgsl`).
+pub const PACK_BLOCK: u32 = 256;
 
 /// Words at the start of the GPU's tiles buffer that count each view's
 /// hidden spheres (at least one per pass: the lit pass and every shadow layer).
@@ -458,9 +465,10 @@ fn plan<'a>(
             runs.first().copied().unwrap_or_default(),
             runs.get(1).copied().unwrap_or_default(),
         ];
-        plan.views.push(view.gpu(plan.words, pair));
+        plan.views.push(view.gpu(plan.words, plan.blocks, pair));
         plan.passes.push(pass);
         plan.words += columns * rows;
+        plan.blocks += pair.iter().map(|r| r.1.div_ceil(PACK_BLOCK)).sum::<u32>();
     }
     if plan.views.is_empty() {
         plan.words = 0;
@@ -538,6 +546,8 @@ pub struct InstancedDraws<'w> {
     pub objects: Res<'w, ObjectBuffer>,
     /// The device, whose shader features pick the exact spheres' polygon.
     pub ctx: Res<'w, GpuContext>,
+    /// The runs the GPU's occlusion test packed, drawn indirectly.
+    pub packed: Option<Res<'w, PackedDraws>>,
 }
 
 impl InstancedDraws<'_> {
@@ -558,20 +568,30 @@ impl InstancedDraws<'_> {
     }
 
     /// Binds the objects (group 1) and records the exact spheres of
-    /// `batches` (those of [`MeshKey::SphereExact`]; the others are skipped)
-    /// as one instanced draw of their polygons ([`exact::sides`]), counted
-    /// into `work`. The exact-sphere pipeline and group 0 are already set.
+    /// `batches`, pass `index`'s (those of [`MeshKey::SphereExact`]; the
+    /// others are skipped), as one instanced draw of their polygons
+    /// ([`exact::sides`]) each, counted into `work`: indirect, over the
+    /// unhidden slots, where the GPU's test packed the run this frame. The
+    /// exact-sphere pipeline and group 0 are already set.
     pub fn draw_exact<'b>(
         &self,
         pass: &mut wgpu::RenderPass<'_>,
+        index: usize,
         batches: impl IntoIterator<Item = &'b Batch>,
         work: &mut Work,
     ) {
         pass.set_bind_group(bindings::group::OBJECT, &self.objects.bind_group, &[]);
         let sides = exact::sides(self.ctx.shader_features());
         for batch in batches.into_iter().filter(|b| b.mesh == MeshKey::SphereExact) {
-            pass.set_vertex_buffer(1, self.instance_slice(batch));
-            pass.draw(0..exact::vertices(sides), 0..batch.count);
+            if let Some(packed) = self.packed.as_deref()
+                && let Some((slots, at)) = packed.draw_of(index, batch.first, batch.count)
+            {
+                pass.set_vertex_buffer(1, slots);
+                pass.draw_indirect(packed.draw_args(), at);
+            } else {
+                pass.set_vertex_buffer(1, self.instance_slice(batch));
+                pass.draw(0..exact::vertices(sides), 0..batch.count);
+            }
             work.draws += 1;
             work.instances += batch.count;
             work.triangles += u64::from(sides - 2) * u64::from(batch.count);
@@ -674,6 +694,8 @@ mod tests {
         assert_eq!(a.first_tile, GPU_COUNTERS);
         assert_eq!(b.first_tile, a.first_tile + a.columns * a.rows);
         assert_eq!(p.words, b.first_tile + b.columns * b.rows);
+        // The block sums: 100 and 50 instances are a block each, then 100.
+        assert_eq!((a.first_block, b.first_block, p.blocks), (0, 2, 3));
         // Nothing to cull: no plan at all, and no tiles.
         let none = plan(passes.iter(), &[None, None, None, None], &slots, bounds);
         assert_eq!(none, GpuCullPlan::default());

@@ -15,6 +15,9 @@ pub mod group {
     /// The GPU occlusion test's views, tiles and instances (group 1 is
     /// [`OBJECT`], bound as in the passes).
     pub const CULL: u32 = 0;
+    /// The shadow disks' jobs, depths and instances (group 1 is [`OBJECT`]),
+    /// and their merge's view and kept depths.
+    pub const DISKS: u32 = 0;
 }
 
 /// Bindings in [`group::VIEW`] of the lit pass.
@@ -55,6 +58,26 @@ pub mod cull {
     pub const TILES: u32 = 1;
     /// `instances`: the instance slots the draws read, flagged in place.
     pub const INSTANCES: u32 = 2;
+    /// `packed`: each run's unhidden slots, packed, for its indirect draw.
+    pub const PACKED: u32 = 3;
+    /// `blocks`: the compaction's block counts, then offsets.
+    pub const BLOCKS: u32 = 4;
+    /// `draws`: the runs' indirect draws.
+    pub const DRAWS: u32 = 5;
+}
+
+/// Bindings in [`group::DISKS`] (`disks.wgsl`).
+pub mod disks {
+    /// `jobs`: one `DiskJob` per shadow layer's run of exact spheres.
+    pub const JOBS: u32 = 0;
+    /// `depths`: per layer, each texel's nearest depth (complemented).
+    pub const DEPTHS: u32 = 1;
+    /// `instances`: the instance slots the jobs' runs index.
+    pub const INSTANCES: u32 = 2;
+    /// `merge_view`: the merged layer, at a dynamic offset.
+    pub const MERGE_VIEW: u32 = 3;
+    /// `kept`: the same depths, read by the merge.
+    pub const KEPT: u32 = 4;
 }
 
 /// Bindings of the render-scale upscale (group 0).
@@ -119,7 +142,16 @@ pub const TABLE: &[Binding] = &[
     entry("cull", None, "views", group::CULL, cull::VIEWS),
     entry("cull", None, "tiles", group::CULL, cull::TILES),
     entry("cull", None, "instances", group::CULL, cull::INSTANCES),
+    entry("cull", None, "packed", group::CULL, cull::PACKED),
+    entry("cull", None, "blocks", group::CULL, cull::BLOCKS),
+    entry("cull", None, "draws", group::CULL, cull::DRAWS),
     entry("cull", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
+    entry("disks", None, "jobs", group::DISKS, disks::JOBS),
+    entry("disks", None, "depths", group::DISKS, disks::DEPTHS),
+    entry("disks", None, "instances", group::DISKS, disks::INSTANCES),
+    entry("disks", None, "merge_view", group::DISKS, disks::MERGE_VIEW),
+    entry("disks", None, "kept", group::DISKS, disks::KEPT),
+    entry("disks", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
     entry("upscale", None, "source", 0, upscale::SOURCE),
     entry("upscale", None, "source_sampler", 0, upscale::SAMPLER),
 ];

@@ -7,10 +7,16 @@
 //! 2. `cover`: every culled pass's exact spheres lower their tiles' keys;
 //! 3. `test`: each sphere whose rectangle lies on nearer tiles gets
 //!    [`HIDDEN_INSTANCE`] set in its instance slot, the others it cleared,
-//!    and the hidden are counted per view.
+//!    and the hidden are counted per view;
+//! 4. where the adapter draws indirectly, `tally`, `offsets` and `pack`: a
+//!    stable compaction of each run's unhidden slots to the front of the
+//!    same range of a second buffer, and its count into the run's indirect
+//!    draw ([`PackedDraws`]), so hidden spheres cost the
+//!    vertex stage nothing.
 //!
-//! The draws are the batches as built; the vertex shaders collapse a flagged
-//! sphere's polygon, so the instances keep their order and no sample changes
+//! The draws are the batches as built, in the same order; without the
+//! compaction the vertex shaders collapse a flagged sphere's polygon. Either
+//! way the instances keep their order and no sample changes
 //! (`tests/exact_spheres.rs` compares the frames bit for bit). The counts
 //! are copied to a readback buffer and mapped after submit; a frame that
 //! waits for its capture has them at once, others a frame or two late
@@ -19,17 +25,19 @@
 
 use bevy_ecs::prelude::*;
 
-use super::batches::{Batches, GPU_COUNTERS};
+use super::batches::{Batches, GPU_COUNTERS, GpuCullPlan, PACK_BLOCK};
 use super::bindings;
 use super::capture::finish_capture;
 use super::context::GpuContext;
 use super::data::{FrameCount, FrameEncoder, Work};
+use super::exact;
 use super::gpu_types::GpuCullView;
 #[cfg(doc)]
 use super::gpu_types::HIDDEN_INSTANCE;
 use super::objects::ObjectBuffer;
 #[cfg(doc)]
 use super::occlusion::OcclusionDevice;
+use super::packed::{PackedDraws, PackedPass};
 use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use super::shaders;
@@ -52,18 +60,33 @@ impl Plugin for GpuOcclusionPlugin {
     fn build(&self, app: &mut App) {
         let ctx = app.world.resource::<GpuContext>().clone();
         app.world.init_resource::<OcclusionCounts>();
+        app.world.init_resource::<HiddenSpheres>();
         if !ctx.supports_compute() {
             return;
         }
         let objects = app.world.resource::<ObjectBuffer>();
         let occlusion = GpuOcclusion::new(&ctx, &objects.layout);
         app.insert_resource(occlusion);
+        app.insert_resource(PackedDraws::new(&ctx, 2 * u64::from(GPU_COUNTERS)));
         app.add_systems(Render, record_occlusion.in_set(RenderSet::Cull));
         app.add_systems(
             Render,
             (map_counts.before(finish_capture), collect_counts.after(finish_capture)).in_set(RenderSet::Readback),
         );
     }
+}
+
+/// What the draws do with the spheres the GPU's test hides.
+#[derive(Resource, Debug, Default, Clone, Copy, PartialEq, Eq)]
+pub enum HiddenSpheres {
+    /// Each run's unhidden slots are packed and drawn indirectly: a hidden
+    /// sphere costs no vertex work (the default, where the adapter draws
+    /// indirectly).
+    #[default]
+    Packed,
+    /// The draws read every slot and the vertex shaders collapse a hidden
+    /// sphere's polygon (what an adapter without indirect draws gets).
+    Collapsed,
 }
 
 /// Hidden exact spheres per pass, as the GPU counted them.
@@ -94,12 +117,20 @@ pub struct GpuOcclusion {
     layout: wgpu::BindGroupLayout,
     cover: wgpu::ComputePipeline,
     test: wgpu::ComputePipeline,
+    tally: wgpu::ComputePipeline,
+    offsets: wgpu::ComputePipeline,
+    pack: wgpu::ComputePipeline,
+    /// Whether the adapter draws indirectly, so the runs can be packed.
+    packs: bool,
     views: DirtyUpload<GpuCullView>,
     tiles: wgpu::Buffer,
     /// Words `tiles` holds.
     tiles_words: u32,
     readback: wgpu::Buffer,
     state: MapFlag,
+    /// Per view, a count and then an offset per block of its runs.
+    blocks: wgpu::Buffer,
+    blocks_words: u32,
     /// The frame and passes copied into `readback` this frame, to be mapped
     /// after submit; then those being mapped.
     copied: Option<(u64, Vec<usize>)>,
@@ -120,10 +151,20 @@ fn storage(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
 }
 
 fn tiles_buffer(ctx: &GpuContext, words: u32) -> wgpu::Buffer {
+    storage_buffer(
+        ctx,
+        "occlusion tiles",
+        u64::from(words) * 4,
+        wgpu::BufferUsages::COPY_SRC,
+    )
+}
+
+/// A storage buffer of `bytes` (at least 4), also `usage`; `COPY_DST` to clear it.
+fn storage_buffer(ctx: &GpuContext, label: &str, bytes: u64, usage: wgpu::BufferUsages) -> wgpu::Buffer {
     ctx.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("occlusion tiles"),
-        size: u64::from(words) * 4,
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+        label: Some(label),
+        size: bytes.max(4),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | usage,
         mapped_at_creation: false,
     })
 }
@@ -137,6 +178,9 @@ impl GpuOcclusion {
                 storage(bindings::cull::VIEWS, true),
                 storage(bindings::cull::TILES, false),
                 storage(bindings::cull::INSTANCES, false),
+                storage(bindings::cull::PACKED, false),
+                storage(bindings::cull::BLOCKS, false),
+                storage(bindings::cull::DRAWS, false),
             ],
         });
         let pipeline_layout = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -156,9 +200,16 @@ impl GpuOcclusion {
             })
         };
         let words = GPU_COUNTERS * 2;
+        let indirect = wgpu::DownlevelFlags::INDIRECT_EXECUTION;
         Self {
             cover: pipeline("cover"),
             test: pipeline("test"),
+            tally: pipeline("tally"),
+            offsets: pipeline("offsets"),
+            pack: pipeline("pack"),
+            packs: ctx.adapter.get_downlevel_capabilities().flags.contains(indirect),
+            blocks: storage_buffer(ctx, "occlusion blocks", 4, wgpu::BufferUsages::empty()),
+            blocks_words: 1,
             layout,
             views: DirtyUpload::new(ctx, "occlusion views", wgpu::BufferUsages::STORAGE, 4),
             tiles: tiles_buffer(ctx, words),
@@ -183,6 +234,7 @@ pub struct CullInputs<'w> {
     batches: Res<'w, Batches>,
     objects: Res<'w, ObjectBuffer>,
     frame: Res<'w, FrameCount>,
+    hidden: Res<'w, HiddenSpheres>,
 }
 
 /// Records this frame's test (clear, `cover`, `test`) and the copy of its
@@ -190,6 +242,7 @@ pub struct CullInputs<'w> {
 pub fn record_occlusion(
     inputs: CullInputs,
     mut occlusion: ResMut<GpuOcclusion>,
+    mut packed: ResMut<PackedDraws>,
     mut encoder: ResMut<FrameEncoder>,
     mut timer: ResMut<GpuTimer>,
     mut work: MessageWriter<Work>,
@@ -199,41 +252,44 @@ pub fn record_occlusion(
         batches,
         objects,
         frame,
+        hidden,
     } = inputs;
     let plan = &batches.gpu_plan;
+    let occlusion = &mut *occlusion;
+    packed.clear();
     let Some(encoder) = encoder.get() else { return };
     if plan.views.is_empty() {
         return;
     }
-    let occlusion = &mut *occlusion;
     let mut done = occlusion.views.write(&ctx, &plan.views, false);
     if plan.words > occlusion.tiles_words {
         occlusion.tiles_words = plan.words.next_power_of_two();
         occlusion.tiles = tiles_buffer(&ctx, occlusion.tiles_words);
         done.resources_created += 1;
     }
+    let most = plan.views.iter().map(|v| v.count).max().unwrap_or(0);
+    let groups = most.div_ceil(WORKGROUP_SIZE).clamp(1, MAX_GROUPS);
+    let passes = plan.views.len() as u32;
+    // The most blocks a view has; a view past one dispatch's workgroups is
+    // left unpacked (its draws collapse the hidden slots instead).
+    let most_blocks = plan.views.iter().map(view_blocks).max().unwrap_or(0);
+    let packs = occlusion.packs && *hidden == HiddenSpheres::Packed && most_blocks <= MAX_GROUPS;
+    if packs {
+        done += occlusion.prepare_packing(&ctx, plan, batches.instances.buffer().size(), &mut packed);
+    }
     let bind_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("occlusion"),
         layout: &occlusion.layout,
         entries: &[
-            wgpu::BindGroupEntry {
-                binding: bindings::cull::VIEWS,
-                resource: occlusion.views.buffer().as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: bindings::cull::TILES,
-                resource: occlusion.tiles.as_entire_binding(),
-            },
-            wgpu::BindGroupEntry {
-                binding: bindings::cull::INSTANCES,
-                resource: batches.instances.buffer().as_entire_binding(),
-            },
+            entry(bindings::cull::VIEWS, occlusion.views.buffer()),
+            entry(bindings::cull::TILES, &occlusion.tiles),
+            entry(bindings::cull::INSTANCES, batches.instances.buffer()),
+            entry(bindings::cull::PACKED, packed.slots()),
+            entry(bindings::cull::BLOCKS, &occlusion.blocks),
+            entry(bindings::cull::DRAWS, packed.draw_args()),
         ],
     });
     encoder.clear_buffer(&occlusion.tiles, 0, Some(u64::from(plan.words) * 4));
-    let most = plan.views.iter().map(|v| v.count).max().unwrap_or(0);
-    let groups = most.div_ceil(WORKGROUP_SIZE).clamp(1, MAX_GROUPS);
-    let passes = plan.views.len() as u32;
     {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("occlusion"),
@@ -245,15 +301,70 @@ pub fn record_occlusion(
         pass.dispatch_workgroups(groups, passes, 1);
         pass.set_pipeline(&occlusion.test);
         pass.dispatch_workgroups(groups, passes, 1);
+        done.dispatches += 2;
+        if packs && most_blocks > 0 {
+            pass.set_pipeline(&occlusion.tally);
+            pass.dispatch_workgroups(most_blocks, passes, 1);
+            pass.set_pipeline(&occlusion.offsets);
+            pass.dispatch_workgroups(1, passes, 1);
+            pass.set_pipeline(&occlusion.pack);
+            pass.dispatch_workgroups(most_blocks, passes, 1);
+            done.dispatches += 3;
+        }
     }
     done.passes += 1;
-    done.dispatches += 2;
     if occlusion.state.state() == MapState::Free && occlusion.mapping.is_none() {
         encoder.copy_buffer_to_buffer(&occlusion.tiles, 0, &occlusion.readback, 0, u64::from(passes) * 4);
         occlusion.copied = Some((frame.0, plan.passes.clone()));
         done.readbacks_recorded += 1;
     }
     work.write(done);
+}
+
+/// Blocks of [`PACK_BLOCK`] instances in a view's runs.
+fn view_blocks(v: &GpuCullView) -> u32 {
+    v.count0.div_ceil(PACK_BLOCK) + v.count1.div_ceil(PACK_BLOCK)
+}
+
+fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buffer.as_entire_binding(),
+    }
+}
+
+impl GpuOcclusion {
+    /// Sizes the block sums for `plan` and prepares `packed` for its runs
+    /// (slots laid out as the instance buffer, of `instance_bytes`).
+    fn prepare_packing(
+        &mut self,
+        ctx: &GpuContext,
+        plan: &GpuCullPlan,
+        instance_bytes: u64,
+        packed: &mut PackedDraws,
+    ) -> Work {
+        let mut done = Work::default();
+        if plan.blocks > self.blocks_words {
+            self.blocks_words = plan.blocks.next_power_of_two();
+            let bytes = u64::from(self.blocks_words) * 4;
+            self.blocks = storage_buffer(ctx, "occlusion blocks", bytes, wgpu::BufferUsages::empty());
+            done.resources_created += 1;
+        }
+        let vertices = exact::vertices(exact::sides(ctx.shader_features()));
+        let passes = plan
+            .views
+            .iter()
+            .zip(&plan.passes)
+            .enumerate()
+            .map(|(view, (v, &pass))| PackedPass {
+                pass,
+                first_draw: view * 2,
+                runs: [(v.first0, v.count0), (v.first1, v.count1)],
+            })
+            .collect();
+        done += packed.prepare(ctx, instance_bytes, vertices, passes);
+        done
+    }
 }
 
 /// Readback, after submit: starts mapping the counts this frame copied.

@@ -131,6 +131,10 @@ pub struct GpuCullView {
     pub first1: u32,
     /// Instances of the second run.
     pub count1: u32,
+    /// Its first word in the compaction's block sums.
+    pub first_block: u32,
+    /// Up to the struct's 16-byte alignment.
+    pub _pad: [u32; 3],
 }
 
 /// `ShadowView` in `shadow.wgsl`.
@@ -151,6 +155,56 @@ pub struct GpuShadowViewSlot {
     /// Up to the stride.
     pub _pad: [Vec4; 12],
 }
+
+/// `DiskJob` in `disks.wgsl`: one shadow layer's run of exact spheres,
+/// rasterised in compute.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuDiskJob {
+    /// The layer's clip-from-world (its [`GpuShadowView`]'s).
+    pub clip_from_world: Mat4,
+    /// First instance of the run.
+    pub first: u32,
+    /// Instances of the run.
+    pub count: u32,
+    /// The layer.
+    pub layer: u32,
+    /// The maps' side in texels.
+    pub size: u32,
+    /// Constant bias, in units of the depth's resolution at its exponent.
+    pub constant_bias: f32,
+    /// Slope-scaled bias.
+    pub slope_bias: f32,
+    /// Up to the struct's 16-byte alignment.
+    pub _pad: [u32; 2],
+}
+
+/// `MergeView` in `disks.wgsl`: which layer's kept depths a merge writes.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuMergeView {
+    /// The layer.
+    pub layer: u32,
+    /// The maps' side in texels.
+    pub size: u32,
+    /// Padding.
+    pub pad_a: u32,
+    /// Padding.
+    pub pad_b: u32,
+}
+
+/// One [`GpuMergeView`] at its [`UNIFORM_STRIDE`] slot, bound at a dynamic
+/// offset per layer.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuMergeViewSlot {
+    /// The view.
+    pub view: GpuMergeView,
+    /// Up to the stride.
+    pub _pad: [Vec4; 15],
+}
+
+const _: () = assert!(size_of::<GpuMergeViewSlot>() as u64 == UNIFORM_STRIDE);
 
 /// `View` in `lights.wgsl`.
 #[repr(C)]

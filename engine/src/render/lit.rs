@@ -511,7 +511,7 @@ pub fn lit_pass(
         pass.set_pipeline(pipeline);
         let objects: u32 = batches.iter().map(|b| b.count).sum();
         if exact {
-            draws.draw_exact(&mut pass, batches, &mut done);
+            draws.draw_exact(&mut pass, 0, batches, &mut done);
         } else {
             draws.draw(&mut pass, batches, &mut done);
         }

@@ -13,8 +13,9 @@
 //! hidden by nearer ones) and [`parallel`] (per-object work over the
 //! compute pool) beside them; then the prepare steps in their
 //! order —
-//! [`view`], [`objects`] and [`meshes`], [`lights`], [`batches`] — then the
-//! passes ([`gpu_occlusion`], [`shadow`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
+//! [`view`], [`objects`] and [`meshes`], [`lights`], [`packed`] (the runs
+//! the GPU's test packed), [`batches`] — then the passes ([`gpu_occlusion`],
+//! [`shadow`], [`shadow_disks`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
 //! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
 //! checks a size against the adapter before any target is created;
 //! [`quality`] bundles the knobs that trade time for error. This
@@ -38,6 +39,7 @@ pub mod meshes;
 pub mod objects;
 pub mod occlusion;
 pub mod overlay;
+pub mod packed;
 pub mod parallel;
 pub mod quality;
 pub mod readback;
@@ -45,6 +47,7 @@ pub mod scale;
 pub mod schedule;
 pub mod shaders;
 pub mod shadow;
+pub mod shadow_disks;
 pub mod surface;
 pub mod target_memory;
 pub mod timing;
@@ -96,6 +99,7 @@ impl Plugin for RenderPlugin {
         app.add_systems(Render, batches::prepare_batches.in_set(PrepareSet::Batches));
         app.add_plugin(gpu_occlusion::GpuOcclusionPlugin)
             .add_plugin(shadow::ShadowPlugin)
+            .add_plugin(shadow_disks::ShadowDisksPlugin)
             .add_plugin(lit::LitPlugin)
             .add_plugin(scale::ScalePlugin)
             .add_plugin(compute::ComputePlugin);

@@ -301,8 +301,8 @@ impl CullView {
 
     /// The view as `cull.wgsl` reads it: its grid's tiles from `first_tile`
     /// of the tiles buffer, its exact spheres the instances of the `runs`
-    /// (first, count).
-    pub fn gpu(&self, first_tile: u32, runs: [(u32, u32); 2]) -> GpuCullView {
+    /// (first, count), its block sums (the compaction's) from `first_block`.
+    pub fn gpu(&self, first_tile: u32, first_block: u32, runs: [(u32, u32); 2]) -> GpuCullView {
         let bias = self.bias.unwrap_or(ShadowBias {
             constant: 0.0,
             slope: 0.0,
@@ -333,6 +333,8 @@ impl CullView {
             count0: runs[0].1,
             first1: runs[1].0,
             count1: runs[1].1,
+            first_block,
+            _pad: [0; 3],
         }
     }
 

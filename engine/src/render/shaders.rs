@@ -70,10 +70,18 @@ pub const COMPUTE_MODULE: ShaderEntry = ShaderEntry {
     file: shader_file!("compute.wgsl"),
 };
 
-/// The GPU's occlusion test of exact spheres (`cover`, `test`).
+/// The GPU's occlusion test of exact spheres (`cover`, `test`) and the
+/// packing of the unhidden (`tally`, `offsets`, `pack`).
 pub const CULL_MODULE: ShaderEntry = ShaderEntry {
     name: "cull",
     file: shader_file!("cull.wgsl"),
+};
+
+/// The exact spheres' shadow depths in compute (`disks`) and their merge
+/// into the maps (`vs_merge`, `fs_merge`).
+pub const DISKS_MODULE: ShaderEntry = ShaderEntry {
+    name: "disks",
+    file: shader_file!("disks.wgsl"),
 };
 
 /// The render-scale upscale: one full-screen triangle.
@@ -83,7 +91,14 @@ pub const UPSCALE_MODULE: ShaderEntry = ShaderEntry {
 };
 
 /// Every module.
-pub const MODULES: &[ShaderEntry] = &[SHADOW_MODULE, LIT_MODULE, COMPUTE_MODULE, CULL_MODULE, UPSCALE_MODULE];
+pub const MODULES: &[ShaderEntry] = &[
+    SHADOW_MODULE,
+    LIT_MODULE,
+    COMPUTE_MODULE,
+    CULL_MODULE,
+    DISKS_MODULE,
+    UPSCALE_MODULE,
+];
 
 /// A shader that does not compose, with naga_oil's report (file, line, what is wrong).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]

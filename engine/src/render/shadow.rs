@@ -152,7 +152,10 @@ impl ShadowMaps {
             sample_count: 1,
             dimension: wgpu::TextureDimension::D2,
             format: SHADOW_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            // COPY_SRC: tests read the maps back.
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT
+                | wgpu::TextureUsages::TEXTURE_BINDING
+                | wgpu::TextureUsages::COPY_SRC,
             view_formats: &[],
         });
         let array_view = texture.create_view(&wgpu::TextureViewDescriptor {
@@ -392,16 +395,46 @@ pub fn prepare_shadow_maps(
     done.send(&mut work);
 }
 
+/// Layers whose exact spheres' depths were rasterised before the shadow
+/// pass (by `shadow_disks`, this frame), and how their pass writes them after
+/// its meshes: `pipeline` over one triangle, `group` at the layer's dynamic
+/// offset.
+#[derive(Resource, Default)]
+pub struct ShadowMerge {
+    /// The merge's pipeline.
+    pub pipeline: Option<wgpu::RenderPipeline>,
+    /// Its group 0, bound at `layer · UNIFORM_STRIDE`.
+    pub group: Option<wgpu::BindGroup>,
+    /// This frame's merged layers.
+    pub layers: Vec<u32>,
+}
+
+impl ShadowMerge {
+    /// Records layer `layer`'s merge into its pass.
+    fn record(&self, pass: &mut wgpu::RenderPass<'_>, layer: u32, work: &mut Work) {
+        let (Some(pipeline), Some(group)) = (&self.pipeline, &self.group) else {
+            return;
+        };
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(0, group, &[(u64::from(layer) * UNIFORM_STRIDE) as u32]);
+        pass.draw(0..3, 0..1);
+        work.draws += 1;
+        work.triangles += 1;
+    }
+}
+
 /// What the shadow pass draws from.
 #[derive(bevy_ecs::system::SystemParam)]
 pub struct ShadowDraws<'w> {
     maps: Res<'w, ShadowMaps>,
     pipeline: Res<'w, ShadowPipeline>,
     draws: InstancedDraws<'w>,
+    merge: Option<Res<'w, ShadowMerge>>,
 }
 
 /// Records one depth pass per shadow layer, drawing the casters inside that
-/// light's box, one instanced draw per mesh. No layer (no casting light, or
+/// light's box, one instanced draw per mesh (a layer whose exact spheres the
+/// shadow disks rasterised merges their depths instead of drawing them). No layer (no casting light, or
 /// none with a caster and a receiver in its box): no pass.
 pub fn shadow_pass(
     draws: ShadowDraws,
@@ -409,7 +442,12 @@ pub fn shadow_pass(
     mut encoder: ResMut<FrameEncoder>,
     mut work: MessageWriter<Work>,
 ) {
-    let ShadowDraws { maps, pipeline, draws } = draws;
+    let ShadowDraws {
+        maps,
+        pipeline,
+        draws,
+        merge,
+    } = draws;
     let Some(encoder) = encoder.get() else {
         return;
     };
@@ -444,11 +482,15 @@ pub fn shadow_pass(
         );
         let batches = draws.batches.shadow.get(layer as usize).map_or(&[][..], Vec::as_slice);
         draws.draw(&mut pass, batches, &mut done);
-        if let Some(exact) = &pipeline.exact
+        if let Some(merge) = merge.as_deref()
+            && merge.layers.contains(&layer)
+        {
+            merge.record(&mut pass, layer, &mut done);
+        } else if let Some(exact) = &pipeline.exact
             && batches.iter().any(|b| b.mesh == MeshKey::SphereExact)
         {
             pass.set_pipeline(exact);
-            draws.draw_exact(&mut pass, batches, &mut done);
+            draws.draw_exact(&mut pass, 1 + layer as usize, batches, &mut done);
         }
     }
     encoder.pop_debug_group();
