@@ -28,6 +28,9 @@ struct DiskJob {
     // depth's resolution at its exponent, and slope-scaled.
     constant_bias: f32,
     slope_bias: f32,
+    // 1 when neither bias is negative, so a biased depth is never nearer
+    // than the unbiased one.
+    bias_only_deeper: u32,
 }
 
 @group(0) @binding(0) var<storage, read> jobs: array<DiskJob>;
@@ -89,9 +92,18 @@ fn disk(job: DiskJob, sphere: vec4<f32>, t: u32) {
     let step = 2.0 / (size * per_unit.xy);
     let r2 = radius * radius;
     let base = job.layer * job.size * job.size;
+    // Thread t's texel (x, y) of the square, advanced by WORKGROUP_SIZE
+    // texels each turn without a division.
+    let advance = vec2<u32>(WORKGROUP_SIZE % width, WORKGROUP_SIZE / width);
+    var at = vec2<u32>(t % width, t / width);
     for (var k = t; k < texels; k += WORKGROUP_SIZE) {
-        let x = lo.x + i32(k % width);
-        let y = lo.y + i32(k / width);
+        let x = lo.x + i32(at.x);
+        let y = lo.y + i32(at.y);
+        at += advance;
+        if at.x >= width {
+            at += vec2<u32>(0u, 1u);
+            at.x -= width;
+        }
         // The texel centre's offset from the axis, in world units.
         let off = (vec2<f32>(f32(x), f32(y)) + 0.5 - centre) * step * vec2<f32>(1.0, -1.0);
         let off2 = dot(off, off);
@@ -99,6 +111,13 @@ fn disk(job: DiskJob, sphere: vec4<f32>, t: u32) {
             continue;
         }
         let depth = depth_at(clip.z, per_unit.z, radius, off2);
+        let texel = base + u32(y) * job.size + u32(x);
+        let kept = atomicLoad(&depths[texel]);
+        // A texel already as near as the unbiased depth stays (the bias only
+        // pushes deeper, when it is not negative): no bias to compute.
+        if job.bias_only_deeper != 0u && kept >= ~bitcast<u32>(clamp(depth, 0.0, 1.0)) {
+            continue;
+        }
         // The quad partners' depths (x ^ 1, y ^ 1), as dpdx and dpdy see them.
         let dx = select(step.x, -step.x, (x & 1) == 1);
         let dy = select(-step.y, step.y, (y & 1) == 1);
@@ -111,10 +130,9 @@ fn disk(job: DiskJob, sphere: vec4<f32>, t: u32) {
         let unit = exp2(floor(log2(max(depth, 1e-30))) - 23.0);
         let biased = clamp(depth + job.constant_bias * unit + job.slope_bias * slope, 0.0, 1.0);
         let stored = ~bitcast<u32>(biased);
-        let at = base + u32(y) * job.size + u32(x);
         // Most texels are already nearer: a plain read spares the atomic.
-        if atomicLoad(&depths[at]) < stored {
-            atomicMax(&depths[at], stored);
+        if kept < stored {
+            atomicMax(&depths[texel], stored);
         }
     }
 }

@@ -262,7 +262,8 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
                 layer,
                 size,
                 constant_bias,
-                slope_bias
+                slope_bias,
+                bias_only_deeper
             }),
         ),
         (

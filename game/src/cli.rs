@@ -521,7 +521,7 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value_t = PerfHidden::Packed)]
     pub hidden: PerfHidden,
     /// `perf`: where the exact spheres' shadow depths are rasterised:
-    /// `auto` (in compute for each shadow map with 32 768 exact casters or
+    /// `auto` (in compute for each shadow map with 8 192 exact casters or
     /// more, on a GPU: the renderer's default), `compute` (for each map with
     /// 256 or more) or `fragment`.
     #[arg(long, value_enum, default_value_t = PerfShadowRaster::Auto)]

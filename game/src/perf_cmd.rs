@@ -436,7 +436,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         match knobs.shadow_raster {
-            ShadowRaster::Auto => "rasterised in compute where a map has 32 768 or more, on a GPU",
+            ShadowRaster::Auto => "rasterised in compute where a map has 8 192 or more, on a GPU",
             ShadowRaster::Compute => "rasterised in compute where a map has 256 or more",
             ShadowRaster::Fragment => "as fragments",
         },

@@ -175,8 +175,10 @@ pub struct GpuDiskJob {
     pub constant_bias: f32,
     /// Slope-scaled bias.
     pub slope_bias: f32,
+    /// 1 when neither bias is negative (a biased depth is never nearer).
+    pub bias_only_deeper: u32,
     /// Up to the struct's 16-byte alignment.
-    pub _pad: [u32; 2],
+    pub _pad: u32,
 }
 
 /// `MergeView` in `disks.wgsl`: which layer's kept depths a merge writes.

@@ -53,11 +53,11 @@ pub const WORKGROUP_SIZE: u32 = 64;
 pub const MIN_CASTERS: u32 = 256;
 
 /// Exact casters a layer needs before [`ShadowRaster::Auto`] rasterises its
-/// disks in compute. Measured on an H200 (docs/perf/shadow-disks.md): the
-/// cloud's 100 000 spheres' two maps cost 0.27 ms less in compute, its
-/// 10 000's 0.15 ms more and its 1 000's 0.48 ms more, the merge's fixed
-/// cost being a depth write per texel of each map.
-pub const AUTO_CASTERS: u32 = 32_768;
+/// disks in compute. Measured on an H200 (docs/perf/shadow-disks.md, call
+/// 3): the cloud's two maps cost 2.01 ms less in compute at 100 000
+/// spheres and 0.14 ms less at 10 000, but 0.32 ms more at 1 000, where
+/// few spheres hide others and every texel's bias is computed.
+pub const AUTO_CASTERS: u32 = 8_192;
 
 /// Workgroups a dispatch has at most along x; a job with more spheres loops.
 const MAX_GROUPS: u32 = 65_535;
@@ -307,7 +307,8 @@ pub fn record_shadow_disks(
             size,
             constant_bias: settings.constant_bias as f32,
             slope_bias: settings.slope_bias,
-            _pad: [0; 2],
+            bias_only_deeper: u32::from(settings.constant_bias >= 0 && settings.slope_bias >= 0.0),
+            _pad: 0,
         }));
         merge.layers.push(layer);
     }
