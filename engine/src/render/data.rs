@@ -308,9 +308,13 @@ pub struct Work {
     pub lit_passes: u32,
     /// Draw calls (each instanced draw counts once).
     pub draws: u32,
-    /// Objects drawn, summed over passes (instances of the draws).
+    /// Objects drawn, summed over passes (instances of the draws; an
+    /// indirect draw over packed slots counts its whole run, the hidden
+    /// included, since only the GPU knows how many it drew: `occluded`
+    /// says how many).
     pub instances: u32,
-    /// Triangles submitted in draws (all passes, all instances).
+    /// Triangles submitted in draws (all passes, all instances, counted as
+    /// `instances` are).
     pub triangles: u64,
     /// Objects drawn in the lit pass with the ripple variant.
     pub ripple_draws: u32,
