@@ -383,3 +383,24 @@ fn whole(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
         resource: buffer.as_entire_binding(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn auto_takes_compute_only_on_a_gpu_and_only_for_crowded_maps() {
+        use wgpu::DeviceType::*;
+        for kind in [DiscreteGpu, IntegratedGpu, VirtualGpu, Other] {
+            assert_eq!(ShadowRaster::Auto.min_casters(kind), Some(AUTO_CASTERS), "{kind:?}");
+        }
+        // lavapipe and llvmpipe: their compute is slower than their rasteriser.
+        assert_eq!(ShadowRaster::Auto.min_casters(Cpu), None);
+        assert_eq!(ShadowRaster::Compute.min_casters(Cpu), Some(MIN_CASTERS));
+        assert_eq!(ShadowRaster::Fragment.min_casters(DiscreteGpu), None);
+        assert_eq!(ShadowRaster::default(), ShadowRaster::Auto);
+        // The crowd of 10 000 (a map's casters) is past the threshold, the 1 000's not:
+        // what the H200 measured (docs/perf/shadow-disks.md, call 3).
+        const { assert!(MIN_CASTERS < 1_000 && 1_000 < AUTO_CASTERS && AUTO_CASTERS <= 10_000) };
+    }
+}
