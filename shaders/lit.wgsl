@@ -17,9 +17,8 @@
 // to the hexagon's, so the depth test can still run before the shader.
 
 #import engine::object::{objects, VertexIn, QuadIn, normal_to_world, sphere_of, HIDDEN, COLLAPSED}
-#import engine::lights::{MAX_LIGHTS, view, lights, shadow_visibility}
-#import engine::noise::ripple_noise
-#import engine::brdf::cook_torrance
+#import engine::lights::view
+#import engine::shading::shade_surface
 #import engine::sphere::{polygon_corner, perspective_bound_point, ray_sphere, sample_offset}
 
 override RIPPLE: bool = true;
@@ -49,40 +48,10 @@ fn vs_lit(in: VertexIn) -> VertexOut {
     return out;
 }
 
-fn safe_normalize(v: vec3<f32>, fallback: vec3<f32>) -> vec3<f32> {
-    let len2 = dot(v, v);
-    if len2 > 1e-20 {
-        return v * inverseSqrt(len2);
-    }
-    return fallback;
-}
-
-// n + (sin(x·f + phase + noise), 0, sin(z·f + phase + noise)) · amplitude, renormalised.
-fn ripple_normal(n: vec3<f32>, world: vec3<f32>) -> vec3<f32> {
-    let noise = ripple_noise(world.xz * view.noise_scale, NOISE_KIND);
-    let rx = sin(world.x * view.ripple_frequency + view.ripple_phase + noise) * view.ripple_amplitude;
-    let rz = sin(world.z * view.ripple_frequency + view.ripple_phase + noise) * view.ripple_amplitude;
-    return safe_normalize(n + vec3<f32>(rx, 0.0, rz), n);
-}
-
-// Every light's ambient, direct and shadowed contribution at `world` with
-// geometric normal `normal` (rippled when RIPPLE), seen from the eye.
+// Every light's contribution at `world` (engine::shading), with this
+// pipeline's ripple variant, noise and shadow filter.
 fn shade(world: vec3<f32>, normal: vec3<f32>, base: vec3<f32>, roughness_metallic: vec2<f32>) -> vec3<f32> {
-    var n = safe_normalize(normal, vec3<f32>(0.0, 1.0, 0.0));
-    if RIPPLE {
-        n = ripple_normal(n, world);
-    }
-    let v = safe_normalize(view.eye.xyz - world, n);
-    var color = vec3<f32>(0.0);
-    let count = min(view.light_count, MAX_LIGHTS);
-    for (var i = 0u; i < count; i++) {
-        let light = lights.items[i];
-        let l = safe_normalize(light.position.xyz - world, n);
-        color += light.ambient.rgb * base;
-        let direct = cook_torrance(n, v, l, base, roughness_metallic.x, roughness_metallic.y) * light.radiance.rgb;
-        color += direct * shadow_visibility(light, world, SHADOW_FILTER);
-    }
-    return color;
+    return shade_surface(world, normal, base, roughness_metallic, RIPPLE, NOISE_KIND, SHADOW_FILTER);
 }
 
 @fragment

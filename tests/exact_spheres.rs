@@ -20,7 +20,8 @@ use engine::render::draw_list::{DrawList, MeshKey};
 use engine::render::draw_order::DrawOrder;
 use engine::render::gpu_occlusion::{HiddenSpheres, OcclusionCounts};
 use engine::render::gpu_types::HIDDEN_INSTANCE;
-use engine::render::lit::effective_samples;
+use engine::render::lit::{SplatMerge, effective_samples};
+use engine::render::lit_splats::{self, LitRaster, LitSplats};
 use engine::render::occlusion::{OcclusionCulling, OcclusionDevice};
 use engine::render::packed::PackedDraws;
 use engine::render::shadow::{ShadowMaps, ShadowMerge};
@@ -93,6 +94,21 @@ fn coverage(r: &mut HeadlessRenderer, cam: Camera, spheres: &[(Vec3, f32)]) -> (
     (capture, values, entities)
 }
 
+/// The lit rasters to test on `ctx`: the fragments, and compute where the
+/// adapter can take the lit pass's exact spheres there (not GL).
+fn lit_rasters(ctx: &GpuContext) -> Vec<LitRaster> {
+    let mut rasters = vec![LitRaster::Fragment];
+    if lit_splats::supported(ctx) {
+        rasters.push(LitRaster::Compute);
+    }
+    rasters
+}
+
+/// The exact spheres the lit splats took in the last frame.
+fn splatted(r: &mut HeadlessRenderer) -> u32 {
+    r.world().resource::<SplatMerge>().spheres
+}
+
 /// How each of `spheres` was drawn.
 fn drawn_as(r: &mut HeadlessRenderer, spheres: &[Entity]) -> Vec<Option<MeshKey>> {
     let items = &r.world().resource::<DrawList>().items;
@@ -157,14 +173,28 @@ fn exact_silhouettes_match_the_pinhole_prediction_close_far_and_beside_a_fallbac
         ),
     ];
     for ctx in &adapters() {
-        for (name, cam, spheres, exact) in &cases {
+        for ((name, cam, spheres, exact), raster) in cases
+            .iter()
+            .flat_map(|c| lit_rasters(ctx).into_iter().map(move |r| (c, r)))
+        {
             let mut r = renderer(ctx, 1);
+            r.world().insert_resource(raster);
             let (capture, values, entities) = coverage(&mut r, *cam, spheres);
             let modes: Vec<bool> = drawn_as(&mut r, &entities)
                 .iter()
                 .map(|m| *m == Some(MeshKey::SphereExact))
                 .collect();
             assert_eq!(&modes, exact, "{name}: which spheres are drawn exactly");
+            let want = if raster == LitRaster::Compute {
+                exact.iter().filter(|&&e| e).count() as u32
+            } else {
+                0
+            };
+            assert_eq!(
+                splatted(&mut r),
+                want,
+                "{name}, {raster:?}: the spheres the splats took"
+            );
             let ph = Pinhole::new(cam.eye, cam.target, cam.up, cam.fov_y, W, H);
             let (mut inter, mut union) = (0u32, 0u32);
             let mut diff = image::RgbaImage::new(W, H);
@@ -181,13 +211,16 @@ fn exact_silhouettes_match_the_pinhole_prediction_close_far_and_beside_a_fallbac
                 }
             }
             let iou = f64::from(inter) / f64::from(union.max(1));
-            eprintln!("{name} on {}: IoU {iou:.5} over {union} pixels", ctx.describe());
-            let folder = format!("exact-silhouette-{name}-{:?}", ctx.info.backend);
+            eprintln!(
+                "{name}, {raster:?}, on {}: IoU {iou:.5} over {union} pixels",
+                ctx.describe()
+            );
+            let folder = format!("exact-silhouette-{name}-{raster:?}-{:?}", ctx.info.backend);
             if iou < 0.995 {
                 let a = save_failure_image(&folder, "actual.png", &capture.to_rgba8());
                 save_failure_image(&folder, "difference.png", &diff);
                 panic!(
-                    "{name}: silhouette IoU {iou:.5} < 0.995 on {}; see {}",
+                    "{name}, {raster:?}: silhouette IoU {iou:.5} < 0.995 on {}; see {}",
                     ctx.describe(),
                     a.display()
                 );
@@ -210,56 +243,60 @@ fn exact_silhouettes_are_antialiased_per_sample_under_msaa() {
             eprintln!("{}: no 4× MSAA, skipped", ctx.describe());
             continue;
         }
-        let cam = camera(Vec3::new(0.0, 1.0, -6.0), Vec3::ZERO);
-        let sphere = (Vec3::new(0.3, 0.2, 0.0), 1.4);
-        let mut r = renderer(ctx, 4);
-        let (capture, values, _) = coverage(&mut r, cam, &[sphere]);
-        let ph = Pinhole::new(cam.eye, cam.target, cam.up, cam.fov_y, W, H);
-        let hits = |px: f32, py: f32| predicted_hit(&cam, &ph, ph.ray_at(px, py), sphere);
-        let (mut edge, mut graded, mut sample_err, mut area_err) = (0u32, 0u32, 0f32, 0f32);
-        let mut worst = (0.0f32, 0u32, 0u32);
-        for y in 0..H {
-            for x in 0..W {
-                let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
-                // The pixel's area covered, from 8 × 8 rays across it.
-                let area = (0..64)
-                    .filter(|k| {
-                        hits(
-                            x as f32 + (k % 8) as f32 / 8.0 + 1.0 / 16.0,
-                            y as f32 + (k / 8) as f32 / 8.0 + 1.0 / 16.0,
-                        )
-                    })
-                    .count() as f32
-                    / 64.0;
-                if !(0.05..=0.95).contains(&area) {
-                    continue;
-                }
-                edge += 1;
-                let v = values[(y * W + x) as usize];
-                let samples = STANDARD_4X.iter().filter(|(dx, dy)| hits(cx + dx, cy + dy)).count() as f32 / 4.0;
-                graded += u32::from(v > 0.1 && v < 0.9);
-                sample_err += (v - samples).abs();
-                area_err += (v - area).abs();
-                if (v - samples).abs() > worst.0 {
-                    worst = ((v - samples).abs(), x, y);
+        for raster in lit_rasters(ctx) {
+            let cam = camera(Vec3::new(0.0, 1.0, -6.0), Vec3::ZERO);
+            let sphere = (Vec3::new(0.3, 0.2, 0.0), 1.4);
+            let mut r = renderer(ctx, 4);
+            r.world().insert_resource(raster);
+            let (capture, values, _) = coverage(&mut r, cam, &[sphere]);
+            assert_eq!(splatted(&mut r), u32::from(raster == LitRaster::Compute), "{raster:?}");
+            let ph = Pinhole::new(cam.eye, cam.target, cam.up, cam.fov_y, W, H);
+            let hits = |px: f32, py: f32| predicted_hit(&cam, &ph, ph.ray_at(px, py), sphere);
+            let (mut edge, mut graded, mut sample_err, mut area_err) = (0u32, 0u32, 0f32, 0f32);
+            let mut worst = (0.0f32, 0u32, 0u32);
+            for y in 0..H {
+                for x in 0..W {
+                    let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+                    // The pixel's area covered, from 8 × 8 rays across it.
+                    let area = (0..64)
+                        .filter(|k| {
+                            hits(
+                                x as f32 + (k % 8) as f32 / 8.0 + 1.0 / 16.0,
+                                y as f32 + (k / 8) as f32 / 8.0 + 1.0 / 16.0,
+                            )
+                        })
+                        .count() as f32
+                        / 64.0;
+                    if !(0.05..=0.95).contains(&area) {
+                        continue;
+                    }
+                    edge += 1;
+                    let v = values[(y * W + x) as usize];
+                    let samples = STANDARD_4X.iter().filter(|(dx, dy)| hits(cx + dx, cy + dy)).count() as f32 / 4.0;
+                    graded += u32::from(v > 0.1 && v < 0.9);
+                    sample_err += (v - samples).abs();
+                    area_err += (v - area).abs();
+                    if (v - samples).abs() > worst.0 {
+                        worst = ((v - samples).abs(), x, y);
+                    }
                 }
             }
-        }
-        let n = edge.max(1) as f32;
-        let (sample_err, area_err) = (sample_err / n, area_err / n);
-        let report = format!(
-            "{}: {edge} edge pixels, {graded} graded; mean |value − 4-sample coverage| {sample_err:.3}, \
+            let n = edge.max(1) as f32;
+            let (sample_err, area_err) = (sample_err / n, area_err / n);
+            let report = format!(
+                "{}, {raster:?}: {edge} edge pixels, {graded} graded; mean |value − 4-sample coverage| {sample_err:.3}, \
              mean |value − area| {area_err:.3}; worst {worst:?}",
-            ctx.describe()
-        );
-        eprintln!("{report}");
-        if edge < 100 || graded * 10 < edge * 6 || sample_err > 0.05 || area_err > 0.12 {
-            let a = save_failure_image(
-                &format!("exact-msaa-{:?}", ctx.info.backend),
-                "actual.png",
-                &capture.to_rgba8(),
+                ctx.describe()
             );
-            panic!("{report}; see {}", a.display());
+            eprintln!("{report}");
+            if edge < 100 || graded * 10 < edge * 6 || sample_err > 0.05 || area_err > 0.12 {
+                let a = save_failure_image(
+                    &format!("exact-msaa-{raster:?}-{:?}", ctx.info.backend),
+                    "actual.png",
+                    &capture.to_rgba8(),
+                );
+                panic!("{report}; see {}", a.display());
+            }
         }
     }
 }
@@ -740,6 +777,215 @@ fn a_pass_the_gpu_stops_testing_has_its_slots_cleared() {
                 expected,
                 "{name}: flags left in {untested} after it stopped being tested"
             );
+        }
+    }
+}
+
+#[test]
+fn the_lit_splats_draw_the_frame_the_fragments_draw() {
+    // In compute, the lit pass's exact spheres must leave the frame their
+    // fragments leave: the same silhouettes sample by sample, the same
+    // shading at the pixel centre's hit, the same shadows and ripple, and
+    // the meshes (the plane) depth-tested against them. The two differ
+    // where a pixel's samples see two spheres that cut into each other
+    // (per-sample depths in compute, one per pixel as fragments), so edge
+    // pixels may differ; nothing else.
+    for ctx in adapters() {
+        let name = ctx.describe();
+        let run_with = |raster: LitRaster, pool: Option<u32>| {
+            let mut r = renderer(&ctx, 4);
+            engine::core::scene::spawn_default_scene(r.world());
+            r.world().insert_resource(raster);
+            if let (Some(pool), Some(mut splats)) = (pool, r.world().get_resource_mut::<LitSplats>()) {
+                splats.pool = pool;
+            }
+            r.world().resource_mut::<SphereSpawner>().spawn = 1500;
+            r.render_at(0.9).unwrap();
+            let capture = r.render_at(1.0).unwrap();
+            let pixels = match &capture.pixels {
+                CapturePixels::LinearF32(p) => p.clone(),
+                CapturePixels::Rgba8(_) => panic!("expected a float capture"),
+            };
+            let stats = *r.world().resource::<FrameStats>();
+            (capture, pixels, splatted(&mut r), stats)
+        };
+        let run = |raster| run_with(raster, None);
+        // The default leaves the software adapters' spheres to the fragments.
+        let (_, _, auto, _) = run(LitRaster::default());
+        assert_eq!(auto, 0, "{name}");
+        let (fragment_capture, fragment, none, fragment_stats) = run(LitRaster::Fragment);
+        assert_eq!(none, 0, "{name}");
+        let (capture, compute, taken, compute_stats) = run(LitRaster::Compute);
+        if !lit_splats::supported(&ctx) {
+            assert_eq!(taken, 0, "{name}: no compute path here");
+            continue;
+        }
+        assert!(taken > 1000, "{name}: {taken} spheres splatted");
+        // With no pool every sphere is walked by one workgroup: slower, the
+        // same frame, bit for bit (the atomics keep no order).
+        let (_, unsplit, _, _) = run_with(LitRaster::Compute, Some(0));
+        assert!(unsplit == compute, "{name}: the frame without the pool differs");
+        // The same spheres counted; one merge triangle instead of a polygon each.
+        assert_eq!(compute_stats.instances, fragment_stats.instances, "{name}");
+        assert!(compute_stats.triangles < fragment_stats.triangles, "{name}");
+        let close = |a: &[f32; 4], b: &[f32; 4], tolerance: f32| {
+            a.iter()
+                .zip(b)
+                .all(|(x, y)| (x - y).abs() <= tolerance * x.abs().max(1e-2))
+        };
+        // Away from edges (every neighbour within 5 % in the fragments'
+        // frame) the two must agree; at edges, where fragments misplace the
+        // curves along which spheres cut into each other
+        // (`intersecting_spheres_meet_where_each_sample_sees_the_nearer`), they may not.
+        let smooth = |i: usize| {
+            let (x, y) = ((i as u32 % W) as i64, (i as u32 / W) as i64);
+            (-1..=1).all(|dy| {
+                (-1..=1).all(|dx| {
+                    let (nx, ny) = (x + dx, y + dy);
+                    !(0..i64::from(W)).contains(&nx)
+                        || !(0..i64::from(H)).contains(&ny)
+                        || close(&fragment[i], &fragment[(ny * i64::from(W) + nx) as usize], 0.05)
+                })
+            })
+        };
+        let differ = fragment
+            .iter()
+            .zip(&compute)
+            .filter(|(a, b)| !close(a, b, 1e-3))
+            .count();
+        let far = fragment
+            .iter()
+            .zip(&compute)
+            .filter(|(a, b)| !close(a, b, 0.25))
+            .count();
+        let inside = (0..fragment.len())
+            .filter(|&i| !close(&fragment[i], &compute[i], 1e-3) && smooth(i))
+            .count();
+        let lit = compute.iter().filter(|p| p[0] + p[1] + p[2] > 0.0).count();
+        eprintln!(
+            "{name}: {differ} of {} pixels differ by more than 0.1 % ({inside} away from edges), {far} by more than 25 % ({lit} lit)",
+            compute.len()
+        );
+        if inside > compute.len() / 1000 || differ > compute.len() / 20 || lit < compute.len() / 2 {
+            let folder = format!("lit-splats-{:?}", ctx.info.backend);
+            let a = save_failure_image(&folder, "compute.png", &capture.to_rgba8());
+            save_failure_image(&folder, "fragment.png", &fragment_capture.to_rgba8());
+            let mut diff = image::RgbaImage::new(W, H);
+            for (i, (f, c)) in fragment.iter().zip(&compute).enumerate() {
+                let shade = if !close(f, c, 0.25) {
+                    255
+                } else if !close(f, c, 1e-3) {
+                    96
+                } else {
+                    0
+                };
+                diff.put_pixel(i as u32 % W, i as u32 / W, image::Rgba([shade, 0, 0, 255]));
+            }
+            save_failure_image(&folder, "difference.png", &diff);
+            panic!("{name}: {differ} pixels differ, {far} far; see {}", a.display());
+        }
+    }
+}
+
+#[test]
+fn intersecting_spheres_meet_where_each_sample_sees_the_nearer() {
+    // Two spheres that cut into each other, red and green, lit by ambient
+    // alone: each pixel's red and green are the fractions of its samples
+    // whose nearest hit is on each. Against the pinhole prediction per
+    // standard sample position, along the silhouettes and the curve where
+    // the spheres meet. Compute keeps a depth per sample; fragments write
+    // one per pixel, which moves the meeting curve by up to a sample.
+    let red = (Vec3::new(-0.45, 0.0, 0.3), 1.0);
+    let green = (Vec3::new(0.5, 0.1, -0.2), 0.9);
+    let cam = camera(Vec3::new(0.0, 0.6, -5.0), Vec3::ZERO);
+    for ctx in &adapters() {
+        if effective_samples(ctx, wgpu::TextureFormat::Rgba16Float, 4) != 4 {
+            eprintln!("{}: no 4× MSAA, skipped", ctx.describe());
+            continue;
+        }
+        let ph = Pinhole::new(cam.eye, cam.target, cam.up, cam.fov_y, W, H);
+        // 0 none, 1 red, 2 green: the nearest hit of the ray through (px, py).
+        let nearest = |px: f32, py: f32| {
+            let dir = ph.ray_at(px, py);
+            let t = |(c, r): (Vec3, f32)| ray_sphere(cam.eye, dir, c, r).unwrap_or(f32::INFINITY);
+            let (a, b) = (t(red), t(green));
+            if a.is_infinite() && b.is_infinite() {
+                0
+            } else if a <= b {
+                1
+            } else {
+                2
+            }
+        };
+        for raster in lit_rasters(ctx) {
+            let mut r = renderer(ctx, 4);
+            r.world().insert_resource(raster);
+            let world = r.world();
+            world.spawn(cam);
+            for ((centre, radius), colour) in [(red, Vec3::X), (green, Vec3::Y)] {
+                let material = Material {
+                    base_color: colour,
+                    ..white()
+                };
+                spawn_sphere(world, centre, radius, 256, material);
+            }
+            spawn_light(
+                world,
+                Vec3::new(0.0, 10.0, 0.0),
+                PointLight {
+                    color: Vec3::ONE,
+                    intensity: 0.0,
+                    ambient: 1.0,
+                    casts_shadow: false,
+                    ..engine::core::scene::default_light()
+                },
+            );
+            let capture = r.render_at(0.0).unwrap();
+            assert_eq!(splatted(&mut r), if raster == LitRaster::Compute { 2 } else { 0 });
+            let CapturePixels::LinearF32(pixels) = &capture.pixels else {
+                panic!("expected a float capture")
+            };
+            let (mut edges, mut meeting, mut error, mut meeting_error) = (0u32, 0u32, 0f32, 0f32);
+            for y in 0..H {
+                for x in 0..W {
+                    let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
+                    let seen: Vec<u8> = STANDARD_4X.iter().map(|(dx, dy)| nearest(cx + dx, cy + dy)).collect();
+                    if seen.iter().all(|&s| s == seen[0]) {
+                        continue;
+                    }
+                    let share = |k| seen.iter().filter(|&&s| s == k).count() as f32 / 4.0;
+                    let p = pixels[(y * W + x) as usize];
+                    let e = (p[0] - share(1)).abs() + (p[1] - share(2)).abs();
+                    edges += 1;
+                    error += e;
+                    if seen.contains(&1) && seen.contains(&2) {
+                        meeting += 1;
+                        meeting_error += e;
+                    }
+                }
+            }
+            let (error, meeting_error) = (error / edges.max(1) as f32, meeting_error / meeting.max(1) as f32);
+            let report = format!(
+                "{}, {raster:?}: {edges} edge pixels, mean error {error:.3}; {meeting} where the spheres meet, mean error {meeting_error:.3}",
+                ctx.describe()
+            );
+            eprintln!("{report}");
+            // Fragments write one depth a pixel: where the spheres meet they
+            // err by half a pixel's samples (0.55 on lavapipe and llvmpipe),
+            // so only their silhouettes are held to a bound.
+            let (bound, meeting_bound) = if raster == LitRaster::Compute {
+                (0.05, 0.05)
+            } else {
+                (0.2, 1.0)
+            };
+            if edges < 200 || meeting < 20 || error > bound || meeting_error > meeting_bound {
+                let a = save_failure_image(
+                    &format!("intersecting-{raster:?}-{:?}", ctx.info.backend),
+                    "actual.png",
+                    &capture.to_rgba8(),
+                );
+                panic!("{report}; see {}", a.display());
+            }
         }
     }
 }

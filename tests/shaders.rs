@@ -250,7 +250,33 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
     let shadow = module("shadow");
     let cull = module("cull");
     let disks = module("disks");
+    let splats = module("splats");
     let twins = [
+        (
+            &splats,
+            "SplatJob",
+            size_of::<GpuSplatJob>(),
+            rust_fields!(GpuSplatJob {
+                first,
+                count,
+                ripple,
+                base
+            }),
+        ),
+        (
+            &splats,
+            "SplatView",
+            size_of::<GpuSplatView>(),
+            rust_fields!(GpuSplatView {
+                corner,
+                step_x,
+                step_y,
+                width,
+                height,
+                spheres,
+                pool
+            }),
+        ),
         (
             &disks,
             "DiskJob",
@@ -512,6 +538,42 @@ fn the_shadow_disks_workgroup_is_the_rust_one() {
     let m = module("disks");
     let ep = m.entry_points.iter().find(|e| e.name == "disks").expect("entry point");
     assert_eq!(ep.workgroup_size, [WORKGROUP_SIZE, 1, 1]);
+}
+
+#[test]
+fn the_splats_workgroups_are_the_rust_ones() {
+    use engine::render::lit_splats::{SHADE_TILE, TILE, WALK_GROUPS_X, WORKGROUP_SIZE};
+    let splats = MODULES.iter().find(|m| m.name == "splats").expect("the splats module");
+    for wanted in [
+        format!("const WORKGROUP_SIZE: u32 = {WORKGROUP_SIZE}u;"),
+        format!("const SHADE_TILE: u32 = {SHADE_TILE}u;"),
+        format!("const WALK_GROUPS_X: u32 = {WALK_GROUPS_X}u;"),
+        format!("const TILE: u32 = {TILE}u;"),
+    ] {
+        assert!(
+            declared_consts(splats.file.source).contains(&wanted),
+            "splats.wgsl lacks `{wanted}`"
+        );
+    }
+    let m = module("splats");
+    for (entry, size) in [
+        ("splat_plan", [WORKGROUP_SIZE, 1, 1]),
+        ("splat_args", [1, 1, 1]),
+        ("splat_depths", [WORKGROUP_SIZE, 1, 1]),
+        ("splat_ids", [WORKGROUP_SIZE, 1, 1]),
+        ("splat_shade", [SHADE_TILE, SHADE_TILE, 1]),
+    ] {
+        let ep = m.entry_points.iter().find(|e| e.name == entry).expect("entry point");
+        assert_eq!(ep.workgroup_size, size, "{entry}");
+    }
+    // The merge's pipeline sets these by name.
+    let names: Vec<_> = m.overrides.iter().filter_map(|(_, o)| o.name.clone()).collect();
+    for wanted in ["NOISE_KIND", "SHADOW_FILTER", "SAMPLES"] {
+        assert!(
+            names.iter().any(|n| n == wanted),
+            "override {wanted} missing; have {names:?}"
+        );
+    }
 }
 
 #[test]

@@ -404,6 +404,29 @@ impl PerfShadowRaster {
     }
 }
 
+/// Where `bench perf` rasterises and shades the lit pass's exact spheres.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfLitRaster {
+    /// In compute where the lit pass has a crowd of exact spheres, on a GPU (the default).
+    Auto,
+    /// In compute whenever the lit pass has an exact sphere.
+    Compute,
+    /// As fragments, always.
+    Fragment,
+}
+
+impl PerfLitRaster {
+    /// The renderer's setting.
+    pub fn raster(self) -> engine::render::lit_splats::LitRaster {
+        use engine::render::lit_splats::LitRaster;
+        match self {
+            Self::Auto => LitRaster::Auto,
+            Self::Compute => LitRaster::Compute,
+            Self::Fragment => LitRaster::Fragment,
+        }
+    }
+}
+
 /// A part of `bench perf`.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfPart {
@@ -526,6 +549,12 @@ pub struct BenchArgs {
     /// 256 or more) or `fragment`.
     #[arg(long, value_enum, default_value_t = PerfShadowRaster::Auto)]
     pub shadow_raster: PerfShadowRaster,
+    /// `perf`: where the lit pass's exact spheres are rasterised and shaded:
+    /// `auto` (in compute where the lit pass has 100 exact spheres or
+    /// more, on a GPU: the renderer's default), `compute` (whenever it has
+    /// one) or `fragment`.
+    #[arg(long, value_enum, default_value_t = PerfLitRaster::Auto)]
+    pub lit_raster: PerfLitRaster,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
     pub budgets: Vec<f64>,

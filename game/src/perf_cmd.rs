@@ -30,6 +30,7 @@ use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
 use engine::render::draw_order::DrawOrder;
 use engine::render::gpu_occlusion::HiddenSpheres;
+use engine::render::lit_splats::LitRaster;
 use engine::render::lod::LodSettings;
 use engine::render::occlusion::{OcclusionCulling, OcclusionDevice};
 use engine::render::shadow_disks::ShadowRaster;
@@ -116,6 +117,7 @@ struct Knobs {
     device: OcclusionDevice,
     hidden: HiddenSpheres,
     shadow_raster: ShadowRaster,
+    lit_raster: LitRaster,
 }
 
 /// [`engine::lab::perf::measure`], with its result printed as it comes, so a
@@ -134,6 +136,7 @@ fn measured(
         w.insert_resource(knobs.device);
         w.insert_resource(knobs.hidden);
         w.insert_resource(knobs.shadow_raster);
+        w.insert_resource(knobs.lit_raster);
     };
     let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
@@ -409,6 +412,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         device: args.occlusion_on.device(),
         hidden: args.hidden.hidden(),
         shadow_raster: args.shadow_raster.raster(),
+        lit_raster: args.lit_raster.raster(),
     };
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -433,12 +437,17 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), the lit pass's exact spheres {}, instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         match knobs.shadow_raster {
             ShadowRaster::Auto => "rasterised in compute where a map has 8 192 or more, on a GPU",
             ShadowRaster::Compute => "rasterised in compute where a map has 256 or more",
             ShadowRaster::Fragment => "as fragments",
+        },
+        match knobs.lit_raster {
+            LitRaster::Auto => "rasterised and shaded in compute from 100 on, on a GPU",
+            LitRaster::Compute => "rasterised and shaded in compute",
+            LitRaster::Fragment => "as fragments",
         },
         match knobs.order {
             DrawOrder::AsListed => "in storage order",

@@ -18,6 +18,12 @@ pub mod group {
     /// The shadow disks' jobs, depths and instances (group 1 is [`OBJECT`]),
     /// and their merge's view and kept depths.
     pub const DISKS: u32 = 0;
+    /// The lit splats' jobs, view, instances and per-sample buffers (groups
+    /// 0 and 1 are the lit pass's [`VIEW`] and [`OBJECT`]); their merge's
+    /// view and shaded pixels.
+    pub const SPLATS: u32 = 2;
+    /// The lit splats' plan, bound for the plan's dispatches only.
+    pub const SPLAT_PLAN: u32 = 3;
 }
 
 /// Bindings in [`group::VIEW`] of the lit pass.
@@ -78,6 +84,32 @@ pub mod disks {
     pub const MERGE_VIEW: u32 = 3;
     /// `kept`: the same depths, read by the merge.
     pub const KEPT: u32 = 4;
+}
+
+/// Bindings in [`group::SPLATS`] (`splats.wgsl`).
+pub mod splats {
+    /// `jobs`: one `SplatJob` per lit run of exact spheres.
+    pub const JOBS: u32 = 0;
+    /// `splat_view`: the target's rays and size.
+    pub const SPLAT_VIEW: u32 = 1;
+    /// `instances`: the instance slots the jobs' runs index.
+    pub const INSTANCES: u32 = 2;
+    /// `depths`: per sample, the nearest depth (complemented).
+    pub const DEPTHS: u32 = 3;
+    /// `ids`: per sample, the nearest sphere's id.
+    pub const IDS: u32 = 4;
+    /// `shaded`: per pixel, colour and depth, and the sample mask.
+    pub const SHADED: u32 = 5;
+    /// `merged`: the same pixels, read by the merge.
+    pub const MERGED: u32 = 6;
+    /// `entries`: the walks' work, a chunk of a sphere's tiles each.
+    pub const ENTRIES: u32 = 7;
+    /// `tile_far`: per screen tile, the farthest depth of its nearest
+    /// sphere that covers it whole.
+    pub const TILE_FAR: u32 = 8;
+    /// `plan` ([`super::group::SPLAT_PLAN`]): the pool's entries taken, and
+    /// the walks' indirect dispatch.
+    pub const PLAN: u32 = 0;
 }
 
 /// Bindings of the render-scale upscale (group 0).
@@ -152,6 +184,27 @@ pub const TABLE: &[Binding] = &[
     entry("disks", None, "merge_view", group::DISKS, disks::MERGE_VIEW),
     entry("disks", None, "kept", group::DISKS, disks::KEPT),
     entry("disks", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
+    entry("splats", None, "jobs", group::SPLATS, splats::JOBS),
+    entry("splats", None, "splat_view", group::SPLATS, splats::SPLAT_VIEW),
+    entry("splats", None, "instances", group::SPLATS, splats::INSTANCES),
+    entry("splats", None, "depths", group::SPLATS, splats::DEPTHS),
+    entry("splats", None, "ids", group::SPLATS, splats::IDS),
+    entry("splats", None, "shaded", group::SPLATS, splats::SHADED),
+    entry("splats", None, "merged", group::SPLATS, splats::MERGED),
+    entry("splats", None, "entries", group::SPLATS, splats::ENTRIES),
+    entry("splats", None, "tile_far", group::SPLATS, splats::TILE_FAR),
+    entry("splats", None, "plan", group::SPLAT_PLAN, splats::PLAN),
+    entry("splats", LIGHTS_WGSL, "view", group::VIEW, lit_view::VIEW),
+    entry("splats", LIGHTS_WGSL, "lights", group::VIEW, lit_view::LIGHTS),
+    entry("splats", LIGHTS_WGSL, "shadow_maps", group::VIEW, lit_view::SHADOW_MAPS),
+    entry(
+        "splats",
+        LIGHTS_WGSL,
+        "shadow_sampler",
+        group::VIEW,
+        lit_view::SHADOW_SAMPLER,
+    ),
+    entry("splats", OBJECT_WGSL, "objects", group::OBJECT, object::OBJECTS),
     entry("upscale", None, "source", 0, upscale::SOURCE),
     entry("upscale", None, "source_sampler", 0, upscale::SAMPLER),
 ];

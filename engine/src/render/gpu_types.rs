@@ -208,6 +208,41 @@ pub struct GpuMergeViewSlot {
 
 const _: () = assert!(size_of::<GpuMergeViewSlot>() as u64 == UNIFORM_STRIDE);
 
+/// `SplatJob` in `splats.wgsl`: one lit run of exact spheres, rasterised
+/// and shaded in compute.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuSplatJob {
+    /// First instance of the run.
+    pub first: u32,
+    /// Instances of the run.
+    pub count: u32,
+    /// 1: the ripple variant.
+    pub ripple: u32,
+    /// Its first sphere's own entry: the spheres of the jobs before it.
+    pub base: u32,
+}
+
+/// `SplatView` in `splats.wgsl`: the lit target's rays and size.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuSplatView {
+    /// The unnormalised direction of the ray through the target's top-left corner.
+    pub corner: Vec4,
+    /// Its change per pixel rightwards.
+    pub step_x: Vec4,
+    /// Its change per pixel downwards.
+    pub step_y: Vec4,
+    /// The target's width in pixels.
+    pub width: u32,
+    /// Its height.
+    pub height: u32,
+    /// The jobs' spheres: their own entries come first.
+    pub spheres: u32,
+    /// The entries of the pool after them.
+    pub pool: u32,
+}
+
 /// `View` in `lights.wgsl`.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]

@@ -38,7 +38,8 @@ impl Plugin for LitPlugin {
         let pipelines = LitPipelines::new(&ctx, &app.world.resource::<ObjectBuffer>().layout);
         app.insert_resource(pipelines)
             .insert_resource(LitTargets::default())
-            .insert_resource(LitBindGroup::default());
+            .insert_resource(LitBindGroup::default())
+            .insert_resource(SplatMerge::default());
         app.add_systems(
             Render,
             (prepare_lit_targets, prepare_lit_pipelines)
@@ -79,9 +80,21 @@ pub struct LitPipelines {
 
 impl LitPipelines {
     fn new(ctx: &GpuContext, object_layout: &wgpu::BindGroupLayout) -> Self {
+        // The lit splats shade in compute over the same group 0.
+        let compute = if ctx
+            .adapter
+            .get_downlevel_capabilities()
+            .flags
+            .contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+        {
+            wgpu::ShaderStages::COMPUTE
+        } else {
+            wgpu::ShaderStages::NONE
+        };
+        let fragment = wgpu::ShaderStages::FRAGMENT | compute;
         let uniform = |binding| wgpu::BindGroupLayoutEntry {
             binding,
-            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT | compute,
             ty: wgpu::BindingType::Buffer {
                 ty: wgpu::BufferBindingType::Uniform,
                 has_dynamic_offset: false,
@@ -95,7 +108,7 @@ impl LitPipelines {
                 uniform(bindings::lit_view::VIEW),
                 wgpu::BindGroupLayoutEntry {
                     binding: bindings::lit_view::LIGHTS,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    visibility: fragment,
                     ty: wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Uniform,
                         has_dynamic_offset: false,
@@ -105,7 +118,7 @@ impl LitPipelines {
                 },
                 wgpu::BindGroupLayoutEntry {
                     binding: bindings::lit_view::SHADOW_MAPS,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    visibility: fragment,
                     ty: wgpu::BindingType::Texture {
                         sample_type: wgpu::TextureSampleType::Depth,
                         view_dimension: wgpu::TextureViewDimension::D2Array,
@@ -115,7 +128,7 @@ impl LitPipelines {
                 },
                 wgpu::BindGroupLayoutEntry {
                     binding: bindings::lit_view::SHADOW_SAMPLER,
-                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    visibility: fragment,
                     ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
                     count: None,
                 },
@@ -235,6 +248,27 @@ pub struct LitTargets {
     format: Option<wgpu::TextureFormat>,
     /// Samples per pixel actually used (the request, or the most the adapter supports below it).
     pub samples: u32,
+}
+
+impl LitTargets {
+    /// The targets' size in pixels (the output's at the render scale).
+    pub fn size(&self) -> (u32, u32) {
+        self.size
+    }
+}
+
+/// This frame's exact spheres in the lit pass when
+/// [`super::lit_splats`] took them to compute: the merge's pipeline and
+/// bind group (group 2), drawn before the meshes in place of the spheres'
+/// polygons. Default: none (the spheres are drawn as fragments).
+#[derive(Resource, Default)]
+pub struct SplatMerge {
+    /// The merge into this frame's target format and samples.
+    pub pipeline: Option<wgpu::RenderPipeline>,
+    /// Its bind group: the splats' view and shaded pixels.
+    pub group: Option<wgpu::BindGroup>,
+    /// Exact spheres the splats took (the hidden included).
+    pub spheres: u32,
 }
 
 /// The lit pass's group 0 bind group, rebuilt when a buffer or texture under
@@ -376,6 +410,13 @@ pub struct LitBindings<'w> {
     maps: Res<'w, ShadowMaps>,
 }
 
+impl LitBindGroup {
+    /// The bind group, once built.
+    pub fn group(&self) -> Option<&wgpu::BindGroup> {
+        self.group.as_ref()
+    }
+}
+
 /// (Re)builds the group 0 bind group when what it binds was replaced.
 pub fn prepare_lit_bind_group(
     ctx: Res<GpuContext>,
@@ -422,6 +463,7 @@ pub struct LitState<'w> {
     pipelines: Res<'w, LitPipelines>,
     bind_group: Res<'w, LitBindGroup>,
     scaled: Res<'w, ScaledTarget>,
+    splats: Res<'w, SplatMerge>,
 }
 
 /// Records the lit pass: clear, one instanced draw per (variant, mesh) of
@@ -440,6 +482,7 @@ pub fn lit_pass(
         pipelines,
         bind_group,
         scaled,
+        splats,
     } = state;
     let (target, targets) = (&keys.target, &keys.targets);
     let (Some(encoder), Some(output), Some(depth), Some(group)) = (
@@ -495,6 +538,17 @@ pub fn lit_pass(
         return;
     }
     pass.set_bind_group(bindings::group::VIEW, group, &[]);
+    // The exact spheres, rasterised and shaded in compute: one triangle.
+    let merged = if let (Some(pipeline), Some(group)) = (&splats.pipeline, &splats.group) {
+        pass.set_pipeline(pipeline);
+        pass.set_bind_group(bindings::group::SPLATS, group, &[]);
+        pass.draw(0..3, 0..1);
+        done.draws += 1;
+        done.triangles += 1;
+        true
+    } else {
+        false
+    };
     for (variant, exact) in [(false, false), (false, true), (true, false), (true, true)] {
         let Some(pipeline) = pipelines.get(&keys.key(variant, exact)) else {
             continue;
@@ -508,11 +562,14 @@ pub fn lit_pass(
         if batches.is_empty() {
             continue;
         }
-        pass.set_pipeline(pipeline);
         let objects: u32 = batches.iter().map(|b| b.count).sum();
-        if exact {
+        if exact && merged {
+            done.instances += objects;
+        } else if exact {
+            pass.set_pipeline(pipeline);
             draws.draw_exact(&mut pass, 0, batches, &mut done);
         } else {
+            pass.set_pipeline(pipeline);
             draws.draw(&mut pass, batches, &mut done);
         }
         if variant {

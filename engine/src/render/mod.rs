@@ -15,7 +15,7 @@
 //! order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`packed`] (the runs
 //! the GPU's test packed), [`batches`] — then the passes ([`gpu_occlusion`],
-//! [`shadow`], [`shadow_disks`], [`lit`], [`scale`], [`overlay`], [`compute`]) and the frame's
+//! [`shadow`], [`shadow_disks`], [`lit`], [`lit_splats`], [`scale`], [`overlay`], [`compute`]) and the frame's
 //! edges ([`capture`], [`timing`], [`window_surface`]); [`target_memory`]
 //! checks a size against the adapter before any target is created;
 //! [`quality`] bundles the knobs that trade time for error. This
@@ -34,6 +34,7 @@ pub mod gpu_occlusion;
 pub mod gpu_types;
 pub mod lights;
 pub mod lit;
+pub mod lit_splats;
 pub mod lod;
 pub mod meshes;
 pub mod objects;
@@ -101,6 +102,7 @@ impl Plugin for RenderPlugin {
             .add_plugin(shadow::ShadowPlugin)
             .add_plugin(shadow_disks::ShadowDisksPlugin)
             .add_plugin(lit::LitPlugin)
+            .add_plugin(lit_splats::LitSplatsPlugin)
             .add_plugin(scale::ScalePlugin)
             .add_plugin(compute::ComputePlugin);
     }

@@ -43,6 +43,7 @@ pub const LIBRARY: &[(&str, ShaderFile)] = &[
     ("engine::noise", shader_file!("noise.wgsl")),
     ("engine::brdf", shader_file!("brdf.wgsl")),
     ("engine::sphere", shader_file!("sphere.wgsl")),
+    ("engine::shading", shader_file!("shading.wgsl")),
 ];
 
 /// A pipeline's shader module: a label and its entry file.
@@ -84,6 +85,14 @@ pub const DISKS_MODULE: ShaderEntry = ShaderEntry {
     file: shader_file!("disks.wgsl"),
 };
 
+/// The lit pass's exact spheres in compute (`splat_depths`, `splat_ids`,
+/// `splat_shade`) and their merge into its target (`vs_splat_merge`,
+/// `fs_splat_merge`).
+pub const SPLATS_MODULE: ShaderEntry = ShaderEntry {
+    name: "splats",
+    file: shader_file!("splats.wgsl"),
+};
+
 /// The render-scale upscale: one full-screen triangle.
 pub const UPSCALE_MODULE: ShaderEntry = ShaderEntry {
     name: "upscale",
@@ -97,6 +106,7 @@ pub const MODULES: &[ShaderEntry] = &[
     COMPUTE_MODULE,
     CULL_MODULE,
     DISKS_MODULE,
+    SPLATS_MODULE,
     UPSCALE_MODULE,
 ];
 
