@@ -9,14 +9,15 @@
 //          others. So a sphere that fills the view is walked by thousands
 //          of workgroups, not by one.
 //   splat_args: the walks' indirect dispatch, one workgroup per entry.
-//   splat_depths: a workgroup per entry, its threads over the pixels of its
-//          chunk's tiles; each MSAA sample whose own ray hits the sphere
-//          keeps the nearest depth with an atomic on the depth's complement
-//          (cleared: nothing). A sphere that covers a whole screen tile
-//          keeps its farthest depth for the tile: a sphere wholly behind
-//          that skips the tile, rays and all.
-//   splat_ids: the same walk again; a sample whose kept depth is its own
-//          (to two units in the last place) takes the sphere's id.
+//   splat_walk, IDS_PASS off: a workgroup per entry, its threads over the
+//          pixels of its chunk's tiles; each MSAA sample whose own ray hits
+//          the sphere keeps the nearest depth with an atomic on the depth's
+//          complement (cleared: nothing). A sphere that covers a whole
+//          screen tile keeps its farthest depth for the tile: a sphere
+//          wholly behind that skips the tile, rays and all.
+//   splat_walk, IDS_PASS on: the same walk again; a sample whose kept
+//          depth is its own (to two units in the last place) takes the
+//          sphere's id.
 //   splat_shade: a thread per pixel shades each sphere its samples hold
 //          once, at the pixel centre's hit (or the first such sample's,
 //          where the centre's ray misses), as fs_lit_sphere does, and keeps
@@ -37,6 +38,9 @@
 override NOISE_KIND: u32 = 0u;
 override SHADOW_FILTER: u32 = 1u;
 override SAMPLES: u32 = 1u;
+// The walk's pass: false keeps each sample's nearest depth, true the id of
+// the sphere whose depth it kept.
+override IDS_PASS: bool = false;
 
 struct SplatJob {
     // Its instances: count from first.
@@ -355,22 +359,14 @@ fn walk(e: u32, t: u32, ids_pass: bool) {
     }
 }
 
+// The depths' walk with IDS_PASS off, the ids' with it on.
 @compute @workgroup_size(64, 1, 1)
-fn splat_depths(
+fn splat_walk(
     @builtin(workgroup_id) group: vec3<u32>,
     @builtin(num_workgroups) groups: vec3<u32>,
     @builtin(local_invocation_index) t: u32,
 ) {
-    walk(group.y * groups.x + group.x, t, false);
-}
-
-@compute @workgroup_size(64, 1, 1)
-fn splat_ids(
-    @builtin(workgroup_id) group: vec3<u32>,
-    @builtin(num_workgroups) groups: vec3<u32>,
-    @builtin(local_invocation_index) t: u32,
-) {
-    walk(group.y * groups.x + group.x, t, true);
+    walk(group.y * groups.x + group.x, t, IDS_PASS);
 }
 
 // Threads per side of the shading's square workgroups (Rust: lit_splats::SHADE_TILE).

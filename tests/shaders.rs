@@ -559,16 +559,16 @@ fn the_splats_workgroups_are_the_rust_ones() {
     for (entry, size) in [
         ("splat_plan", [WORKGROUP_SIZE, 1, 1]),
         ("splat_args", [1, 1, 1]),
-        ("splat_depths", [WORKGROUP_SIZE, 1, 1]),
-        ("splat_ids", [WORKGROUP_SIZE, 1, 1]),
+        ("splat_count", [WORKGROUP_SIZE, 1, 1]),
+        ("splat_walk", [WORKGROUP_SIZE, 1, 1]),
         ("splat_shade", [SHADE_TILE, SHADE_TILE, 1]),
     ] {
         let ep = m.entry_points.iter().find(|e| e.name == entry).expect("entry point");
         assert_eq!(ep.workgroup_size, size, "{entry}");
     }
-    // The merge's pipeline sets these by name.
+    // The pipelines set these by name.
     let names: Vec<_> = m.overrides.iter().filter_map(|(_, o)| o.name.clone()).collect();
-    for wanted in ["NOISE_KIND", "SHADOW_FILTER", "SAMPLES"] {
+    for wanted in ["NOISE_KIND", "SHADOW_FILTER", "SAMPLES", "IDS_PASS"] {
         assert!(
             names.iter().any(|n| n == wanted),
             "override {wanted} missing; have {names:?}"

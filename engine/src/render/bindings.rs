@@ -2,7 +2,8 @@
 //! these constants, and [`TABLE`] lists them by WGSL variable (and the
 //! library file that declares it) so that `tests/shaders.rs` can check every
 //! `@group/@binding` of the composed shaders against them: a binding can't
-//! drift between Rust and WGSL unnoticed.
+//! drift between Rust and WGSL unnoticed. Two helpers build a buffer's
+//! layout entry and its whole-buffer bind group entry.
 
 /// Group indices.
 pub mod group {
@@ -118,6 +119,34 @@ pub mod upscale {
     pub const SOURCE: u32 = 0;
     /// Its bilinear sampler.
     pub const SAMPLER: u32 = 1;
+}
+
+/// A layout entry for a buffer at `binding`, seen by `visibility`, of `ty`,
+/// at a dynamic offset when `dynamic`.
+pub fn buffer_layout(
+    binding: u32,
+    visibility: wgpu::ShaderStages,
+    ty: wgpu::BufferBindingType,
+    dynamic: bool,
+) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility,
+        ty: wgpu::BindingType::Buffer {
+            ty,
+            has_dynamic_offset: dynamic,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+/// A bind group entry binding the whole of `buffer` at `binding`.
+pub fn whole_buffer(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: buffer.as_entire_binding(),
+    }
 }
 
 /// One resource variable of a shader module.

@@ -21,11 +21,12 @@
 //!    [`POOL`]; the chunks grow where the view's tiles in all would not fit
 //!    it (first come, first served, left the crowd's last spheres one
 //!    workgroup each: 4–5 ms at 10 000 on the H100);
-//! 3. `splat_depths`: a workgroup per chunk, its threads over the chunk's
-//!    pixels, keeps each MSAA sample's nearest depth with an atomic;
-//!    `splat_ids`: the same walk writes the id of the sphere whose depth a
-//!    sample kept (both dispatched indirectly, over the plan's chunks;
-//!    timed together as "splats");
+//! 3. `splat_walk`, twice: with `IDS_PASS` off a workgroup per chunk, its
+//!    threads over the chunk's pixels, keeps each MSAA sample's nearest
+//!    depth with an atomic, and a tile that a nearer sphere covers whole is
+//!    skipped; with it on the same walk writes the id of the sphere whose
+//!    depth a sample kept (both dispatched indirectly, over the plan's
+//!    chunks; timed together as "splats");
 //! 4. `splat_shade`: a thread per pixel shades each sphere its samples hold
 //!    (`engine::shading`, the fragments' shading), and keeps the mean colour,
 //!    the sample mask and the nearest depth ("splat shade");
@@ -202,16 +203,7 @@ fn layout_entry(
     visibility: wgpu::ShaderStages,
     ty: wgpu::BufferBindingType,
 ) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility,
-        ty: wgpu::BindingType::Buffer {
-            ty,
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
+    bindings::buffer_layout(binding, visibility, ty, false)
 }
 
 fn storage(ctx: &GpuContext, label: &'static str, bytes: u64) -> wgpu::Buffer {
@@ -326,7 +318,11 @@ impl LitSplats {
             ("SHADOW_FILTER", filter.shader_value()),
             ("SAMPLES", f64::from(samples)),
         ];
-        let make = |label, entry_point, layout| {
+        let make = |label, entry_point, layout, ids_pass: Option<bool>| {
+            let mut constants = constants.to_vec();
+            if let Some(ids) = ids_pass {
+                constants.push(("IDS_PASS", f64::from(u8::from(ids))));
+            }
             ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(label),
                 layout: Some(layout),
@@ -339,13 +335,14 @@ impl LitSplats {
                 cache: None,
             })
         };
+        let (plan, walk) = (&self.plan_pipeline_layout, &self.compute_layout);
         let pipelines = SplatPipelines {
-            count: make("lit splat count", "splat_count", &self.plan_pipeline_layout),
-            plan: make("lit splat plan", "splat_plan", &self.plan_pipeline_layout),
-            args: make("lit splat args", "splat_args", &self.plan_pipeline_layout),
-            depths: make("lit splat depths", "splat_depths", &self.compute_layout),
-            ids: make("lit splat ids", "splat_ids", &self.compute_layout),
-            shade: make("lit splat shade", "splat_shade", &self.compute_layout),
+            count: make("lit splat count", "splat_count", plan, None),
+            plan: make("lit splat plan", "splat_plan", plan, None),
+            args: make("lit splat args", "splat_args", plan, None),
+            depths: make("lit splat depths", "splat_walk", walk, Some(false)),
+            ids: make("lit splat ids", "splat_walk", walk, Some(true)),
+            shade: make("lit splat shade", "splat_shade", walk, None),
         };
         self.compute.insert(key, pipelines);
         true
@@ -548,27 +545,27 @@ pub fn record_lit_splats(
         label: Some("lit splats"),
         layout: &splats.layout,
         entries: &[
-            whole(bindings::splats::JOBS, splats.jobs.buffer()),
-            whole(bindings::splats::SPLAT_VIEW, splats.view.buffer()),
-            whole(bindings::splats::INSTANCES, batches.instances.buffer()),
-            whole(bindings::splats::DEPTHS, &splats.depths),
-            whole(bindings::splats::IDS, &splats.ids),
-            whole(bindings::splats::SHADED, &splats.shaded),
-            whole(bindings::splats::ENTRIES, &splats.entries),
-            whole(bindings::splats::TILE_FAR, &splats.tile_far),
+            bindings::whole_buffer(bindings::splats::JOBS, splats.jobs.buffer()),
+            bindings::whole_buffer(bindings::splats::SPLAT_VIEW, splats.view.buffer()),
+            bindings::whole_buffer(bindings::splats::INSTANCES, batches.instances.buffer()),
+            bindings::whole_buffer(bindings::splats::DEPTHS, &splats.depths),
+            bindings::whole_buffer(bindings::splats::IDS, &splats.ids),
+            bindings::whole_buffer(bindings::splats::SHADED, &splats.shaded),
+            bindings::whole_buffer(bindings::splats::ENTRIES, &splats.entries),
+            bindings::whole_buffer(bindings::splats::TILE_FAR, &splats.tile_far),
         ],
     });
     let plan_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("lit splats plan"),
         layout: &splats.plan_layout,
-        entries: &[whole(bindings::splats::PLAN, &splats.plan)],
+        entries: &[bindings::whole_buffer(bindings::splats::PLAN, &splats.plan)],
     });
     let merge_group = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("lit splats merge"),
         layout: &splats.merge_layout,
         entries: &[
-            whole(bindings::splats::SPLAT_VIEW, splats.view.buffer()),
-            whole(bindings::splats::MERGED, &splats.shaded),
+            bindings::whole_buffer(bindings::splats::SPLAT_VIEW, splats.view.buffer()),
+            bindings::whole_buffer(bindings::splats::MERGED, &splats.shaded),
         ],
     });
     encoder.clear_buffer(&splats.depths, 0, Some(sample_bytes));
@@ -626,13 +623,6 @@ pub fn record_lit_splats(
         group: Some(merge_group),
         spheres,
     };
-}
-
-fn whole(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buffer.as_entire_binding(),
-    }
 }
 
 #[cfg(test)]

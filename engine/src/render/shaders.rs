@@ -85,8 +85,8 @@ pub const DISKS_MODULE: ShaderEntry = ShaderEntry {
     file: shader_file!("disks.wgsl"),
 };
 
-/// The lit pass's exact spheres in compute (`splat_depths`, `splat_ids`,
-/// `splat_shade`) and their merge into its target (`vs_splat_merge`,
+/// The lit pass's exact spheres in compute (`splat_count`, `splat_plan`,
+/// `splat_args`, `splat_walk` for the depths and the ids, `splat_shade`) and their merge into its target (`vs_splat_merge`,
 /// `fs_splat_merge`).
 pub const SPLATS_MODULE: ShaderEntry = ShaderEntry {
     name: "splats",

@@ -132,16 +132,7 @@ fn layout_entry(
     visibility: wgpu::ShaderStages,
     ty: wgpu::BufferBindingType,
 ) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility,
-        ty: wgpu::BindingType::Buffer {
-            ty,
-            has_dynamic_offset: ty == wgpu::BufferBindingType::Uniform,
-            min_binding_size: None,
-        },
-        count: None,
-    }
+    bindings::buffer_layout(binding, visibility, ty, ty == wgpu::BufferBindingType::Uniform)
 }
 
 fn depths_buffer(ctx: &GpuContext, bytes: u64) -> wgpu::Buffer {
@@ -340,9 +331,9 @@ pub fn record_shadow_disks(
         label: Some("shadow disks"),
         layout: &disks.layout,
         entries: &[
-            whole(bindings::disks::JOBS, disks.jobs.buffer()),
-            whole(bindings::disks::DEPTHS, &disks.depths),
-            whole(bindings::disks::INSTANCES, batches.instances.buffer()),
+            bindings::whole_buffer(bindings::disks::JOBS, disks.jobs.buffer()),
+            bindings::whole_buffer(bindings::disks::DEPTHS, &disks.depths),
+            bindings::whole_buffer(bindings::disks::INSTANCES, batches.instances.buffer()),
         ],
     });
     merge.group = Some(ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -357,7 +348,7 @@ pub fn record_shadow_disks(
                     size: wgpu::BufferSize::new(std::mem::size_of::<GpuMergeView>() as u64),
                 }),
             },
-            whole(bindings::disks::KEPT, &disks.depths),
+            bindings::whole_buffer(bindings::disks::KEPT, &disks.depths),
         ],
     }));
     encoder.clear_buffer(&disks.depths, 0, Some(bytes));
@@ -375,13 +366,6 @@ pub fn record_shadow_disks(
     done.passes += 1;
     done.dispatches += 1;
     done.send(&mut work);
-}
-
-fn whole(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
-    wgpu::BindGroupEntry {
-        binding,
-        resource: buffer.as_entire_binding(),
-    }
 }
 
 #[cfg(test)]
