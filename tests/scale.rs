@@ -194,6 +194,81 @@ fn thousands_of_spheres_in_two_tables_each_keep_their_own_object_slot_and_upload
 }
 
 #[test]
+fn when_everything_moves_each_object_is_written_as_it_is_prepared_and_drawn_where_it_went() {
+    for ctx in &adapters() {
+        for mode in SphereMode::ALL {
+            let mut r = renderer(ctx, 1);
+            r.world().insert_resource(mode);
+            r.world()
+                .insert_resource(engine::render::occlusion::OcclusionCulling::Off);
+            // A plane and 5 000 spheres behind the camera, so the slots
+            // fill two whole chunks of the parallel prepare and part of a
+            // third, a plane's slot among them; the grid in view after them.
+            let plane = r
+                .world()
+                .spawn((
+                    Plane {
+                        half_extent: Vec2::splat(1.0),
+                    },
+                    matte(Vec3::ONE),
+                    Transform::from_translation(Vec3::new(0.0, 0.0, -40.0)),
+                    GlobalTransform::default(),
+                ))
+                .id();
+            let hidden: Vec<Entity> = (0..5000)
+                .map(|k| {
+                    let at = Vec3::new((k % 70) as f32, (k / 70) as f32, -40.0);
+                    spawn_sphere(r.world(), at, 0.2, 8, matte(Vec3::ONE))
+                })
+                .collect();
+            let balls = grid_scene(r.world());
+            let objects = (1 + hidden.len() + balls.len()) as u64;
+            let object = std::mem::size_of::<GpuObject>() as u64;
+            let mut at = balls.clone();
+            // Moves everything; where the grid's spheres went.
+            let move_all = |r: &mut HeadlessRenderer, frame: usize| {
+                let world = r.world();
+                world.get_mut::<Transform>(plane).unwrap().translation.x += 0.01;
+                for e in &hidden {
+                    world.get_mut::<Transform>(*e).unwrap().translation.x += 0.01;
+                }
+                let mut at = Vec::new();
+                for (e, centre, color) in &balls {
+                    let moved = *centre + Vec3::new(0.0, 0.03 * frame as f32, 0.0);
+                    world.get_mut::<Transform>(*e).unwrap().translation = moved;
+                    at.push((*e, moved, *color));
+                }
+                at
+            };
+            // Every object moves four frames running: each frame writes
+            // them all, and from the third they are written by the chunks
+            // that prepare them. Each sphere is drawn where it went.
+            for frame in 1..=4 {
+                at = move_all(&mut r, frame);
+                assert_own_colours(ctx, &mut r, &at);
+                if frame > 1 {
+                    let s = r.stats();
+                    assert_eq!(s.bytes_uploaded, objects * object, "{mode:?} frame {frame}: {s:?}");
+                }
+            }
+            // Then one sphere moves. Most objects changed in each of the
+            // last two frames, so this one still writes them all as it
+            // prepares them (the others as they are); the next writes one.
+            let (moved, centre, color) = at[41];
+            for (step, bytes) in [(1.0, objects * object), (2.0, object)] {
+                let to = centre + Vec3::new(0.0, 0.04 * step, 0.0);
+                r.world().get_mut::<Transform>(moved).unwrap().translation = to;
+                let mut after = at.clone();
+                after[41] = (moved, to, color);
+                assert_own_colours(ctx, &mut r, &after);
+                let s = r.stats();
+                assert_eq!(s.bytes_uploaded, bytes, "{mode:?} step {step}: {s:?}");
+            }
+        }
+    }
+}
+
+#[test]
 fn moving_one_of_a_hundred_uploads_one_object_and_despawning_reuses_its_slot() {
     for ctx in &adapters() {
         let mut r = renderer(ctx, 1);

@@ -5,7 +5,7 @@
 //! group's instances are a run of object slots in one instance-rate vertex
 //! buffer (`@location(2) slot`). The groups are rebuilt only when what they
 //! are made of changed ([`DrawList::membership_changed`],
-//! [`PreparedLights::holds_changed`]), by bucketing — the few distinct keys
+//! [`PreparedLights::layers_changed`]), by bucketing — the few distinct keys
 //! are found and ordered, each item's slot appended to its key's run in
 //! the draw list's order — with no sort over the items. Under
 //! [`DrawOrder::FrontToBack`] each batch's instances are then ordered
@@ -239,7 +239,7 @@ pub fn prepare_batches(
     let layers = &lights.shadow_layers;
     let rebuild = forced
         || draws.membership_changed
-        || lights.holds_changed
+        || lights.layers_changed
         || batches.built_shadow.len() != layers.len()
         || batches.ordered != *order;
     let mut slots = std::mem::take(&mut batches.slots);
@@ -258,9 +258,8 @@ pub fn prepare_batches(
             let held = draws
                 .items
                 .iter()
-                .zip(&lights.holds)
-                .filter(|(d, holds)| d.casts_shadow && (forced || *holds & layer.light_bit != 0))
-                .map(|(d, _)| (d.mesh, d.slot));
+                .filter(|d| d.casts_shadow && (forced || d.boxes & layer.light_bit != 0))
+                .map(|d| (d.mesh, d.slot));
             group(held, |mesh| (mesh, false), &mut slots, out);
         }
         batches.ordered = *order;

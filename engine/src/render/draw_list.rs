@@ -50,6 +50,9 @@ pub struct DrawItem {
     pub casts_shadow: bool,
     /// Whether it is inside the camera frustum.
     pub in_view: bool,
+    /// A bit per shaded light (its index in the `Lights` uniform) whose
+    /// shadow box it touches ([`super::light_boxes`]).
+    pub boxes: u16,
     /// Bounding sphere centre, world space.
     pub centre: Vec3,
     /// Bounding sphere radius, world units.

@@ -11,8 +11,10 @@
 //! `ShadowSettings::map_size` texels across the whole box over that
 //! rectangle. The outside-the-box rule is still evaluated against the whole
 //! box; between the rectangle and the box nothing casts, so it is lit.
-
-use std::collections::HashSet;
+//!
+//! What each box holds was gathered by the objects step, item by item
+//! ([`super::light_boxes`]): this step reads a few rectangles, not the draw
+//! list.
 
 use bevy_ecs::prelude::*;
 use bytemuck::Zeroable;
@@ -20,198 +22,26 @@ use glam::{Mat4, Vec4};
 
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
-use super::draw_list::{DrawItem, DrawList};
+use super::draw_list::DrawList;
 use super::gpu_types::{GpuLight, GpuLights, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
-use super::parallel;
+use super::light_boxes::LightBoxes;
 use super::upload::DirtyUpload;
-use crate::core::components::{GlobalTransform, PointLight, ShadowSettings};
-use crate::core::math;
+use crate::core::components::ShadowSettings;
 
-/// A shadow map this frame renders: its light's box as a matrix and as
-/// planes, and the map's own matrix, fitted to the casters inside the box.
+/// A shadow map this frame renders: its light's box as a matrix, and the
+/// map's own matrix, fitted to the casters inside the box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ShadowLayer {
     /// The light's orthographic clip-from-world (its whole box).
     pub clip_from_world: Mat4,
-    /// The same box as the test of what is inside it.
-    pub inside: BoxTest,
     /// The map's clip-from-world: the box narrowed across its axis to the
     /// casters' rectangle (with a margin for the filter).
     pub map_from_world: Mat4,
     /// The map side this layer needs for the texel density `map_size`
     /// texels across the whole box would give: at most `map_size`.
     pub texels: u32,
-    /// Its light's bit in [`PreparedLights::holds`].
+    /// Its light's bit in [`DrawItem::boxes`](super::draw_list::DrawItem::boxes).
     pub light_bit: u16,
-}
-
-/// A light's orthographic box as the test each draw item goes through: the
-/// three rows of its clip-from-world that give a world point's NDC x, y and
-/// depth (the fourth is (0, 0, 0, 1): no divide), and how many NDC units
-/// one world unit is along each. One affine transform per item then both
-/// decides whether the item's sphere touches the box and places it in the
-/// casters' rectangle, where the six plane tests and a projection did that
-/// before: the same inequalities as [`math::sphere_in_frustum`] over
-/// [`math::frustum_planes`] (each plane of an orthographic box is a row,
-/// or the fourth row minus one, normalised by that row's length).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BoxTest {
-    rows: [Vec4; 3],
-    reach: glam::Vec3,
-}
-
-impl BoxTest {
-    /// The test of the box of `clip_from_world`, an orthographic (affine)
-    /// matrix with depth in 0..1, as [`math::light_clip_from_world`] makes
-    /// (its fourth row is not read). A matrix that is not finite (a light
-    /// placed on its own target) holds nothing, as its planes did.
-    pub fn new(clip_from_world: &Mat4) -> Self {
-        let m = clip_from_world.transpose();
-        let rows = [m.x_axis, m.y_axis, m.z_axis];
-        Self {
-            rows,
-            reach: glam::Vec3::from_array(rows.map(|r| r.truncate().length())),
-        }
-    }
-
-    /// The NDC x and y of `centre` when the sphere (`centre`, `radius`)
-    /// touches the box (conservative near its edges and corners, as
-    /// [`math::sphere_in_frustum`]); `None` when it lies wholly outside.
-    #[inline]
-    pub fn place(&self, centre: glam::Vec3, radius: f32) -> Option<glam::Vec2> {
-        let p = centre.extend(1.0);
-        let c = glam::Vec3::new(self.rows[0].dot(p), self.rows[1].dot(p), self.rows[2].dot(p));
-        let r = self.reach * radius;
-        let inside = c.x.abs() <= 1.0 + r.x && c.y.abs() <= 1.0 + r.y && c.z >= -r.z && c.z <= 1.0 + r.z;
-        inside.then_some(glam::Vec2::new(c.x, c.y))
-    }
-}
-
-/// Texels of margin around the casters' rectangle: the widest filter
-/// (5 × 5 taps of 2 × 2) reaches 3 texels out.
-pub const FIT_MARGIN_TEXELS: f32 = 4.0;
-
-/// The rectangle of the light's NDC (x, y in [−1, 1]) that the casters
-/// (`(centre, radius)`) inside its box cover, grown by `margin` (NDC units),
-/// clamped to the box; `None` when there is none.
-pub fn casters_rectangle(
-    clip_from_world: &Mat4,
-    box_half: (f32, f32),
-    casters: impl Iterator<Item = (glam::Vec3, f32)>,
-    margin: f32,
-) -> Option<[f32; 4]> {
-    let mut rect = Rect::EMPTY;
-    for (centre, radius) in casters {
-        rect.grow(clip_from_world, box_half, centre, radius, margin);
-    }
-    rect.clamped()
-}
-
-/// A rectangle of a light's NDC being grown caster by caster; empty at first.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Rect([f32; 4]);
-
-impl Rect {
-    const EMPTY: Self = Self([f32::MAX, f32::MAX, f32::MIN, f32::MIN]);
-
-    /// Grown to hold the caster at `centre` of `radius`, plus `margin`.
-    fn grow(&mut self, clip_from_world: &Mat4, box_half: (f32, f32), centre: glam::Vec3, radius: f32, margin: f32) {
-        let c = clip_from_world.project_point3(centre);
-        self.grow_at(c.truncate(), box_half, radius, margin);
-    }
-
-    /// Grown to hold a caster of `radius` whose centre is at NDC `c`, plus `margin`.
-    #[inline]
-    fn grow_at(&mut self, c: glam::Vec2, box_half: (f32, f32), radius: f32, margin: f32) {
-        let (rx, ry) = (radius / box_half.0 + margin, radius / box_half.1 + margin);
-        let r = &mut self.0;
-        r[0] = r[0].min(c.x - rx);
-        r[1] = r[1].min(c.y - ry);
-        r[2] = r[2].max(c.x + rx);
-        r[3] = r[3].max(c.y + ry);
-    }
-
-    /// The union of two.
-    fn union(self, other: Self) -> Self {
-        let (a, b) = (self.0, other.0);
-        Self([a[0].min(b[0]), a[1].min(b[1]), a[2].max(b[2]), a[3].max(b[3])])
-    }
-
-    /// Clamped to the box; `None` when empty or outside it.
-    fn clamped(self) -> Option<[f32; 4]> {
-        let [x0, y0, x1, y1] = self.0;
-        let r = [x0.max(-1.0), y0.max(-1.0), x1.min(1.0), y1.min(1.0)];
-        (r[0] < r[2] && r[1] < r[3]).then_some(r)
-    }
-}
-
-/// What one casting light's box holds this frame, gathered over the draw list.
-#[derive(Debug, Clone, Copy)]
-struct BoxContents {
-    /// The casters' rectangle.
-    rect: Rect,
-    /// A caster is inside.
-    caster: bool,
-    /// An object in view is inside.
-    in_view: bool,
-}
-
-impl BoxContents {
-    const EMPTY: Self = Self {
-        rect: Rect::EMPTY,
-        caster: false,
-        in_view: false,
-    };
-
-    fn merge(self, other: Self) -> Self {
-        Self {
-            rect: self.rect.union(other.rect),
-            caster: self.caster || other.caster,
-            in_view: self.in_view || other.in_view,
-        }
-    }
-}
-
-/// For every item, the bits of the `boxes` (indexed by bit) that hold it;
-/// and per box, what it holds. One pass over the items, on the compute pool.
-fn fill_boxes(
-    items: &[DrawItem],
-    boxes: &[Option<(ShadowLayer, (f32, f32))>],
-    margin: f32,
-) -> (Vec<u16>, Vec<BoxContents>) {
-    let per_chunk = parallel::map_chunks(items, |_, chunk| {
-        let mut contents = vec![BoxContents::EMPTY; boxes.len()];
-        let holds: Vec<u16> = chunk
-            .iter()
-            .map(|d| {
-                let mut bits = 0u16;
-                for (bit, b) in boxes.iter().enumerate() {
-                    let Some((layer, half)) = b else { continue };
-                    let Some(at) = layer.inside.place(d.centre, d.radius) else {
-                        continue;
-                    };
-                    bits |= 1 << bit;
-                    let c = &mut contents[bit];
-                    c.in_view |= d.in_view;
-                    if d.casts_shadow {
-                        c.caster = true;
-                        c.rect.grow_at(at, *half, d.radius, margin);
-                    }
-                }
-                bits
-            })
-            .collect();
-        (holds, contents)
-    });
-    let mut holds = Vec::with_capacity(items.len());
-    let mut contents = vec![BoxContents::EMPTY; boxes.len()];
-    for (h, c) in per_chunk {
-        holds.extend(h);
-        for (all, one) in contents.iter_mut().zip(c) {
-            *all = all.merge(one);
-        }
-    }
-    (holds, contents)
 }
 
 /// The matrix taking the NDC rectangle `[x0, y0, x1, y1]` onto [−1, 1]²
@@ -227,13 +57,6 @@ pub fn fitted(clip_from_world: &Mat4, [x0, y0, x1, y1]: [f32; 4]) -> Mat4 {
     fit * *clip_from_world
 }
 
-impl ShadowLayer {
-    /// Whether `item`'s bounds touch this light's box.
-    pub fn holds(&self, item: &DrawItem) -> bool {
-        self.inside.place(item.centre, item.radius).is_some()
-    }
-}
-
 /// The frame's lights.
 #[derive(Resource)]
 pub struct PreparedLights {
@@ -243,13 +66,10 @@ pub struct PreparedLights {
     pub count: u32,
     /// The `Lights` uniform (lit pass, group 0).
     pub uniform: DirtyUpload<GpuLights>,
-    /// Per draw item, a bit per shaded light (its index in the uniform)
-    /// whose shadow box holds it.
-    pub holds: Vec<u16>,
-    /// Whether the layers or the items their boxes hold differ from the
-    /// last frame's: with the draw list's own change, what decides whether
-    /// the batches are rebuilt.
-    pub holds_changed: bool,
+    /// Whether the layers differ from the last frame's: with the draw
+    /// list's own change (which covers the boxes each item is in), what
+    /// decides whether the batches are rebuilt.
+    pub layers_changed: bool,
     /// The limits' excess last reported, so the log speaks only when it changes.
     reported: (u32, u32),
 }
@@ -261,8 +81,7 @@ impl PreparedLights {
             shadow_layers: Vec::new(),
             count: 0,
             uniform: DirtyUpload::new(ctx, "lights", wgpu::BufferUsages::UNIFORM, 1),
-            holds: Vec::new(),
-            holds_changed: true,
+            layers_changed: true,
             reported: (0, 0),
         }
     }
@@ -277,68 +96,37 @@ pub struct LightSettings<'w> {
 }
 
 /// Fills the lights uniform and assigns shadow layers, each fitted to the
-/// casters inside its box.
+/// casters the objects step found inside its box.
 pub fn prepare_lights(
     inputs: LightSettings,
-    lights: Query<(Entity, &PointLight, &GlobalTransform)>,
+    boxes: Res<LightBoxes>,
     draws: Res<DrawList>,
     mut prepared: ResMut<PreparedLights>,
-    mut reported: Local<HashSet<Entity>>,
     mut work: MessageWriter<Work>,
 ) {
     let LightSettings { ctx, settings, shadow } = inputs;
     let cull = !settings.skip.forced();
     let full_size = shadow.map_size.max(16);
-    let mut sorted: Vec<_> = lights
-        .iter()
-        .filter(|(entity, light, _)| match light.validate() {
-            Ok(()) => true,
-            Err(e) => {
-                if reported.insert(*entity) {
-                    log::error!("light {entity} is not shaded: {e}");
-                }
-                false
-            }
-        })
-        .collect();
-    // Spawn order (the entity index), so the lights beyond the limit are the last spawned.
-    sorted.sort_by_key(|(e, _, _)| e.index_u32());
-    let unshaded = sorted.len().saturating_sub(MAX_LIGHTS) as u32;
+    let unshaded = boxes.unshaded;
     let mut unmapped = 0u32;
     let mut uniform = GpuLights::zeroed();
     let prepared = &mut *prepared;
     let before = std::mem::take(&mut prepared.shadow_layers);
-    // Each casting light's whole box, then what each box holds: one pass
-    // over the draw list for all of them.
-    let margin = FIT_MARGIN_TEXELS * 2.0 / full_size as f32;
-    let boxes: Vec<Option<(ShadowLayer, (f32, f32))>> = sorted
-        .iter()
-        .take(MAX_LIGHTS)
-        .enumerate()
-        .map(|(bit, (_, light, global))| {
-            light.casts_shadow.then(|| {
-                let clip = math::light_clip_from_world(global.translation(), &light.shadow_box);
-                let layer = ShadowLayer {
-                    clip_from_world: clip,
-                    inside: BoxTest::new(&clip),
-                    map_from_world: clip,
-                    texels: full_size,
-                    light_bit: 1 << bit,
-                };
-                (layer, (light.shadow_box.half_width, light.shadow_box.half_height))
-            })
-        })
-        .collect();
-    let (holds, contents) = fill_boxes(&draws.items, &boxes, margin);
-    for (slot, (_, light, global)) in sorted.iter().take(MAX_LIGHTS).enumerate() {
-        let position = global.translation();
+    for (slot, shaded) in boxes.shaded.iter().enumerate() {
+        let light = &shaded.light;
         let mut layer = -1;
         let mut clip = Mat4::IDENTITY;
         let mut map = Mat4::IDENTITY;
-        if let Some((mut candidate, _)) = boxes[slot] {
-            clip = candidate.clip_from_world;
+        if let Some(whole) = &shaded.shadow_box {
+            clip = whole.clip_from_world;
             map = clip;
-            let held = contents[slot];
+            let mut candidate = ShadowLayer {
+                clip_from_world: clip,
+                map_from_world: clip,
+                texels: full_size,
+                light_bit: 1 << slot,
+            };
+            let held = boxes.contents[slot];
             if let Some(rect) = held.rect.clamped() {
                 // The map keeps the density of `full_size` texels across the
                 // box (or more, rounded up to a power of two) over the rectangle.
@@ -356,11 +144,11 @@ pub fn prepare_lights(
                 prepared.shadow_layers.push(candidate);
             }
         }
-        debug_assert!(light.casts_shadow || boxes[slot].is_none());
+        debug_assert!(light.casts_shadow || shaded.shadow_box.is_none());
         uniform.items[slot] = GpuLight {
             clip_from_world: clip,
             map_from_world: map,
-            position: position.extend(1.0),
+            position: shaded.position.extend(1.0),
             radiance: (light.color * light.intensity).extend(0.0),
             ambient: (light.color * light.ambient).extend(0.0),
             shadow_layer: layer,
@@ -370,17 +158,15 @@ pub fn prepare_lights(
         };
     }
     let bits_of = |layers: &[ShadowLayer]| layers.iter().map(|l| l.light_bit).collect::<Vec<_>>();
-    prepared.holds_changed =
-        draws.membership_changed || holds != prepared.holds || bits_of(&before) != bits_of(&prepared.shadow_layers);
-    prepared.holds = holds;
-    prepared.count = sorted.len().min(MAX_LIGHTS) as u32;
+    prepared.layers_changed = draws.membership_changed || bits_of(&before) != bits_of(&prepared.shadow_layers);
+    prepared.count = boxes.shaded.len() as u32;
     if (unshaded, unmapped) != prepared.reported {
         prepared.reported = (unshaded, unmapped);
         if unshaded > 0 {
             log::error!(
                 "{} lights in the scene, more than the {MAX_LIGHTS} the engine shades: the {unshaded} \
                  after the first {MAX_LIGHTS} (by entity index) are not shaded",
-                sorted.len()
+                boxes.shaded.len() as u32 + unshaded
             );
         }
         if unmapped > 0 {
@@ -400,57 +186,9 @@ pub fn prepare_lights(
 mod tests {
     use super::*;
     use crate::core::components::ShadowBox;
+    use crate::core::math;
+    use crate::render::light_boxes::casters_rectangle;
     use glam::Vec3;
-
-    #[test]
-    fn the_box_test_decides_as_the_six_planes_and_places_as_the_projection() {
-        // Spheres scattered in and around two lights' boxes (one from above,
-        // one low and to the side), against the plane test of the same box.
-        let b = ShadowBox::default();
-        let mut seed = 0x2545_f491_u32;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 17;
-            seed ^= seed << 5;
-            seed as f32 / u32::MAX as f32
-        };
-        let (mut inside, mut outside) = (0, 0);
-        for light in [Vec3::new(0.5, 8.0, 0.3), Vec3::new(-6.0, 2.0, 4.0)] {
-            let clip = math::light_clip_from_world(light, &b);
-            let planes = math::frustum_planes(clip);
-            let test = BoxTest::new(&clip);
-            for _ in 0..20_000 {
-                let centre = Vec3::new(next(), next(), next()) * 60.0 - 30.0;
-                let radius = next() * 3.0;
-                // Far enough from every plane that rounding cannot decide.
-                let clear = planes
-                    .iter()
-                    .all(|p| (p.truncate().dot(centre) + p.w + radius).abs() > 1e-3);
-                if !clear {
-                    continue;
-                }
-                let by_planes = math::sphere_in_frustum(&planes, centre, radius);
-                let placed = test.place(centre, radius);
-                assert_eq!(placed.is_some(), by_planes, "{centre} r {radius}");
-                if let Some(at) = placed {
-                    inside += 1;
-                    let c = clip.project_point3(centre);
-                    assert!((at - c.truncate()).abs().max_element() < 1e-5, "{at} against {c}");
-                } else {
-                    outside += 1;
-                }
-            }
-        }
-        assert!(inside > 1000 && outside > 1000, "{inside} inside, {outside} outside");
-        // A box that is not finite holds nothing, as its NaN planes did.
-        let nan = BoxTest::new(&Mat4::NAN);
-        assert_eq!(nan.place(Vec3::ZERO, 1.0), None);
-        assert!(!math::sphere_in_frustum(
-            &math::frustum_planes(Mat4::NAN),
-            Vec3::ZERO,
-            1.0
-        ));
-    }
 
     #[test]
     fn a_fitted_map_covers_its_casters_rectangle_exactly_and_keeps_depth() {

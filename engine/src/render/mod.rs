@@ -32,6 +32,7 @@ pub mod draw_order;
 pub mod exact;
 pub mod gpu_occlusion;
 pub mod gpu_types;
+pub mod light_boxes;
 pub mod lights;
 pub mod lit;
 pub mod lit_splats;
@@ -80,11 +81,15 @@ impl Plugin for RenderPlugin {
         app.world.init_resource::<occlusion::OcclusionCulling>();
         app.world.init_resource::<occlusion::OcclusionDevice>();
         app.world.init_resource::<view::PreparedView>();
+        app.world.init_resource::<light_boxes::LightBoxes>();
         app.insert_resource(view::ViewUniform::new(&ctx))
             .insert_resource(objects::ObjectBuffer::new(&ctx))
             .insert_resource(lights::PreparedLights::new(&ctx))
             .insert_resource(batches::Batches::new(&ctx));
-        app.add_systems(Render, view::prepare_view.in_set(PrepareSet::Camera));
+        app.add_systems(
+            Render,
+            (view::prepare_view, light_boxes::prepare_light_boxes).in_set(PrepareSet::Camera),
+        );
         app.add_systems(
             Render,
             (objects::prepare_objects, meshes::prepare_meshes)

@@ -27,6 +27,7 @@ use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
 use super::draw_list::{DrawItem, DrawList, MeshKey};
 use super::gpu_types::GpuObject;
+use super::light_boxes::{BoxContents, Contents, LightBoxes};
 use super::lod::{self, LodSettings};
 use super::parallel::CHUNK;
 use super::upload;
@@ -82,6 +83,15 @@ pub struct ObjectInputs<'w> {
     view: Res<'w, PreparedView>,
 }
 
+/// What the draw list is built into: the objects' buffer, the list, and
+/// what the lights' boxes hold.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct ObjectOutputs<'w> {
+    objects: ResMut<'w, ObjectBuffer>,
+    draws: ResMut<'w, DrawList>,
+    light_boxes: ResMut<'w, LightBoxes>,
+}
+
 /// What [`prepare_objects`] keeps from frame to frame besides the buffers:
 /// every slot's draw item and change flag (their memory allocated once, not
 /// per frame) and the entities already reported as not drawn (each is
@@ -91,10 +101,12 @@ pub struct PrepareMemory {
     items: Vec<DrawItem>,
     changed: Vec<bool>,
     reported: HashSet<Entity>,
+    /// Frames in a row in which most slots' objects changed.
+    mostly_changed: u8,
 }
 
 /// What of a slot the batches group by: the slot is drawn, with this mesh
-/// and variant, in view or not, casting or not. Compared with the last
+/// and variant, in view or not, casting or not, in these lights' boxes. Compared with the last
 /// frame's to tell whether the batches must be rebuilt.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Membership {
@@ -103,6 +115,7 @@ struct Membership {
     ripple: bool,
     in_view: bool,
     casts_shadow: bool,
+    boxes: u16,
 }
 
 impl Membership {
@@ -112,6 +125,7 @@ impl Membership {
         ripple: false,
         in_view: false,
         casts_shadow: false,
+        boxes: 0,
     };
 
     fn of(item: &DrawItem) -> Self {
@@ -121,6 +135,7 @@ impl Membership {
             ripple: item.ripple,
             in_view: item.in_view,
             casts_shadow: item.casts_shadow,
+            boxes: item.boxes,
         }
     }
 }
@@ -134,6 +149,7 @@ fn not_drawn(slot: usize, entity: Entity) -> DrawItem {
         ripple: false,
         casts_shadow: false,
         in_view: false,
+        boxes: 0,
         centre: Vec3::ZERO,
         radius: 0.0,
         entity,
@@ -216,17 +232,11 @@ impl<'a> SlotsMut<'a> {
         }
     }
 
-    fn len(&self) -> usize {
-        self.entities.len()
-    }
-
-    fn is_empty(&self) -> bool {
-        self.entities.is_empty()
-    }
-
     /// Writes the `i`-th of these slots, slot `slot`, for `entity`:
-    /// `prepared` is its item and whether its object changed, or why it is
-    /// not drawn; what the caller counts goes into `tally`.
+    /// `prepared` is its item (the lights' boxes that hold it still to be
+    /// found in `boxes`) and whether its object changed, or why it is not
+    /// drawn; what the caller counts goes into `tally`.
+    #[allow(clippy::too_many_arguments)]
     fn set(
         &mut self,
         i: usize,
@@ -234,15 +244,25 @@ impl<'a> SlotsMut<'a> {
         entity: Entity,
         prepared: Result<(DrawItem, bool), crate::error::SceneError>,
         all: bool,
+        boxes: &LightBoxes,
         tally: &mut Tally,
     ) {
         let moved = self.entities[i] != entity;
-        self.entities[i] = entity;
+        if moved {
+            self.entities[i] = entity;
+        }
         tally.same_layout &= !moved;
         let (item, member, changed) = match prepared {
-            Ok((item, changed)) => {
+            Ok((mut item, changed)) => {
                 tally.culled += u32::from(!item.in_view);
                 tally.uses(item.mesh);
+                item.boxes = boxes.hold(
+                    item.centre,
+                    item.radius,
+                    item.in_view,
+                    item.casts_shadow,
+                    &mut tally.contents,
+                );
                 (item, Membership::of(&item), all || moved || changed)
             }
             Err(e) => {
@@ -255,6 +275,7 @@ impl<'a> SlotsMut<'a> {
             tally.same_membership = false;
         }
         self.changed[i] = changed;
+        tally.changed += usize::from(changed);
         self.items[i] = item;
     }
 }
@@ -268,6 +289,10 @@ struct Tally {
     /// The distinct meshes its drawn items use (a few: the LOD ladder's
     /// levels and the planes).
     meshes: Vec<MeshKey>,
+    /// Slots whose object changed.
+    changed: usize,
+    /// What its items put in each light's box.
+    contents: Contents,
 }
 
 impl Tally {
@@ -277,6 +302,8 @@ impl Tally {
         same_membership: true,
         invalid: Vec::new(),
         meshes: Vec::new(),
+        changed: 0,
+        contents: [BoxContents::EMPTY; crate::core::limits::MAX_LIGHTS],
     };
 
     /// Notes that a drawn item uses `mesh` (none for an exact sphere).
@@ -296,6 +323,29 @@ impl Tally {
         for mesh in other.meshes {
             self.uses(mesh);
         }
+        self.changed += other.changed;
+        for (all, one) in self.contents.iter_mut().zip(other.contents) {
+            *all = all.merge(one);
+        }
+    }
+}
+
+/// Bytes of one object in the staging memory.
+const STRIDE: usize = std::mem::size_of::<GpuObject>();
+
+/// Writes objects one after another into a part of the staging memory,
+/// or nowhere (the objects are then written later, or not at all).
+struct ObjectWriter<'a>(Option<wgpu::WriteOnly<'a, [u8]>>);
+
+impl ObjectWriter<'_> {
+    /// Writes `object()` next, when there is somewhere to write it.
+    #[inline]
+    fn push(&mut self, object: impl FnOnce() -> GpuObject) {
+        if let Some(w) = self.0.take() {
+            let (mut one, rest) = w.split_at(STRIDE);
+            one.copy_from_slice(bytemuck::bytes_of(&object()));
+            self.0 = Some(rest);
+        }
     }
 }
 
@@ -308,7 +358,6 @@ fn fill_in_parallel(
     count: usize,
     object_at: &(impl Fn(usize) -> GpuObject + Sync),
 ) {
-    const STRIDE: usize = std::mem::size_of::<GpuObject>();
     fn fill(mut w: wgpu::WriteOnly<'_, [u8]>, slots: std::ops::Range<usize>, object_at: &impl Fn(usize) -> GpuObject) {
         for slot in slots {
             let (one, rest) = w.split_at(STRIDE);
@@ -346,11 +395,15 @@ pub fn prepare_objects(
     inputs: ObjectInputs,
     spheres: Query<Drawable<Sphere>>,
     planes: Query<Drawable<Plane>>,
-    mut objects: ResMut<ObjectBuffer>,
-    mut draws: ResMut<DrawList>,
+    outputs: ObjectOutputs,
     mut memory: Local<PrepareMemory>,
     mut work: MessageWriter<Work>,
 ) {
+    let ObjectOutputs {
+        mut objects,
+        mut draws,
+        mut light_boxes,
+    } = outputs;
     let ripple_on = inputs.ripple.amplitude != 0.0;
     let cull = !inputs.settings.skip.forced();
     let view = &inputs.view;
@@ -365,6 +418,7 @@ pub fn prepare_objects(
             ripple: material.ripple && ripple_on,
             casts_shadow: caster,
             in_view: !cull || camera.is_none() || sphere_in_frustum(&view.frustum, centre, radius),
+            boxes: 0,
             centre,
             radius,
             entity,
@@ -415,6 +469,7 @@ pub fn prepare_objects(
     let mut tally = Tally::SAME;
     tally.same_layout = objects.layout_of_slots.len() == n;
     tally.same_membership = objects.membership.len() == n;
+    let boxes = &*light_boxes;
     // A new slot holds no entity yet, so it counts as moved and is written.
     objects.layout_of_slots.resize(n, Entity::PLACEHOLDER);
     objects.membership.resize(n, Membership::NOT_DRAWN);
@@ -426,8 +481,8 @@ pub fn prepare_objects(
         changed: &mut memory.changed,
         items: &mut memory.items,
     };
-    let (mut plane_slots, mut sphere_slots) = slots.split(first_sphere);
-    for (slot, (entity, plane, material, global, caster)) in plane_list.iter().enumerate() {
+    let prepare_plane = |slot: usize| {
+        let (entity, plane, material, global, caster) = &plane_list[slot];
         let prepared = material.validate().and_then(|()| plane.validate()).map(|()| {
             let m = &global.world_from_local;
             let mesh = MeshKey::Plane {
@@ -438,62 +493,117 @@ pub fn prepare_objects(
             let changed = plane.is_changed() || global.is_changed() || material.is_changed();
             (item(slot, *entity, mesh, m, material, *caster, radius), changed)
         });
-        plane_slots.set(slot, slot, *entity, prepared, all, &mut tally);
-    }
-    let prepare_rows = |table: &SphereTable, rows: std::ops::Range<usize>, mut out: SlotsMut| {
+        (*entity, prepared)
+    };
+    let prepare_sphere = |table: &SphereTable, row: usize, slot: usize| {
+        let (entity, sphere, material) = (table.entities[row], &table.spheres[row], &table.materials[row]);
+        let prepared = material.validate().and_then(|()| sphere.validate()).map(|()| {
+            let global = &table.globals[row];
+            let m = &global.world_from_local;
+            let (scale, uniform) = axis_scale(m);
+            let radius = sphere.radius * scale;
+            let exact = exact_mode && uniform && near_test.is_some_and(|t| t.clears(global.translation(), radius));
+            let mesh = if exact {
+                MeshKey::SphereExact
+            } else {
+                let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
+                let (lat, lon) = lod::bands_for(sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
+                MeshKey::Sphere { lat, lon }
+            };
+            let drawn = item(slot, entity, mesh, m, material, table.casts_shadow, radius);
+            (drawn, table.changed(row))
+        });
+        (entity, prepared)
+    };
+    // One range of slots: each prepared in place, tested against the
+    // lights' boxes, and its object written next into `objects` (when it
+    // is given a part of the staging memory).
+    let prepare_range = |range: std::ops::Range<usize>, mut out: SlotsMut, mut objects: ObjectWriter| {
         let mut tally = Tally::SAME;
-        for (i, row) in rows.enumerate() {
-            let slot = table.first_slot + row;
-            let (entity, sphere, material) = (table.entities[row], &table.spheres[row], &table.materials[row]);
-            let prepared = material.validate().and_then(|()| sphere.validate()).map(|()| {
-                let global = &table.globals[row];
-                let m = &global.world_from_local;
-                let (scale, uniform) = axis_scale(m);
-                let radius = sphere.radius * scale;
-                let exact = exact_mode && uniform && near_test.is_some_and(|t| t.clears(global.translation(), radius));
-                let mesh = if exact {
-                    MeshKey::SphereExact
-                } else {
-                    let distance = camera.map_or(0.0, |c| f64::from((global.translation() - c.eye).length() - radius));
-                    let (lat, lon) = lod::bands_for(sphere, distance, view.pixels_per_unit_at_one, &inputs.lod);
-                    MeshKey::Sphere { lat, lon }
-                };
-                let drawn = item(slot, entity, mesh, m, material, table.casts_shadow, radius);
-                (drawn, table.changed(row))
-            });
-            out.set(i, slot, entity, prepared, all, &mut tally);
+        let mut t = tables
+            .partition_point(|t| t.first_slot <= range.start)
+            .saturating_sub(1);
+        for (i, slot) in range.enumerate() {
+            if slot < first_sphere {
+                let (entity, prepared) = prepare_plane(slot);
+                out.set(i, slot, entity, prepared, all, boxes, &mut tally);
+                let (_, _, material, global, _) = &plane_list[slot];
+                objects.push(|| gpu_object(global.world_from_local, material));
+            } else {
+                while tables[t].first_slot + tables[t].entities.len() <= slot {
+                    t += 1;
+                }
+                let table = &tables[t];
+                let row = slot - table.first_slot;
+                let (entity, prepared) = prepare_sphere(table, row, slot);
+                out.set(i, slot, entity, prepared, all, boxes, &mut tally);
+                objects.push(|| table.object(row));
+            }
         }
         tally
     };
-    let prepare_rows = &prepare_rows;
-    if n - first_sphere <= CHUNK {
-        for table in &tables {
-            let (here, rest) = sphere_slots.take().split(table.entities.len());
-            sphere_slots = rest;
-            tally.add(prepare_rows(table, 0..here.len(), here));
+    // Every slot, in chunks of `CHUNK` on the compute pool; with `staging`
+    // (the objects of all slots, in order) each chunk also writes its
+    // slots' objects into its part of it.
+    let prepare_all = |mut slots: SlotsMut, staging: Option<wgpu::WriteOnly<'_, [u8]>>| -> Tally {
+        if n <= CHUNK {
+            return prepare_range(0..n, slots, ObjectWriter(staging));
         }
-    } else {
-        let tallies = bevy_tasks::ComputeTaskPool::get().scope(|scope| {
-            for table in &tables {
-                let (mut here, rest) = sphere_slots.take().split(table.entities.len());
-                sphere_slots = rest;
-                let mut row = 0;
-                while !here.is_empty() {
-                    let take = here.len().min(CHUNK);
-                    let (chunk, rest) = here.split(take);
-                    here = rest;
-                    let rows = row..row + chunk.len();
-                    row = rows.end;
-                    scope.spawn(async move { prepare_rows(table, rows, chunk) });
+        // Whole chunks of the staging memory as arrays (a sized write-only
+        // view can go to another thread; a slice's cannot), the last part
+        // here.
+        let (mut whole, mut rest) = match staging {
+            Some(bytes) => {
+                let (whole, rest) = bytes.into_chunks::<{ CHUNK * STRIDE }>();
+                (Some(whole.into_iter()), Some(rest))
+            }
+            None => (None, None),
+        };
+        let mut here = None;
+        let prepare_range = &prepare_range;
+        let mut tallies = bevy_tasks::ComputeTaskPool::get().scope(|scope| {
+            let mut start = 0;
+            while start < n {
+                let len = (n - start).min(CHUNK);
+                let (chunk, more) = slots.take().split(len);
+                slots = more;
+                let range = start..start + len;
+                start += len;
+                if len == CHUNK {
+                    let piece = whole.as_mut().and_then(Iterator::next);
+                    scope.spawn(async move { prepare_range(range, chunk, ObjectWriter(piece.map(Into::into))) });
+                } else {
+                    here = Some(prepare_range(range, chunk, ObjectWriter(rest.take())));
                 }
             }
         });
+        tallies.extend(here);
+        let mut tally = Tally::SAME;
         for t in tallies {
             tally.add(t);
         }
+        tally
+    };
+    // Where most slots changed in each of the last two frames (everything
+    // moves), the chunks write every object straight into one staging
+    // write as they prepare it: one pass over the spheres. Else the
+    // changed ones are written after, in runs.
+    let fused = all || memory.mostly_changed >= 2;
+    if fused {
+        done += upload::write_with::<GpuObject>(&inputs.ctx, &objects.buffer, 0, n as u64, |bytes| {
+            tally.add(prepare_all(slots, bytes));
+        });
+    } else {
+        tally.add(prepare_all(slots, None));
     }
+    memory.mostly_changed = if tally.changed * 2 > n {
+        memory.mostly_changed.saturating_add(1)
+    } else {
+        0
+    };
     draws.membership_changed = !tally.same_layout || !tally.same_membership;
     draws.meshes = std::mem::take(&mut tally.meshes);
+    light_boxes.contents = tally.contents;
     done.culled += tally.culled;
     let all_drawn = tally.invalid.is_empty();
     for (entity, e) in tally.invalid {
@@ -517,23 +627,29 @@ pub fn prepare_objects(
                 .map(|(item, _)| *item),
         );
     }
-    let object_at = |slot: usize| -> GpuObject {
-        if slot < first_sphere {
-            let (_, _, material, global, _) = &plane_list[slot];
-            gpu_object(global.world_from_local, material)
-        } else {
-            let t = tables.partition_point(|t| t.first_slot <= slot) - 1;
-            tables[t].object(slot - tables[t].first_slot)
+    if !fused {
+        let object_at = |slot: usize| -> GpuObject {
+            if slot < first_sphere {
+                let (_, _, material, global, _) = &plane_list[slot];
+                gpu_object(global.world_from_local, material)
+            } else {
+                let t = tables.partition_point(|t| t.first_slot <= slot) - 1;
+                tables[t].object(slot - tables[t].first_slot)
+            }
+        };
+        for run in changed_runs(&memory.changed) {
+            done += upload::write_with::<GpuObject>(
+                &inputs.ctx,
+                &objects.buffer,
+                run.start as u64,
+                run.len() as u64,
+                |bytes| {
+                    if let Some(bytes) = bytes {
+                        fill_in_parallel(bytes, run.start, run.len(), &object_at);
+                    }
+                },
+            );
         }
-    };
-    for run in changed_runs(&memory.changed) {
-        done += upload::write_with::<GpuObject>(
-            &inputs.ctx,
-            &objects.buffer,
-            run.start as u64,
-            run.len() as u64,
-            |bytes| fill_in_parallel(bytes, run.start, run.len(), &object_at),
-        );
     }
     done.send(&mut work);
 }

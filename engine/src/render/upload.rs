@@ -109,25 +109,26 @@ pub fn write_range<T: Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, offset: u64,
 
 /// Writes `count` elements of `T` from element `first` of `buffer` straight
 /// into wgpu's staging memory: `fill` receives those bytes (write-only) and
-/// must fill them all, e.g. split among tasks. Nothing is written for
-/// `count` 0, or when wgpu refuses the range (its validation error is
-/// reported on the device's error scope, like any write).
+/// must fill them all, e.g. split among tasks. It is called in any case, with
+/// `None` where nothing is written — `count` 0, or a range wgpu refuses (its
+/// validation error is reported on the device's error scope, like any
+/// write) — so work that fills as it goes still runs.
 pub fn write_with<T: Pod>(
     ctx: &GpuContext,
     buffer: &wgpu::Buffer,
     first: u64,
     count: u64,
-    fill: impl FnOnce(wgpu::WriteOnly<'_, [u8]>),
+    fill: impl FnOnce(Option<wgpu::WriteOnly<'_, [u8]>>),
 ) -> Work {
     let stride = std::mem::size_of::<T>() as u64;
-    let Some(size) = wgpu::BufferSize::new(count * stride) else {
+    let view = wgpu::BufferSize::new(count * stride)
+        .and_then(|size| ctx.queue.write_buffer_with(buffer, first * stride, size));
+    let Some(mut view) = view else {
+        fill(None);
         return Work::default();
     };
-    let Some(mut view) = ctx.queue.write_buffer_with(buffer, first * stride, size) else {
-        return Work::default();
-    };
-    fill(view.slice(..));
-    Work::upload(size.get())
+    fill(Some(view.slice(..)));
+    Work::upload(count * stride)
 }
 
 /// A new buffer holding `data`, and the work of making it (one buffer, its bytes).
