@@ -16,7 +16,7 @@
 // SHADER_EARLY_DEPTH_TEST), the written depth is declared greater or equal
 // to the hexagon's, so the depth test can still run before the shader.
 
-#import engine::object::{objects, VertexIn, QuadIn, normal_to_world, sphere_of, HIDDEN, COLLAPSED}
+#import engine::object::{objects, VertexIn, QuadIn, normal_to_world, object_matrix, object_factors, sphere_of, HIDDEN, COLLAPSED}
 #import engine::lights::view
 #import engine::shading::shade_surface
 #import engine::sphere::{polygon_corner, perspective_bound_point, ray_sphere, sample_offset}
@@ -38,13 +38,14 @@ struct VertexOut {
 @vertex
 fn vs_lit(in: VertexIn) -> VertexOut {
     let object = objects[in.slot];
-    let world = object.world_from_local * vec4<f32>(in.position, 1.0);
+    let m = object_matrix(object);
+    let world = m * vec4<f32>(in.position, 1.0);
     var out: VertexOut;
     out.clip = view.clip_from_world * world;
     out.world = world.xyz;
-    out.normal = normal_to_world(object.world_from_local, in.normal);
-    out.base_color = object.base_color.rgb;
-    out.roughness_metallic = vec2<f32>(object.roughness, object.metallic);
+    out.normal = normal_to_world(m, in.normal);
+    out.base_color = object.base_color;
+    out.roughness_metallic = object_factors(object);
     return out;
 }
 
@@ -84,8 +85,8 @@ fn vs_lit_sphere(in: QuadIn) -> SphereOut {
     out.clip = view.clip_from_world * vec4<f32>(world, 1.0);
     out.world = world;
     out.centre_radius = sphere;
-    out.base_color = object.base_color.rgb;
-    out.roughness_metallic = vec2<f32>(object.roughness, object.metallic);
+    out.base_color = object.base_color;
+    out.roughness_metallic = object_factors(object);
     return out;
 }
 

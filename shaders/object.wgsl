@@ -7,13 +7,17 @@
 
 #define_import_path engine::object
 
+// 64 bytes, written every frame for every object that moves: the first
+// three rows of its local-to-world matrix (the fourth of an affine matrix is
+// (0, 0, 0, 1)), its linear base colour, and its roughness (low 16 bits)
+// and metallic (high 16 bits) as unsigned normalised 16-bit values
+// (`pack2x16unorm`).
 struct Object {
-    world_from_local: mat4x4<f32>,
-    base_color: vec4<f32>,
-    roughness: f32,
-    metallic: f32,
-    pad_a: f32,
-    pad_b: f32,
+    row_x: vec4<f32>,
+    row_y: vec4<f32>,
+    row_z: vec4<f32>,
+    base_color: vec3<f32>,
+    roughness_metallic: u32,
 }
 
 @group(1) @binding(0) var<storage, read> objects: array<Object>;
@@ -34,10 +38,23 @@ struct QuadIn {
     @location(2) slot: u32,
 }
 
+// The object's local-to-world matrix.
+fn object_matrix(object: Object) -> mat4x4<f32> {
+    return transpose(mat4x4<f32>(object.row_x, object.row_y, object.row_z, vec4<f32>(0.0, 0.0, 0.0, 1.0)));
+}
+
+// Its roughness (x) and metallic (y) factors.
+fn object_factors(object: Object) -> vec2<f32> {
+    return unpack2x16unorm(object.roughness_metallic);
+}
+
 // An exact sphere's centre (xyz) and radius (w) from its object's matrix:
-// the translation, and the (uniform) scale of the unit sphere.
+// the translation, and the (uniform) scale of the unit sphere (the length
+// of the matrix's first column).
 fn sphere_of(object: Object) -> vec4<f32> {
-    return vec4<f32>(object.world_from_local[3].xyz, length(object.world_from_local[0].xyz));
+    let centre = vec3<f32>(object.row_x.w, object.row_y.w, object.row_z.w);
+    let column_x = vec3<f32>(object.row_x.x, object.row_y.x, object.row_z.x);
+    return vec4<f32>(centre, length(column_x));
 }
 
 struct VertexIn {

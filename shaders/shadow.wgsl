@@ -8,7 +8,7 @@
 // written depth).
 // Rust twin: GpuShadowView.
 
-#import engine::object::{objects, VertexIn, QuadIn, sphere_of, HIDDEN, COLLAPSED}
+#import engine::object::{objects, VertexIn, QuadIn, object_matrix, sphere_of, HIDDEN, COLLAPSED}
 #import engine::sphere::polygon_corner
 
 // Constant bias in units of the depth's resolution at its exponent (D32 float:
@@ -25,7 +25,7 @@ struct ShadowView {
 
 @vertex
 fn vs_shadow(in: VertexIn) -> @builtin(position) vec4<f32> {
-    return shadow_view.clip_from_world * objects[in.slot].world_from_local * vec4<f32>(in.position, 1.0);
+    return shadow_view.clip_from_world * object_matrix(objects[in.slot]) * vec4<f32>(in.position, 1.0);
 }
 
 // Row `i` of the light's matrix: the world direction along which its x (0),

@@ -30,7 +30,7 @@
 // Every sample casts its own ray: its coverage and its depth are its own.
 // Rust twins: engine::render::gpu_types::GpuSplatJob, GpuSplatView.
 
-#import engine::object::{objects, sphere_of, HIDDEN}
+#import engine::object::{objects, object_factors, sphere_of, HIDDEN}
 #import engine::lights::view
 #import engine::shading::shade_surface
 #import engine::sphere::{perspective_bound_point, ray_sphere, sample_offset}
@@ -417,9 +417,9 @@ fn splat_shade(@builtin(global_invocation_id) g: vec3<u32>) {
         // The sample's own ray hit in the walks; rounding aside, its closest approach.
         t = select(t, dot(sphere.xyz - eye, dir), t <= 0.0);
         let hit = eye + dir * t;
-        let rm = vec2<f32>(object.roughness, object.metallic);
+        let rm = object_factors(object);
         let ripple = (id & RIPPLE_BIT) != 0u;
-        let c = shade_surface(hit, (hit - sphere.xyz) / sphere.w, object.base_color.rgb, rm, ripple, NOISE_KIND, SHADOW_FILTER);
+        let c = shade_surface(hit, (hit - sphere.xyz) / sphere.w, object.base_color, rm, ripple, NOISE_KIND, SHADOW_FILTER);
         colour += c * f32(countOneBits(same));
     }
     colour /= f32(countOneBits(held));

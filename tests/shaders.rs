@@ -20,7 +20,7 @@ use std::mem::{offset_of, size_of};
 use engine::render::bindings::TABLE;
 use engine::render::gpu_types::*;
 use engine::render::shaders::{self, LIBRARY, MODULES, ShaderEntry, composed_name};
-use glam::{Mat4, Vec4};
+use glam::{Mat4, Vec3, Vec4};
 
 fn composed(entry: &ShaderEntry) -> naga::Module {
     entry.compose().unwrap_or_else(|e| panic!("{e}"))
@@ -166,6 +166,12 @@ impl Wgsl for Vec4 {
         "vec4<f32>".into()
     }
 }
+impl Wgsl for Vec3 {
+    fn wgsl() -> String {
+        "vec3<f32>".into()
+    }
+}
+
 impl Wgsl for Mat4 {
     fn wgsl() -> String {
         "mat4x4<f32>".into()
@@ -308,12 +314,11 @@ fn gpu_twins_match_the_wgsl_structs_field_by_field() {
             "Object",
             size_of::<GpuObject>(),
             rust_fields!(GpuObject {
-                world_from_local,
+                row_x,
+                row_y,
+                row_z,
                 base_color,
-                roughness,
-                metallic,
-                pad_a,
-                pad_b
+                roughness_metallic
             }),
         ),
         (

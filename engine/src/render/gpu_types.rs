@@ -7,7 +7,7 @@
 use std::mem::{offset_of, size_of};
 
 use bytemuck::{Pod, Zeroable};
-use glam::{Mat4, Vec4};
+use glam::{Mat4, Vec3, Vec4};
 
 /// The scene's limits size the lights buffer and the shadow-map array.
 pub use crate::core::limits::{MAX_LIGHTS, MAX_SHADOW_LIGHTS};
@@ -16,24 +16,55 @@ pub use crate::core::limits::{MAX_LIGHTS, MAX_SHADOW_LIGHTS};
 /// `min_uniform_buffer_offset_alignment`.
 pub const UNIFORM_STRIDE: u64 = 256;
 
-/// `Object` in `object.wgsl`.
+/// `Object` in `object.wgsl`: 64 bytes, written every frame for every
+/// object that moves.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuObject {
-    /// Local to world. The vertex shader derives the normal's transform
-    /// from it (the cofactor matrix of its upper 3 × 3), so no inverse is
-    /// computed or uploaded per object.
-    pub world_from_local: Mat4,
-    /// Linear base colour, alpha unused.
-    pub base_color: Vec4,
-    /// Perceptual roughness.
-    pub roughness: f32,
-    /// Metallic factor.
-    pub metallic: f32,
-    /// Padding.
-    pub pad_a: f32,
-    /// Padding.
-    pub pad_b: f32,
+    /// The first row of the local-to-world matrix (an affine matrix: its
+    /// fourth row is (0, 0, 0, 1), not stored). The vertex shader derives
+    /// the normal's transform from the matrix (the cofactor matrix of its
+    /// upper 3 × 3), so no inverse is computed or uploaded per object.
+    pub row_x: Vec4,
+    /// Its second row.
+    pub row_y: Vec4,
+    /// Its third row.
+    pub row_z: Vec4,
+    /// Linear base colour.
+    pub base_color: Vec3,
+    /// Roughness (low 16 bits) and metallic (high 16 bits), each as WGSL's
+    /// `pack2x16unorm` packs it ([`pack_unorm16x2`]).
+    pub roughness_metallic: u32,
+}
+
+impl GpuObject {
+    /// The object of `world_from_local` (affine) with `base_color`,
+    /// `roughness` and `metallic` (each in [0, 1]).
+    #[inline]
+    pub fn new(world_from_local: &Mat4, base_color: Vec3, roughness: f32, metallic: f32) -> Self {
+        let rows = world_from_local.transpose();
+        Self {
+            row_x: rows.x_axis,
+            row_y: rows.y_axis,
+            row_z: rows.z_axis,
+            base_color,
+            roughness_metallic: pack_unorm16x2(roughness, metallic),
+        }
+    }
+
+    /// Its local-to-world matrix.
+    pub fn world_from_local(&self) -> Mat4 {
+        Mat4::from_cols(self.row_x, self.row_y, self.row_z, Vec4::W).transpose()
+    }
+}
+
+/// `a` and `b` as WGSL's `pack2x16unorm` packs them: each clamped to [0, 1],
+/// scaled by 65 535 and rounded, `a` in the low 16 bits. `unpack2x16unorm`
+/// gives back each within 1 / 131 070, 0 and 1 exactly.
+#[inline]
+pub fn pack_unorm16x2(a: f32, b: f32) -> u32 {
+    let q = |v: f32| (0.5 + 65535.0 * v.clamp(0.0, 1.0)).floor() as u32;
+    q(a) | (q(b) << 16)
 }
 
 /// `VertexIn` in `object.wgsl` (its per-vertex part): what a mesh's vertex
@@ -303,4 +334,46 @@ pub struct GpuLight {
 pub struct GpuLights {
     /// The lights, [`MAX_LIGHTS`] of them.
     pub items: [GpuLight; MAX_LIGHTS],
+}
+
+/// What every moving object costs the upload each frame.
+const _: () = assert!(size_of::<GpuObject>() == 64);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Quat;
+
+    #[test]
+    fn unorm16_pairs_unpack_within_half_a_step_with_both_ends_exact() {
+        // WGSL's unpack2x16unorm: each 16-bit half over 65 535.
+        let unpack = |p: u32| [(p & 0xffff) as f32 / 65535.0, (p >> 16) as f32 / 65535.0];
+        assert_eq!(unpack(pack_unorm16x2(0.0, 1.0)), [0.0, 1.0]);
+        assert_eq!(unpack(pack_unorm16x2(1.0, 0.0)), [1.0, 0.0]);
+        for k in 0..=1000 {
+            let (a, b) = (k as f32 / 1000.0, 1.0 - (k as f32 / 1000.0).powi(3));
+            let [ua, ub] = unpack(pack_unorm16x2(a, b));
+            assert!((ua - a).abs() <= 0.5 / 65535.0 + 1e-7, "{a} came back {ua}");
+            assert!((ub - b).abs() <= 0.5 / 65535.0 + 1e-7, "{b} came back {ub}");
+        }
+        // Out of range is clamped, as the WGSL built-in does.
+        assert_eq!(unpack(pack_unorm16x2(-0.5, 7.0)), [0.0, 1.0]);
+    }
+
+    #[test]
+    fn an_objects_three_rows_give_back_its_affine_matrix_bit_for_bit() {
+        let m = Mat4::from_scale_rotation_translation(
+            Vec3::new(0.3, 1.7, 2.0),
+            Quat::from_axis_angle(Vec3::new(1.0, -2.0, 0.5).normalize(), 0.9),
+            Vec3::new(-4.0, 12.5, 3.25),
+        );
+        let o = GpuObject::new(&m, Vec3::new(0.1, 0.2, 0.3), 0.25, 0.75);
+        assert_eq!(
+            o.world_from_local().to_cols_array().map(f32::to_bits),
+            m.to_cols_array().map(f32::to_bits)
+        );
+        // Row i holds the matrix's i-th row: its translation in `w`.
+        assert_eq!([o.row_x.w, o.row_y.w, o.row_z.w], [-4.0, 12.5, 3.25]);
+        assert_eq!(o.roughness_metallic, pack_unorm16x2(0.25, 0.75));
+    }
 }

@@ -36,14 +36,12 @@ use crate::core::components::*;
 use crate::core::math::{BoundNearTest, sphere_in_frustum};
 
 fn gpu_object(world_from_local: Mat4, material: &Material) -> GpuObject {
-    GpuObject {
-        world_from_local,
-        base_color: material.base_color.extend(1.0),
-        roughness: material.roughness,
-        metallic: material.metallic,
-        pad_a: 0.0,
-        pad_b: 0.0,
-    }
+    GpuObject::new(
+        &world_from_local,
+        material.base_color,
+        material.roughness,
+        material.metallic,
+    )
 }
 
 /// `m` · diag(r, r, r, 1), the world matrix of a unit sphere of radius `r`:
