@@ -6,6 +6,7 @@ pub mod camera;
 pub mod camera_control;
 pub mod color;
 pub mod components;
+pub mod field;
 pub mod lanes;
 pub mod limits;
 pub mod math;
