@@ -10,7 +10,9 @@
 //! maps, since none of that CPU work depends on sizes, to keep that
 //! rasterising short. Again without occlusion culling and with it in
 //! every pass, not only the shadow maps (what the culling costs), and with the instances ordered front to back and the camera
-//! turning, so that every pass is ordered every frame.
+//! turning, so that every pass is ordered every frame. Last, the default
+//! order (nearest first, the camera still) in both of `bench perf`'s
+//! layouts: the cloud, and the field in which every sphere is in view.
 //! Beside them, the floor of any frame on this driver: an encoder, one render
 //! pass that only clears the same 1920 × 1080 target, and a submit.
 
@@ -29,6 +31,7 @@ use bevy_ecs::prelude::*;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use engine::Render;
 use engine::core::components::{Camera, ShadowSettings, SphereMode};
+use engine::core::field::spawn_field;
 use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
@@ -43,6 +46,9 @@ use steps::{Steps, mark_step};
 /// `warm` frames.
 struct Setup {
     extra: u32,
+    /// The default scene's sphere and plane replaced by the field of
+    /// `extra` + 1 spheres ([`spawn_field`]) instead of the spawner's cloud.
+    field: bool,
     mode: SphereMode,
     size: (u32, u32),
     msaa: u32,
@@ -61,10 +67,18 @@ fn renderer_with(ctx: &GpuContext, s: Setup) -> HeadlessRenderer {
         },
     )
     .unwrap();
-    spawn_default_scene(r.world());
+    let handles = spawn_default_scene(r.world());
     r.world().insert_resource(s.mode);
     r.world().resource_mut::<ShadowSettings>().map_size = s.map;
-    r.world().resource_mut::<SphereSpawner>().spawn = s.extra;
+    if s.field {
+        let world = r.world();
+        world.despawn(handles.sphere);
+        world.despawn(handles.plane);
+        let camera = *world.get::<Camera>(handles.camera).unwrap();
+        spawn_field(world, s.extra + 1, &camera, 1920.0 / 1080.0);
+    } else {
+        r.world().resource_mut::<SphereSpawner>().spawn = s.extra;
+    }
     for i in 0..s.warm {
         r.set_time(1.0 + f64::from(i) / 60.0).unwrap();
         r.render().unwrap();
@@ -78,6 +92,7 @@ fn renderer(ctx: &GpuContext, extra: u32, mode: SphereMode) -> HeadlessRenderer 
         ctx,
         Setup {
             extra,
+            field: false,
             mode,
             size: (1920, 1080),
             msaa: 4,
@@ -141,17 +156,18 @@ fn frame_cpu(c: &mut Criterion) {
         .warm_up_time(Duration::from_millis(1))
         .measurement_time(Duration::from_secs(1));
     let (gpu, cpu) = (OcclusionDevice::Gpu, OcclusionDevice::Cpu);
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::default(), gpu);
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::Off, gpu);
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::default(), cpu);
-    record_at_scale(&ctx, &mut group, DrawOrder::AsListed, OcclusionCulling::ShadowMaps, cpu);
-    record_at_scale(
-        &ctx,
-        &mut group,
-        DrawOrder::FrontToBack,
-        OcclusionCulling::default(),
-        gpu,
-    );
+    let listed = (Layout::Cloud, DrawOrder::AsListed);
+    let culling = OcclusionCulling::default();
+    record_at_scale(&ctx, &mut group, listed, culling, gpu);
+    record_at_scale(&ctx, &mut group, listed, OcclusionCulling::Off, gpu);
+    record_at_scale(&ctx, &mut group, listed, culling, cpu);
+    record_at_scale(&ctx, &mut group, listed, OcclusionCulling::ShadowMaps, cpu);
+    let nearest = DrawOrder::FrontToBack;
+    record_at_scale(&ctx, &mut group, (Layout::CloudTurning, nearest), culling, gpu);
+    // The default order (nearest first, reordered as the lights turn) with
+    // the camera still, in both layouts of `bench perf`.
+    record_at_scale(&ctx, &mut group, (Layout::Cloud, nearest), culling, gpu);
+    record_at_scale(&ctx, &mut group, (Layout::Field, nearest), culling, gpu);
     group.finish();
     if let Some(sentence) = steal.sentence() {
         eprintln!("frame_cpu: {sentence}");
@@ -180,10 +196,21 @@ fn mark_recorded(mut m: ResMut<Marks>) {
 /// The prepare at scale; with `DrawOrder::FrontToBack` the camera also
 /// circles the scene by 6° a frame, so that every frame orders every pass
 /// again (the most the ordering can cost).
+/// How [`record_at_scale`] lays out and looks at its 100 000 spheres.
+#[derive(Clone, Copy, PartialEq)]
+enum Layout {
+    /// The spawner's cloud, the camera still.
+    Cloud,
+    /// The cloud, the camera turning 6° a frame: every pass's order changes.
+    CloudTurning,
+    /// The field ([`spawn_field`]), the camera still.
+    Field,
+}
+
 fn record_at_scale(
     ctx: &GpuContext,
     group: &mut criterion::BenchmarkGroup<'_, criterion::measurement::WallTime>,
-    order: DrawOrder,
+    (layout, order): (Layout, DrawOrder),
     occlusion: OcclusionCulling,
     device: OcclusionDevice,
 ) {
@@ -191,6 +218,7 @@ fn record_at_scale(
         ctx,
         Setup {
             extra: 99_999,
+            field: layout == Layout::Field,
             mode: SphereMode::Exact,
             size: (64, 36),
             msaa: 1,
@@ -202,16 +230,20 @@ fn record_at_scale(
     world.insert_resource(order);
     world.insert_resource(occlusion);
     world.insert_resource(device);
-    let turning = order == DrawOrder::FrontToBack;
+    let turning = layout == Layout::CloudTurning;
     let on_cpu = device == OcclusionDevice::Cpu;
-    let name = match (turning, occlusion, on_cpu) {
-        (true, _, _) => "update+record exact, front to back, turning",
-        (false, OcclusionCulling::Off, _) => "update+record exact, no occlusion culling",
-        (false, OcclusionCulling::Everywhere, false) => "update+record exact",
-        (false, OcclusionCulling::Everywhere, true) => "update+record exact, occlusion test on the CPU",
-        (false, OcclusionCulling::ShadowMaps, _) => {
-            "update+record exact, occlusion test on the CPU, in the shadow maps only"
-        }
+    let name = match (layout, order, occlusion, on_cpu) {
+        (Layout::CloudTurning, ..) => "update+record exact, front to back, turning",
+        (Layout::Field, ..) => "update+record exact, field, nearest first",
+        (Layout::Cloud, DrawOrder::FrontToBack, ..) => "update+record exact, nearest first",
+        (_, _, occlusion, on_cpu) => match (occlusion, on_cpu) {
+            (OcclusionCulling::Off, _) => "update+record exact, no occlusion culling",
+            (OcclusionCulling::Everywhere, false) => "update+record exact",
+            (OcclusionCulling::Everywhere, true) => "update+record exact, occlusion test on the CPU",
+            (OcclusionCulling::ShadowMaps, _) => {
+                "update+record exact, occlusion test on the CPU, in the shadow maps only"
+            }
+        },
     };
     world.init_resource::<Marks>();
     world.init_resource::<Steps>();
