@@ -268,6 +268,94 @@ fn when_everything_moves_each_object_is_written_as_it_is_prepared_and_drawn_wher
     }
 }
 
+/// The object slots of `batches` (the HIDDEN flag, set by the GPU on the
+/// GPU's copy only, aside).
+fn slots_of(all: &[u32], batches: &[engine::render::batches::Batch]) -> Vec<u32> {
+    batches
+        .iter()
+        .flat_map(|b| all[b.first as usize..(b.first + b.count) as usize].iter().copied())
+        .collect()
+}
+
+#[test]
+fn a_caster_moving_into_a_lights_box_joins_its_map_and_the_frame_is_the_one_a_fresh_start_draws() {
+    use engine::render::batches::Batches;
+    for ctx in &adapters() {
+        for mode in SphereMode::ALL {
+            // A plane, a caster inside a small shadow box, and a second
+            // caster `b_at`, in view either way.
+            let build = |b_at: Vec3| {
+                let mut r = renderer(ctx, 1);
+                let world = r.world();
+                world.insert_resource(mode);
+                world.spawn(looking_at_origin(Vec3::new(0.0, 6.0, -12.0)));
+                world.spawn((
+                    Plane {
+                        half_extent: Vec2::splat(12.0),
+                    },
+                    matte(Vec3::splat(0.7)),
+                    Transform::from_translation(Vec3::new(0.0, -1.0, 0.0)),
+                    GlobalTransform::default(),
+                ));
+                spawn_light(
+                    world,
+                    Vec3::new(2.0, 10.0, -3.0),
+                    PointLight {
+                        shadow_box: ShadowBox {
+                            half_width: 3.0,
+                            half_height: 3.0,
+                            ..ShadowBox::default()
+                        },
+                        ..default_light()
+                    },
+                );
+                spawn_sphere(world, Vec3::ZERO, 0.8, 16, matte(Vec3::new(0.9, 0.3, 0.2)));
+                let b = spawn_sphere(world, b_at, 0.6, 16, matte(Vec3::new(0.2, 0.4, 0.9)));
+                (r, b)
+            };
+            let (outside, inside) = (Vec3::new(6.5, 0.0, 0.0), Vec3::new(1.6, 0.0, 1.0));
+            let (mut r, b) = build(outside);
+            pixels(&mut r);
+            let slot_of_b = |r: &mut HeadlessRenderer| {
+                let draws = r.world().resource::<DrawList>();
+                draws.items.iter().find(|d| d.entity == b).expect("b is drawn").slot
+            };
+            let passes = |r: &mut HeadlessRenderer| {
+                let batches = r.world().resource::<Batches>();
+                let all = batches.instance_slots();
+                let lit = slots_of(all, &batches.lit);
+                let shadow: Vec<Vec<u32>> = batches.shadow.iter().map(|layer| slots_of(all, layer)).collect();
+                (lit, shadow)
+            };
+            let slot = slot_of_b(&mut r);
+            let (lit_before, shadow_before) = passes(&mut r);
+            assert_eq!(shadow_before.len(), 1, "{mode:?}: one map");
+            assert!(lit_before.contains(&slot), "{mode:?}: b is in view");
+            assert!(!shadow_before[0].contains(&slot), "{mode:?}: b is outside the box");
+            // b moves into the box: it joins the map's batches; the lit
+            // pass's, which nothing changed, are what they were.
+            r.world().get_mut::<Transform>(b).unwrap().translation = inside;
+            let moved = pixels(&mut r);
+            let (lit_after, shadow_after) = passes(&mut r);
+            assert!(shadow_after[0].contains(&slot), "{mode:?}: b casts once inside the box");
+            assert_eq!(lit_after, lit_before, "{mode:?}");
+            // And the frame is the one drawn by a world that had b inside
+            // from the start.
+            let (mut fresh, _) = build(inside);
+            let fresh = pixels(&mut fresh);
+            let worst = moved
+                .iter()
+                .zip(&fresh)
+                .map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).abs()).fold(0.0f32, f32::max))
+                .fold(0.0f32, f32::max);
+            assert!(
+                worst < 1e-3,
+                "{mode:?}: the moved frame differs from a fresh one by {worst}"
+            );
+        }
+    }
+}
+
 #[test]
 fn moving_one_of_a_hundred_uploads_one_object_and_despawning_reuses_its_slot() {
     for ctx in &adapters() {

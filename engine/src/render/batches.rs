@@ -4,13 +4,16 @@
 //! pass, the casters inside each shadow layer's box for that layer. Each
 //! group's instances are a run of object slots in one instance-rate vertex
 //! buffer (`@location(2) slot`). The groups are rebuilt only when what they
-//! are made of changed ([`DrawList::membership_changed`],
-//! [`PreparedLights::layers_changed`]), by bucketing — the few distinct keys
-//! are found and ordered, each item's slot appended to its key's run in
-//! the draw list's order — with no sort over the items. Under
+//! are made of changed — every pass's when the lit pass's did
+//! ([`DrawList::lit_changed`]), only the shadow layers' when only theirs did
+//! ([`DrawList::shadows_changed`], [`PreparedLights::layers_changed`]: a
+//! caster entered or left a light's box) — by bucketing: the few distinct
+//! keys are found and ordered, each item's slot appended to its key's run in
+//! the draw list's order, with no sort over the items. Under
 //! [`DrawOrder::FrontToBack`] each batch's instances are then ordered
 //! nearest first for its pass ([`super::draw_order`]): on a rebuild, and
-//! again when the pass's view direction has turned. Every frame, each
+//! again when the pass's view direction has turned. Passes are built and
+//! ordered side by side, one task each. Every frame, each
 //! pass's exact spheres that nearer exact spheres hide are then culled
 //! ([`super::occlusion`]): by default the batches plan the test for the GPU
 //! ([`Batches::gpu_plan`], recorded by `gpu_occlusion`), which flags the
@@ -31,6 +34,7 @@ use super::meshes::MeshCache;
 use super::objects::ObjectBuffer;
 use super::occlusion::{self, CullView, Culler, OcclusionCulling, OcclusionDevice, ShadowBias};
 use super::packed::PackedDraws;
+use super::parallel;
 use super::upload::DirtyUpload;
 use super::view::PreparedView;
 use crate::core::components::ShadowSettings;
@@ -73,7 +77,8 @@ pub struct Batches {
     directions: Vec<glam::Vec3>,
     /// Each slot's bounding sphere (centre, radius), gathered to order.
     bounds: Vec<glam::Vec4>,
-    scratch: OrderScratch,
+    /// Per pass, the ordering's memory.
+    scratch: Vec<OrderScratch>,
     culler: Culler,
     /// Per pass, the frames it goes untested after a test that hid fewer
     /// than [`occlusion::MIN_HIDDEN`] of its exact spheres.
@@ -130,7 +135,7 @@ impl Batches {
             directions: Vec::new(),
             bounds: Vec::new(),
             resting: Vec::new(),
-            scratch: OrderScratch::default(),
+            scratch: Vec::new(),
             culler: Culler::default(),
             gpu_plan: GpuCullPlan::default(),
             gpu_flagged: Vec::new(),
@@ -237,33 +242,56 @@ pub fn prepare_batches(
     let batches = &mut *batches;
     let forced = settings.skip.forced();
     let layers = &lights.shadow_layers;
-    let rebuild = forced
-        || draws.membership_changed
-        || lights.layers_changed
-        || batches.built_shadow.len() != layers.len()
-        || batches.ordered != *order;
+    // The lit pass's batches come first in the slots: when they change,
+    // every pass is rebuilt; when only the shadow layers' do (a caster
+    // entered or left a light's box), only theirs, after the lit ones.
+    let rebuild_lit = forced || draws.lit_changed || batches.ordered != *order;
+    let rebuild_shadows =
+        rebuild_lit || draws.shadows_changed || lights.layers_changed || batches.built_shadow.len() != layers.len();
     let mut slots = std::mem::take(&mut batches.slots);
-    if rebuild {
-        slots.clear();
-        batches.built_lit.clear();
-        let lit = draws
-            .items
-            .iter()
-            .filter(|d| d.in_view)
-            .map(|d| ((d.ripple, d.mesh), d.slot));
-        group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut batches.built_lit);
+    if rebuild_shadows {
+        let first_pass = if rebuild_lit { 0 } else { 1 };
+        let lit_end = batches.built_lit.last().map_or(0, |b| (b.first + b.count) as usize);
+        slots.truncate(if rebuild_lit { 0 } else { lit_end });
+        // Each pass's batches on its own task: the lit pass's from the
+        // items in view, each layer's from the casters its box holds.
+        let build = |pass: usize| {
+            let (mut slots, mut out) = (Vec::new(), Vec::new());
+            if pass == 0 {
+                let lit = draws
+                    .items
+                    .iter()
+                    .filter(|d| d.in_view)
+                    .map(|d| ((d.ripple, d.mesh), d.slot));
+                group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut out);
+            } else {
+                let bit = layers[pass - 1].light_bit;
+                let held = draws
+                    .items
+                    .iter()
+                    .filter(|d| d.casts_shadow && (forced || d.boxes & bit != 0))
+                    .map(|d| (d.mesh, d.slot));
+                group(held, |mesh| (mesh, false), &mut slots, &mut out);
+            }
+            (slots, out)
+        };
+        let built = parallel::map_passes(first_pass..1 + layers.len(), build);
         batches.built_shadow.resize_with(layers.len(), Vec::new);
-        for (layer, out) in layers.iter().zip(batches.built_shadow.iter_mut()) {
-            out.clear();
-            let held = draws
-                .items
-                .iter()
-                .filter(|d| d.casts_shadow && (forced || d.boxes & layer.light_bit != 0))
-                .map(|d| (d.mesh, d.slot));
-            group(held, |mesh| (mesh, false), &mut slots, out);
+        for (pass, (pass_slots, mut pass_batches)) in (first_pass..).zip(built) {
+            let base = slots.len() as u32;
+            for b in &mut pass_batches {
+                b.first += base;
+            }
+            slots.extend_from_slice(&pass_slots);
+            if pass == 0 {
+                batches.built_lit = pass_batches;
+            } else {
+                batches.built_shadow[pass - 1] = pass_batches;
+            }
         }
         batches.ordered = *order;
-        batches.directions.clear();
+        // Passes rebuilt are ordered again.
+        batches.directions.truncate(first_pass);
     }
     let mut reordered = false;
     if *order == DrawOrder::FrontToBack {
@@ -271,6 +299,7 @@ pub fn prepare_batches(
         let directions: Vec<glam::Vec3> = passes.map(|m| draw_order::view_direction(&m)).collect();
         reordered = order_batches(batches, &draws, &directions, &mut slots);
     }
+    let rebuild = rebuild_shadows;
     let mut done = Work::default();
     let culling = *occlusion != OcclusionCulling::Off && !forced;
     let views = culling.then(|| {
@@ -502,21 +531,37 @@ fn order_batches(
     }
     gather_bounds(&mut batches.bounds, draws);
     let bounds = &batches.bounds;
+    batches.scratch.resize_with(directions.len(), OrderScratch::default);
+    // Each stale pass's run of slots (its batches lie back to back), with
+    // its direction and its own scratch memory, ordered on its own task.
+    let mut jobs = Vec::new();
+    let mut rest = &mut slots[..];
+    let mut offset = 0usize;
     let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
-    for ((pass_batches, direction), stale) in passes.zip(directions).zip(&stale) {
-        if !stale {
+    for (((pass_batches, direction), stale), scratch) in passes.zip(directions).zip(&stale).zip(&mut batches.scratch) {
+        let (Some(first), Some(last)) = (pass_batches.first(), pass_batches.last()) else {
             continue;
-        }
-        for b in pass_batches.iter().filter(|b| b.count > 1) {
-            let run = &mut slots[b.first as usize..(b.first + b.count) as usize];
-            let key = |s: u32| {
-                bounds
-                    .get(s as usize)
-                    .map_or(f32::NAN, |c| direction.dot(c.truncate()) - c.w)
-            };
-            draw_order::order_by_key(run, key, &mut batches.scratch);
+        };
+        let (start, end) = (first.first as usize, (last.first + last.count) as usize);
+        let (_, after) = std::mem::take(&mut rest).split_at_mut(start - offset);
+        let (run, after) = after.split_at_mut(end - start);
+        rest = after;
+        offset = end;
+        if *stale {
+            jobs.push((run, start, pass_batches, *direction, scratch));
         }
     }
+    parallel::map_passes(jobs, |(run, start, pass_batches, direction, scratch)| {
+        let key = |s: u32| {
+            bounds
+                .get(s as usize)
+                .map_or(f32::NAN, |c| direction.dot(c.truncate()) - c.w)
+        };
+        for b in pass_batches.iter().filter(|b| b.count > 1) {
+            let from = b.first as usize - start;
+            draw_order::order_by_key(&mut run[from..from + b.count as usize], key, scratch);
+        }
+    });
     batches.directions = directions.to_vec();
     true
 }

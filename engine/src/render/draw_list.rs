@@ -67,12 +67,22 @@ pub struct DrawItem {
 pub struct DrawList {
     /// Objects to draw.
     pub items: Vec<DrawItem>,
-    /// Whether the slots, meshes, variants, visibility or casting of the
-    /// items differ from the last frame's: what the batches are built from
-    /// (a shadow box's contents aside, which the lights tell).
-    pub membership_changed: bool,
+    /// Whether what the lit pass's batches are built from differs from the
+    /// last frame's: the slots, meshes, variants or visibility of the items.
+    pub lit_changed: bool,
+    /// Whether what the shadow layers' batches are built from differs from
+    /// the last frame's: the slots, meshes, casting of the items, or the
+    /// lights' boxes they are in.
+    pub shadows_changed: bool,
     /// The distinct meshes the items use, each once, in no set order (exact
     /// spheres use none): gathered by the objects step's parallel chunks, so
     /// the mesh cache is kept without another pass over every item.
     pub meshes: Vec<MeshKey>,
+}
+
+impl DrawList {
+    /// Whether what any pass's batches are built from changed.
+    pub fn membership_changed(&self) -> bool {
+        self.lit_changed || self.shadows_changed
+    }
 }

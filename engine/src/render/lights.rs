@@ -22,7 +22,6 @@ use glam::{Mat4, Vec4};
 
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
-use super::draw_list::DrawList;
 use super::gpu_types::{GpuLight, GpuLights, MAX_LIGHTS, MAX_SHADOW_LIGHTS};
 use super::light_boxes::LightBoxes;
 use super::upload::DirtyUpload;
@@ -66,9 +65,10 @@ pub struct PreparedLights {
     pub count: u32,
     /// The `Lights` uniform (lit pass, group 0).
     pub uniform: DirtyUpload<GpuLights>,
-    /// Whether the layers differ from the last frame's: with the draw
-    /// list's own change (which covers the boxes each item is in), what
-    /// decides whether the batches are rebuilt.
+    /// Whether the layers (which lights have one, in which order) differ
+    /// from the last frame's: with the draw list's own change (which covers
+    /// the boxes each item is in), what decides whether the shadow layers'
+    /// batches are rebuilt.
     pub layers_changed: bool,
     /// The limits' excess last reported, so the log speaks only when it changes.
     reported: (u32, u32),
@@ -100,7 +100,6 @@ pub struct LightSettings<'w> {
 pub fn prepare_lights(
     inputs: LightSettings,
     boxes: Res<LightBoxes>,
-    draws: Res<DrawList>,
     mut prepared: ResMut<PreparedLights>,
     mut work: MessageWriter<Work>,
 ) {
@@ -158,7 +157,7 @@ pub fn prepare_lights(
         };
     }
     let bits_of = |layers: &[ShadowLayer]| layers.iter().map(|l| l.light_bit).collect::<Vec<_>>();
-    prepared.layers_changed = draws.membership_changed || bits_of(&before) != bits_of(&prepared.shadow_layers);
+    prepared.layers_changed = bits_of(&before) != bits_of(&prepared.shadow_layers);
     prepared.count = boxes.shaded.len() as u32;
     if (unshaded, unmapped) != prepared.reported {
         prepared.reported = (unshaded, unmapped);

@@ -13,8 +13,9 @@
 //! one write per run of adjacent changed slots (a slot changes with its
 //! object, or when it holds another entity than last frame) — one write
 //! for all of them when most changed.
-//! [`DrawList::membership_changed`] tells the batches whether what is drawn,
-//! with which mesh and where, differs from the last frame.
+//! [`DrawList::lit_changed`] and [`DrawList::shadows_changed`] tell the
+//! batches whether what each kind of pass draws, with which mesh and where,
+//! differs from the last frame.
 
 use std::collections::HashSet;
 
@@ -117,6 +118,19 @@ struct Membership {
 }
 
 impl Membership {
+    /// Whether the lit pass's batches differ between the two: drawn or not,
+    /// mesh, variant, in view.
+    fn lit_differs(&self, other: &Self) -> bool {
+        (self.drawn, self.mesh, self.ripple, self.in_view) != (other.drawn, other.mesh, other.ripple, other.in_view)
+    }
+
+    /// Whether the shadow layers' batches do: drawn or not, mesh, casting,
+    /// the lights' boxes it is in.
+    fn shadows_differ(&self, other: &Self) -> bool {
+        (self.drawn, self.mesh, self.casts_shadow, self.boxes)
+            != (other.drawn, other.mesh, other.casts_shadow, other.boxes)
+    }
+
     const NOT_DRAWN: Self = Self {
         drawn: false,
         mesh: MeshKey::SphereExact,
@@ -268,9 +282,11 @@ impl<'a> SlotsMut<'a> {
                 (not_drawn(slot, entity), Membership::NOT_DRAWN, all)
             }
         };
-        if self.membership[i] != member {
-            self.membership[i] = member;
-            tally.same_membership = false;
+        let was = &mut self.membership[i];
+        if *was != member {
+            tally.same_lit &= !was.lit_differs(&member);
+            tally.same_shadows &= !was.shadows_differ(&member);
+            *was = member;
         }
         self.changed[i] = changed;
         tally.changed += usize::from(changed);
@@ -282,7 +298,10 @@ impl<'a> SlotsMut<'a> {
 struct Tally {
     culled: u32,
     same_layout: bool,
-    same_membership: bool,
+    /// No slot's lit membership changed ([`Membership::lit_differs`]).
+    same_lit: bool,
+    /// No slot's shadow membership changed ([`Membership::shadows_differ`]).
+    same_shadows: bool,
     invalid: Vec<(Entity, crate::error::SceneError)>,
     /// The distinct meshes its drawn items use (a few: the LOD ladder's
     /// levels and the planes).
@@ -297,7 +316,8 @@ impl Tally {
     const SAME: Self = Self {
         culled: 0,
         same_layout: true,
-        same_membership: true,
+        same_lit: true,
+        same_shadows: true,
         invalid: Vec::new(),
         meshes: Vec::new(),
         changed: 0,
@@ -316,7 +336,8 @@ impl Tally {
     fn add(&mut self, other: Tally) {
         self.culled += other.culled;
         self.same_layout &= other.same_layout;
-        self.same_membership &= other.same_membership;
+        self.same_lit &= other.same_lit;
+        self.same_shadows &= other.same_shadows;
         self.invalid.extend(other.invalid);
         for mesh in other.meshes {
             self.uses(mesh);
@@ -466,7 +487,9 @@ pub fn prepare_objects(
     let memory = &mut *memory;
     let mut tally = Tally::SAME;
     tally.same_layout = objects.layout_of_slots.len() == n;
-    tally.same_membership = objects.membership.len() == n;
+    let same_length = objects.membership.len() == n;
+    tally.same_lit = same_length;
+    tally.same_shadows = same_length;
     let boxes = &*light_boxes;
     // A new slot holds no entity yet, so it counts as moved and is written.
     objects.layout_of_slots.resize(n, Entity::PLACEHOLDER);
@@ -599,7 +622,8 @@ pub fn prepare_objects(
     } else {
         0
     };
-    draws.membership_changed = !tally.same_layout || !tally.same_membership;
+    draws.lit_changed = !tally.same_layout || !tally.same_lit;
+    draws.shadows_changed = !tally.same_layout || !tally.same_shadows;
     draws.meshes = std::mem::take(&mut tally.meshes);
     light_boxes.contents = tally.contents;
     done.culled += tally.culled;

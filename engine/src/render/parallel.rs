@@ -1,8 +1,8 @@
 //! Work over many drawables split across the compute pool: [`map_chunks`]
 //! runs a function on each chunk of a slice and returns the chunks' results
 //! in order, on the pool when there is more than one chunk; [`map_items`]
-//! and [`map_items_into`] do it per item. The prepare
-//! steps build their per-object passes on it (objects, lights).
+//! and [`map_items_into`] do it per item; [`map_passes`] runs a few large
+//! jobs side by side. The prepare steps build their per-object passes on it.
 
 /// Items per task.
 pub const CHUNK: usize = 2048;
@@ -49,6 +49,22 @@ pub fn map_items_into<T: Sync, U: Send + 'static>(items: &[T], out: &mut Vec<U>,
     }
 }
 
+/// `f(job)` for each of a few large jobs (a frame's passes, say), each on
+/// its own task of the compute pool, their results in order; on this
+/// thread when there is only one.
+pub fn map_passes<J: Send, U: Send + 'static>(jobs: impl IntoIterator<Item = J>, f: impl Fn(J) -> U + Sync) -> Vec<U> {
+    let mut jobs: Vec<J> = jobs.into_iter().collect();
+    if jobs.len() <= 1 {
+        return jobs.pop().map(&f).into_iter().collect();
+    }
+    let f = &f;
+    bevy_tasks::ComputeTaskPool::get().scope(|scope| {
+        for job in jobs {
+            scope.spawn(async move { f(job) });
+        }
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -70,6 +86,16 @@ mod tests {
             items.iter().map(|v| v * 2).sum::<u32>()
         );
         assert!(map_chunks(&[] as &[u32], |_, _| 1).is_empty());
+        // A few large jobs, each on its own task, come back in order; one
+        // runs here; none gives nothing.
+        let squares = map_passes(0..5u64, |k| (0..=k * 1000).map(|v| v * v).sum::<u64>());
+        assert_eq!(squares.len(), 5);
+        for (k, sum) in squares.iter().enumerate() {
+            let n = k as u64 * 1000;
+            assert_eq!(*sum, n * (n + 1) * (2 * n + 1) / 6, "job {k}");
+        }
+        assert_eq!(map_passes([3u32], |v| v + 1), [4]);
+        assert!(map_passes(std::iter::empty::<u32>(), |v| v).is_empty());
         let mut kept = vec![7u32];
         map_items_into(&items, &mut kept, |i, v| v + i as u32);
         assert_eq!(kept.len(), items.len() + 1);
