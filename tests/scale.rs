@@ -278,7 +278,7 @@ fn slots_of(all: &[u32], batches: &[engine::render::batches::Batch]) -> Vec<u32>
 }
 
 #[test]
-fn a_caster_moving_into_a_lights_box_joins_its_map_and_the_frame_is_the_one_a_fresh_start_draws() {
+fn a_caster_entering_a_lights_box_joins_its_map_leaving_rebuilds_nothing_and_each_frame_is_a_fresh_starts() {
     use engine::render::batches::Batches;
     for ctx in &adapters() {
         for mode in SphereMode::ALL {
@@ -288,6 +288,8 @@ fn a_caster_moving_into_a_lights_box_joins_its_map_and_the_frame_is_the_one_a_fr
                 let mut r = renderer(ctx, 1);
                 let world = r.world();
                 world.insert_resource(mode);
+                // Fixed bands: a mesh's level of detail keeps some history.
+                world.insert_resource(LodSettings::OFF);
                 world.spawn(looking_at_origin(Vec3::new(0.0, 6.0, -12.0)));
                 world.spawn((
                     Plane {
@@ -351,6 +353,28 @@ fn a_caster_moving_into_a_lights_box_joins_its_map_and_the_frame_is_the_one_a_fr
             assert!(
                 worst < 1e-3,
                 "{mode:?}: the moved frame differs from a fresh one by {worst}"
+            );
+            // b leaves the box again: nothing is rebuilt (drawn outside the
+            // map, it is clipped), and the frame is a fresh world's with b
+            // outside — but for a few pixels: this world keeps the map
+            // texture it grew while b was inside (1024² holding a 512²
+            // layer, against a fresh 512²), which moves a few shadow
+            // lookups on the sphere's edge by a fraction of a texel. A
+            // caster drawn where it should not be would shade hundreds.
+            r.world().get_mut::<Transform>(b).unwrap().translation = outside;
+            let left = pixels(&mut r);
+            let (lit_left, shadow_left) = passes(&mut r);
+            assert_eq!((&lit_left, &shadow_left), (&lit_after, &shadow_after), "{mode:?}");
+            let (mut fresh, _) = build(outside);
+            let fresh = pixels(&mut fresh);
+            let differ = left
+                .iter()
+                .zip(&fresh)
+                .filter(|(a, b)| (0..3).any(|c| (a[c] - b[c]).abs() > 1e-3))
+                .count();
+            assert!(
+                differ <= 16,
+                "{mode:?}: after leaving, {differ} pixels differ from a fresh world's"
             );
         }
     }

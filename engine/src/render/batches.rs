@@ -1,13 +1,14 @@
 //! [`PrepareSet::Batches`](super::PrepareSet::Batches): instanced draws —
 //! the frame's objects grouped by mesh (and, in the lit pass, by pipeline
 //! variant), one draw per group per pass: the objects in view for the lit
-//! pass, the casters inside each shadow layer's box for that layer. Each
+//! pass, the casters in or near each shadow layer's box for that layer. Each
 //! group's instances are a run of object slots in one instance-rate vertex
 //! buffer (`@location(2) slot`). The groups are rebuilt only when what they
 //! are made of changed — every pass's when the lit pass's did
 //! ([`DrawList::lit_changed`]), only the shadow layers' when only theirs did
-//! ([`DrawList::shadows_changed`], [`PreparedLights::layers_changed`]: a
-//! caster entered or left a light's box) — by bucketing: the few distinct
+//! ([`DrawList::shadows_changed`], [`PreparedLights::layers_changed`]: say,
+//! a caster entered a light's box whose batches do not hold it; they hold
+//! every caster near the box, [`ShadowBatched`]) — by bucketing: the few distinct
 //! keys are found and ordered, each item's slot appended to its key's run in
 //! the draw list's order, with no sort over the items. Under
 //! [`DrawOrder::FrontToBack`] each batch's instances are then ordered
@@ -25,7 +26,7 @@ use bevy_ecs::prelude::*;
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
-use super::draw_list::{DrawList, MeshKey};
+use super::draw_list::{DrawList, MeshKey, ShadowBatched};
 use super::draw_order::{self, DrawOrder, OrderScratch};
 use super::exact;
 use super::gpu_types::{GpuCullView, GpuInstance, INSTANCE_STRIDE};
@@ -228,6 +229,7 @@ pub fn prepare_batches(
     draws: Res<DrawList>,
     lights: Res<PreparedLights>,
     mut batches: ResMut<Batches>,
+    mut batched: ResMut<ShadowBatched>,
     mut work: MessageWriter<Work>,
 ) {
     let BatchInputs {
@@ -269,7 +271,7 @@ pub fn prepare_batches(
                 let held = draws
                     .items
                     .iter()
-                    .filter(|d| d.casts_shadow && (forced || d.boxes & bit != 0))
+                    .filter(|d| d.casts_shadow && (forced || d.near_boxes & bit != 0))
                     .map(|d| (d.mesh, d.slot));
                 group(held, |mesh| (mesh, false), &mut slots, &mut out);
             }
@@ -288,6 +290,16 @@ pub fn prepare_batches(
             } else {
                 batches.built_shadow[pass - 1] = pass_batches;
             }
+        }
+        // What the layers' batches now hold, by slot, for the objects step
+        // to tell the next caster that enters a box it is not batched for.
+        let every = if forced { u16::MAX } else { 0 };
+        batched.bits.clear();
+        batched
+            .bits
+            .resize(draws.items.last().map_or(0, |d| d.slot as usize + 1), 0);
+        for d in draws.items.iter().filter(|d| d.casts_shadow) {
+            batched.bits[d.slot as usize] = d.near_boxes | every;
         }
         batches.ordered = *order;
         // Passes rebuilt are ordered again.

@@ -53,6 +53,10 @@ pub struct DrawItem {
     /// A bit per shaded light (its index in the `Lights` uniform) whose
     /// shadow box it touches ([`super::light_boxes`]).
     pub boxes: u16,
+    /// The same for each box grown by its margin
+    /// ([`super::light_boxes::LightBox::grow`]): the shadow layers' batches
+    /// hold the casters near their box.
+    pub near_boxes: u16,
     /// Bounding sphere centre, world space.
     pub centre: Vec3,
     /// Bounding sphere radius, world units.
@@ -71,13 +75,25 @@ pub struct DrawList {
     /// last frame's: the slots, meshes, variants or visibility of the items.
     pub lit_changed: bool,
     /// Whether what the shadow layers' batches are built from differs from
-    /// the last frame's: the slots, meshes, casting of the items, or the
-    /// lights' boxes they are in.
+    /// the last frame's: the slots, meshes or casting of the items, or a
+    /// caster entered a light's box whose batches do not hold it
+    /// ([`ShadowBatched`]). One that leaves a box changes nothing: drawn
+    /// outside the map, it is clipped.
     pub shadows_changed: bool,
     /// The distinct meshes the items use, each once, in no set order (exact
     /// spheres use none): gathered by the objects step's parallel chunks, so
     /// the mesh cache is kept without another pass over every item.
     pub meshes: Vec<MeshKey>,
+}
+
+/// Per object slot, the bits of the lights' boxes whose shadow batches hold
+/// it, as the batches were last built: [`super::batches`] writes it, the
+/// objects step reads it to tell a caster that entered a box it is not
+/// batched for.
+#[derive(Resource, Debug, Default)]
+pub struct ShadowBatched {
+    /// By slot; a slot past the end is in no batch.
+    pub bits: Vec<u16>,
 }
 
 impl DrawList {

@@ -54,11 +54,21 @@ impl BoxTest {
     /// [`math::sphere_in_frustum`]); `None` when it lies wholly outside.
     #[inline]
     pub fn place(&self, centre: Vec3, radius: f32) -> Option<Vec2> {
+        let (at, inside, _) = self.place_and_near(centre, radius, 0.0);
+        inside.then_some(at)
+    }
+
+    /// [`BoxTest::place`]'s NDC x and y and whether the sphere touches the
+    /// box, and whether it touches the box grown by `grow` world units on
+    /// every side (a sphere `grow` larger): one transform for both.
+    #[inline]
+    pub fn place_and_near(&self, centre: Vec3, radius: f32, grow: f32) -> (Vec2, bool, bool) {
         let p = centre.extend(1.0);
         let c = Vec3::new(self.rows[0].dot(p), self.rows[1].dot(p), self.rows[2].dot(p));
-        let r = self.reach * radius;
-        let inside = c.x.abs() <= 1.0 + r.x && c.y.abs() <= 1.0 + r.y && c.z >= -r.z && c.z <= 1.0 + r.z;
-        inside.then_some(Vec2::new(c.x, c.y))
+        let within = |r: Vec3| c.x.abs() <= 1.0 + r.x && c.y.abs() <= 1.0 + r.y && c.z >= -r.z && c.z <= 1.0 + r.z;
+        let inside = within(self.reach * radius);
+        let near = inside || within(self.reach * (radius + grow));
+        (Vec2::new(c.x, c.y), inside, near)
     }
 }
 
@@ -160,7 +170,18 @@ pub struct LightBox {
     pub test: BoxTest,
     /// Its half width and half height, world units.
     pub half: (f32, f32),
+    /// How far beyond the box, world units, a caster is still batched for
+    /// its map ([`NEAR_FRACTION`] of the box's larger half extent).
+    pub grow: f32,
 }
+
+/// The margin around a light's box within which casters are batched for
+/// its map, as a fraction of the box's larger half extent. The batches
+/// hold every caster near the box, so a caster that enters the box
+/// rebuilds them only once the box has moved that far since the last
+/// rebuild (a caster that leaves it never does: drawn outside its map, it
+/// is clipped).
+pub const NEAR_FRACTION: f32 = 0.1;
 
 /// A light shaded this frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -192,17 +213,20 @@ pub struct LightBoxes {
 }
 
 impl LightBoxes {
-    /// The bits of the boxes that hold the sphere (`centre`, `radius`),
-    /// with what it adds to each (`in_view`, and a caster's place in the
-    /// rectangle) gathered into `contents`.
+    /// The bits of the boxes that hold the sphere (`centre`, `radius`) and
+    /// of those it is near (inside each grown by its [`LightBox::grow`]),
+    /// with what it adds to each box that holds it (`in_view`, and a
+    /// caster's place in the rectangle) gathered into `contents`.
     #[inline]
-    pub fn hold(&self, centre: Vec3, radius: f32, in_view: bool, casts: bool, contents: &mut Contents) -> u16 {
-        let mut bits = 0u16;
+    pub fn hold(&self, centre: Vec3, radius: f32, in_view: bool, casts: bool, contents: &mut Contents) -> (u16, u16) {
+        let (mut bits, mut near_bits) = (0u16, 0u16);
         for (bit, light) in self.shaded.iter().enumerate() {
             let Some(b) = &light.shadow_box else { continue };
-            let Some(at) = b.test.place(centre, radius) else {
+            let (at, inside, near) = b.test.place_and_near(centre, radius, b.grow);
+            near_bits |= u16::from(near) << bit;
+            if !inside {
                 continue;
-            };
+            }
             bits |= 1 << bit;
             let c = &mut contents[bit];
             c.in_view |= in_view;
@@ -211,7 +235,7 @@ impl LightBoxes {
                 c.rect.grow_at(at, b.half, radius, self.margin);
             }
         }
-        bits
+        (bits, near_bits)
     }
 }
 
@@ -248,10 +272,12 @@ pub fn prepare_light_boxes(
             let position = global.translation();
             let shadow_box = light.casts_shadow.then(|| {
                 let clip = math::light_clip_from_world(position, &light.shadow_box);
+                let half = (light.shadow_box.half_width, light.shadow_box.half_height);
                 LightBox {
                     clip_from_world: clip,
                     test: BoxTest::new(&clip),
-                    half: (light.shadow_box.half_width, light.shadow_box.half_height),
+                    half,
+                    grow: NEAR_FRACTION * half.0.max(half.1),
                 }
             });
             ShadedLight {
@@ -334,6 +360,7 @@ mod tests {
                     clip_from_world: clip,
                     test: BoxTest::new(&clip),
                     half: (b.half_width, b.half_height),
+                    grow: 1.0,
                 }),
             }
         };
@@ -351,14 +378,22 @@ mod tests {
         let mut contents = boxes.contents;
         // Inside both casting boxes (bits 0 and 2; bit 1's light casts none).
         let (centre, radius) = (Vec3::new(1.0, 0.5, -1.0), 0.5);
-        assert_eq!(boxes.hold(centre, radius, false, true, &mut contents), 0b101);
+        assert_eq!(boxes.hold(centre, radius, false, true, &mut contents), (0b101, 0b101));
         // Far outside every box: no bit, nothing added.
         let before = contents;
-        assert_eq!(boxes.hold(Vec3::splat(500.0), 1.0, true, true, &mut contents), 0);
+        assert_eq!(boxes.hold(Vec3::splat(500.0), 1.0, true, true, &mut contents), (0, 0));
+        assert_eq!(contents, before);
+        // Just outside the box's side (x in the light's view), within its
+        // grown margin of 1: near it, not in it, nothing added.
+        let clip = boxes.shaded[0].shadow_box.expect("a casting light").clip_from_world;
+        let side = clip.inverse().project_point3(Vec3::new(1.0, 0.0, 0.5));
+        let right = (clip.inverse().project_point3(Vec3::new(1.5, 0.0, 0.5)) - side).normalize();
+        let just_out = side + right * 0.6;
+        assert_eq!(boxes.hold(just_out, 0.1, true, true, &mut contents), (0, 0b101));
+        assert_eq!(boxes.hold(side + right * 1.3, 0.1, true, true, &mut contents), (0, 0));
         assert_eq!(contents, before);
         // A receiver in view inside: marks in-view, grows no rectangle.
-        assert_eq!(boxes.hold(Vec3::ZERO, 0.1, true, false, &mut contents), 0b101);
-        let clip = boxes.shaded[0].shadow_box.expect("a casting light").clip_from_world;
+        assert_eq!(boxes.hold(Vec3::ZERO, 0.1, true, false, &mut contents), (0b101, 0b101));
         let expected = casters_rectangle(
             &clip,
             (b.half_width, b.half_height),

@@ -77,6 +77,7 @@ impl Plugin for RenderPlugin {
             .add_plugin(timing::TimingPlugin);
         app.world.init_resource::<meshes::MeshCache>();
         app.world.init_resource::<draw_list::DrawList>();
+        app.world.init_resource::<draw_list::ShadowBatched>();
         app.world.init_resource::<draw_order::DrawOrder>();
         app.world.init_resource::<occlusion::OcclusionCulling>();
         app.world.init_resource::<occlusion::OcclusionDevice>();

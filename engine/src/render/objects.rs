@@ -26,7 +26,7 @@ use glam::{Mat4, Vec3};
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
-use super::draw_list::{DrawItem, DrawList, MeshKey};
+use super::draw_list::{DrawItem, DrawList, MeshKey, ShadowBatched};
 use super::gpu_types::GpuObject;
 use super::light_boxes::{BoxContents, Contents, LightBoxes};
 use super::lod::{self, LodSettings};
@@ -80,6 +80,7 @@ pub struct ObjectInputs<'w> {
     lod: Res<'w, LodSettings>,
     mode: Res<'w, SphereMode>,
     view: Res<'w, PreparedView>,
+    batched: Res<'w, ShadowBatched>,
 }
 
 /// What the draw list is built into: the objects' buffer, the list, and
@@ -105,7 +106,7 @@ pub struct PrepareMemory {
 }
 
 /// What of a slot the batches group by: the slot is drawn, with this mesh
-/// and variant, in view or not, casting or not, in these lights' boxes. Compared with the last
+/// and variant, in view or not, casting or not. Compared with the last
 /// frame's to tell whether the batches must be rebuilt.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Membership {
@@ -114,7 +115,6 @@ struct Membership {
     ripple: bool,
     in_view: bool,
     casts_shadow: bool,
-    boxes: u16,
 }
 
 impl Membership {
@@ -124,11 +124,11 @@ impl Membership {
         (self.drawn, self.mesh, self.ripple, self.in_view) != (other.drawn, other.mesh, other.ripple, other.in_view)
     }
 
-    /// Whether the shadow layers' batches do: drawn or not, mesh, casting,
-    /// the lights' boxes it is in.
+    /// Whether the shadow layers' batches do: drawn or not, mesh, casting
+    /// (the boxes a caster is in are checked against the batches
+    /// themselves, [`ShadowBatched`]).
     fn shadows_differ(&self, other: &Self) -> bool {
-        (self.drawn, self.mesh, self.casts_shadow, self.boxes)
-            != (other.drawn, other.mesh, other.casts_shadow, other.boxes)
+        (self.drawn, self.mesh, self.casts_shadow) != (other.drawn, other.mesh, other.casts_shadow)
     }
 
     const NOT_DRAWN: Self = Self {
@@ -137,7 +137,6 @@ impl Membership {
         ripple: false,
         in_view: false,
         casts_shadow: false,
-        boxes: 0,
     };
 
     fn of(item: &DrawItem) -> Self {
@@ -147,7 +146,6 @@ impl Membership {
             ripple: item.ripple,
             in_view: item.in_view,
             casts_shadow: item.casts_shadow,
-            boxes: item.boxes,
         }
     }
 }
@@ -162,6 +160,7 @@ fn not_drawn(slot: usize, entity: Entity) -> DrawItem {
         casts_shadow: false,
         in_view: false,
         boxes: 0,
+        near_boxes: 0,
         centre: Vec3::ZERO,
         radius: 0.0,
         entity,
@@ -256,7 +255,7 @@ impl<'a> SlotsMut<'a> {
         entity: Entity,
         prepared: Result<(DrawItem, bool), crate::error::SceneError>,
         all: bool,
-        boxes: &LightBoxes,
+        (boxes, batched): (&LightBoxes, &[u16]),
         tally: &mut Tally,
     ) {
         let moved = self.entities[i] != entity;
@@ -268,13 +267,16 @@ impl<'a> SlotsMut<'a> {
             Ok((mut item, changed)) => {
                 tally.culled += u32::from(!item.in_view);
                 tally.uses(item.mesh);
-                item.boxes = boxes.hold(
+                (item.boxes, item.near_boxes) = boxes.hold(
                     item.centre,
                     item.radius,
                     item.in_view,
                     item.casts_shadow,
                     &mut tally.contents,
                 );
+                // A caster in a box whose batches do not hold it.
+                let held = batched.get(slot).copied().unwrap_or(0);
+                tally.same_shadows &= !item.casts_shadow || item.boxes & !held == 0;
                 (item, Membership::of(&item), all || moved || changed)
             }
             Err(e) => {
@@ -438,6 +440,7 @@ pub fn prepare_objects(
             casts_shadow: caster,
             in_view: !cull || camera.is_none() || sphere_in_frustum(&view.frustum, centre, radius),
             boxes: 0,
+            near_boxes: 0,
             centre,
             radius,
             entity,
@@ -490,7 +493,7 @@ pub fn prepare_objects(
     let same_length = objects.membership.len() == n;
     tally.same_lit = same_length;
     tally.same_shadows = same_length;
-    let boxes = &*light_boxes;
+    let boxes = (&*light_boxes, inputs.batched.bits.as_slice());
     // A new slot holds no entity yet, so it counts as moved and is written.
     objects.layout_of_slots.resize(n, Entity::PLACEHOLDER);
     objects.membership.resize(n, Membership::NOT_DRAWN);
