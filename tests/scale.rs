@@ -141,6 +141,17 @@ fn assert_own_colours(ctx: &GpuContext, r: &mut HeadlessRenderer, balls: &[(Enti
     }
 }
 
+/// `n` small white spheres in rows behind the grid scene's camera: prepared
+/// every frame, culled, never seen.
+fn spheres_behind_the_camera(world: &mut World, n: u32) -> Vec<Entity> {
+    (0..n)
+        .map(|k| {
+            let at = Vec3::new((k % 70) as f32, (k / 70) as f32, -40.0);
+            spawn_sphere(world, at, 0.2, 8, matte(Vec3::ONE))
+        })
+        .collect()
+}
+
 #[test]
 fn thousands_of_spheres_in_two_tables_each_keep_their_own_object_slot_and_upload() {
     for ctx in &adapters() {
@@ -150,12 +161,7 @@ fn thousands_of_spheres_in_two_tables_each_keep_their_own_object_slot_and_upload
             // 5 000 spheres behind the camera (prepared, culled) in two
             // tables, so the 100 in view sit in slots past the first chunks
             // of both tables, and one invalid sphere among them.
-            let hidden: Vec<Entity> = (0..5000)
-                .map(|k| {
-                    let at = Vec3::new((k % 70) as f32, (k / 70) as f32, -40.0);
-                    spawn_sphere(r.world(), at, 0.2, 8, matte(Vec3::ONE))
-                })
-                .collect();
+            let hidden = spheres_behind_the_camera(r.world(), 5000);
             let balls = grid_scene(r.world());
             for (k, &e) in hidden.iter().enumerate().filter(|(k, _)| k % 3 == 0) {
                 r.world().entity_mut(e).insert(SecondTable);
@@ -215,12 +221,7 @@ fn when_everything_moves_each_object_is_written_as_it_is_prepared_and_drawn_wher
                     GlobalTransform::default(),
                 ))
                 .id();
-            let hidden: Vec<Entity> = (0..5000)
-                .map(|k| {
-                    let at = Vec3::new((k % 70) as f32, (k / 70) as f32, -40.0);
-                    spawn_sphere(r.world(), at, 0.2, 8, matte(Vec3::ONE))
-                })
-                .collect();
+            let hidden = spheres_behind_the_camera(r.world(), 5000);
             let balls = grid_scene(r.world());
             let objects = (1 + hidden.len() + balls.len()) as u64;
             let object = std::mem::size_of::<GpuObject>() as u64;
