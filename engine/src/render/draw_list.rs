@@ -96,9 +96,3 @@ pub struct ShadowBatched {
     pub bits: Vec<u16>,
 }
 
-impl DrawList {
-    /// Whether what any pass's batches are built from changed.
-    pub fn membership_changed(&self) -> bool {
-        self.lit_changed || self.shadows_changed
-    }
-}
