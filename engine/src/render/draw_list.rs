@@ -95,4 +95,3 @@ pub struct ShadowBatched {
     /// By slot; a slot past the end is in no batch.
     pub bits: Vec<u16>,
 }
-
