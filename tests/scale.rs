@@ -638,3 +638,63 @@ fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_
         }
     }
 }
+
+#[test]
+fn in_the_field_the_orbiting_lights_regroup_their_maps_batches_seldom() {
+    use engine::core::field::spawn_field;
+    for ctx in &adapters() {
+        // `bench perf`'s field (fewer spheres), both lights orbiting at
+        // 1 rad/s, 60 frames a second; small target and maps, since only
+        // the batches are looked at.
+        let mut r = HeadlessRenderer::with_context(
+            ctx.clone(),
+            HeadlessOptions {
+                width: 64,
+                height: 36,
+                format: wgpu::TextureFormat::Rgba8UnormSrgb,
+                msaa: 1,
+            },
+        )
+        .unwrap();
+        let handles = spawn_default_scene(r.world());
+        let world = r.world();
+        world.insert_resource(SphereMode::Exact);
+        world.resource_mut::<ShadowSettings>().map_size = 64;
+        world.despawn(handles.sphere);
+        world.despawn(handles.plane);
+        let camera = *world.get::<Camera>(handles.camera).unwrap();
+        spawn_field(world, 20_000, &camera, 1920.0 / 1080.0);
+        let mut frame = |i: u32| {
+            r.set_time(1.0 + f64::from(i) / 60.0).unwrap();
+            r.render().unwrap();
+            r.stats()
+        };
+        for i in 0..5 {
+            frame(i);
+        }
+        let (mut regrouped, mut ordered) = (0, 0);
+        for i in 5..65 {
+            let s = frame(i);
+            assert!(s.batches_built == 0 || s.batches_built == 2, "frame {i}: {s:?}");
+            regrouped += u32::from(s.batches_built > 0);
+            ordered += s.passes_ordered;
+        }
+        eprintln!(
+            "{}: regrouped in {regrouped} of 60 frames, {ordered} passes ordered",
+            ctx.describe()
+        );
+        // 7 of 60 with casters batched within 0.3 of a box's half extent
+        // beyond it; with 0.1, 14.
+        assert!(
+            regrouped <= 9,
+            "{}: the maps' batches regrouped in {regrouped} of 60 frames",
+            ctx.describe()
+        );
+        // Each light's direction turns about 0.67° a frame: a pass is
+        // ordered again every 7 or 8 frames, or when regrouped.
+        assert!(
+            (14..=2 * (10 + regrouped)).contains(&ordered),
+            "{ordered} passes ordered"
+        );
+    }
+}

@@ -251,6 +251,7 @@ pub fn prepare_batches(
     let rebuild_shadows =
         rebuild_lit || draws.shadows_changed || lights.layers_changed || batches.built_shadow.len() != layers.len();
     let mut slots = std::mem::take(&mut batches.slots);
+    let mut built_passes = 0;
     if rebuild_shadows {
         let first_pass = if rebuild_lit { 0 } else { 1 };
         let lit_end = batches.built_lit.last().map_or(0, |b| (b.first + b.count) as usize);
@@ -278,6 +279,7 @@ pub fn prepare_batches(
             (slots, out)
         };
         let built = parallel::map_passes(first_pass..1 + layers.len(), build);
+        built_passes = built.len() as u32;
         batches.built_shadow.resize_with(layers.len(), Vec::new);
         for (pass, (pass_slots, mut pass_batches)) in (first_pass..).zip(built) {
             let base = slots.len() as u32;
@@ -305,14 +307,19 @@ pub fn prepare_batches(
         // Passes rebuilt are ordered again.
         batches.directions.truncate(first_pass);
     }
-    let mut reordered = false;
+    let mut ordered = 0;
     if *order == DrawOrder::FrontToBack {
         let passes = std::iter::once(view.clip_from_world).chain(layers.iter().map(|l| l.clip_from_world));
         let directions: Vec<glam::Vec3> = passes.map(|m| draw_order::view_direction(&m)).collect();
-        reordered = order_batches(batches, &draws, &directions, &mut slots);
+        ordered = order_batches(batches, &draws, &directions, &mut slots);
     }
+    let reordered = ordered > 0;
     let rebuild = rebuild_shadows;
-    let mut done = Work::default();
+    let mut done = Work {
+        batches_built: built_passes,
+        passes_ordered: ordered,
+        ..Work::default()
+    };
     let culling = *occlusion != OcclusionCulling::Off && !forced;
     let views = culling.then(|| {
         let eye = view
@@ -521,13 +528,8 @@ fn plan<'a>(
 /// where the batches were just rebuilt or the direction has turned past
 /// [`draw_order::REORDER_COS`] since they were last ordered; the key is a
 /// bounding sphere's nearest depth, from this frame's draw list. Returns
-/// whether any pass was ordered.
-fn order_batches(
-    batches: &mut Batches,
-    draws: &DrawList,
-    directions: &[glam::Vec3],
-    slots: &mut [GpuInstance],
-) -> bool {
+/// how many passes were ordered.
+fn order_batches(batches: &mut Batches, draws: &DrawList, directions: &[glam::Vec3], slots: &mut [GpuInstance]) -> u32 {
     let stale: Vec<bool> = directions
         .iter()
         .enumerate()
@@ -539,7 +541,7 @@ fn order_batches(
         })
         .collect();
     if !stale.contains(&true) {
-        return false;
+        return 0;
     }
     gather_bounds(&mut batches.bounds, draws);
     let bounds = &batches.bounds;
@@ -563,6 +565,7 @@ fn order_batches(
             jobs.push((run, start, pass_batches, *direction, scratch));
         }
     }
+    let ordered = jobs.len() as u32;
     parallel::map_passes(jobs, |(run, start, pass_batches, direction, scratch)| {
         let key = |s: u32| {
             bounds
@@ -574,8 +577,15 @@ fn order_batches(
             draw_order::order_by_key(&mut run[from..from + b.count as usize], key, scratch);
         }
     });
-    batches.directions = directions.to_vec();
-    true
+    // Only the passes ordered take their new direction: one that has not
+    // turned far enough yet keeps counting from where it was ordered.
+    batches.directions.resize(directions.len(), glam::Vec3::ZERO);
+    for ((kept, now), stale) in batches.directions.iter_mut().zip(directions).zip(&stale) {
+        if *stale {
+            *kept = *now;
+        }
+    }
+    ordered
 }
 
 /// Each slot's bounding sphere, from the draw list (slots without an item

@@ -346,6 +346,12 @@ pub struct Work {
     /// Casting lights that needed a shadow map beyond
     /// [`crate::core::limits::MAX_SHADOW_LIGHTS`] and got none (an error is logged).
     pub shadows_unmapped: u32,
+    /// Passes whose batches were grouped again (the lit pass's and each
+    /// shadow layer's; none on a frame whose draw list kept what each pass
+    /// draws, [`super::batches`]).
+    pub batches_built: u32,
+    /// Passes whose instances were ordered again nearest first.
+    pub passes_ordered: u32,
 }
 
 impl Work {
@@ -400,6 +406,8 @@ impl std::ops::AddAssign for Work {
         self.readbacks_recorded += o.readbacks_recorded;
         self.lights_unshaded += o.lights_unshaded;
         self.shadows_unmapped += o.shadows_unmapped;
+        self.batches_built += o.batches_built;
+        self.passes_ordered += o.passes_ordered;
     }
 }
 

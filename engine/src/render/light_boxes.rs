@@ -181,7 +181,7 @@ pub struct LightBox {
 /// rebuilds them only once the box has moved that far since the last
 /// rebuild (a caster that leaves it never does: drawn outside its map, it
 /// is clipped).
-pub const NEAR_FRACTION: f32 = 0.1;
+pub const NEAR_FRACTION: f32 = 0.3;
 
 /// A light shaded this frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
