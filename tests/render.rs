@@ -547,6 +547,42 @@ fn invalid_entities_are_skipped_without_a_panic_or_gpu_error() {
 }
 
 #[test]
+fn a_drawn_sphere_whose_shape_or_material_turns_invalid_between_frames_is_drawn_no_more() {
+    // The renderer validates a sphere only when its sphere or material
+    // changed (or it was not drawn): an edit made after the update, which
+    // the update's own validation never saw, must still be caught.
+    for ctx in &adapters() {
+        let mut r = default_scene_renderer(ctx, wgpu::TextureFormat::Rgba8UnormSrgb);
+        r.render_at(1.0).unwrap();
+        let sphere = r
+            .world()
+            .query_filtered::<Entity, With<Sphere>>()
+            .single(r.world())
+            .unwrap();
+        let drawn = |r: &mut HeadlessRenderer| {
+            r.world()
+                .resource::<DrawList>()
+                .items
+                .iter()
+                .any(|d| d.entity == sphere)
+        };
+        assert!(drawn(&mut r), "drawn while valid");
+        let good = *r.world().get::<Material>(sphere).unwrap();
+        r.world().get_mut::<Material>(sphere).unwrap().roughness = f32::NAN;
+        r.render().unwrap();
+        assert!(!drawn(&mut r), "a NaN roughness is refused at once");
+        r.render().unwrap();
+        assert!(!drawn(&mut r), "and on the frames after it");
+        *r.world().get_mut::<Material>(sphere).unwrap() = good;
+        r.render().unwrap();
+        assert!(drawn(&mut r), "drawn again once valid");
+        r.world().get_mut::<Sphere>(sphere).unwrap().radius = -1.0;
+        r.render().unwrap();
+        assert!(!drawn(&mut r), "a negative radius is refused");
+    }
+}
+
+#[test]
 fn a_target_of_zero_size_is_an_error_naming_the_field() {
     let err = HeadlessRenderer::new(HeadlessOptions {
         width: 0,

@@ -185,9 +185,15 @@ struct SphereTable<'w> {
 }
 
 impl SphereTable<'_> {
-    fn changed(&self, row: usize) -> bool {
+    /// Whether the row's transform changed.
+    fn moved(&self, row: usize) -> bool {
+        self.global_ticks[row].is_newer_than(self.runs.0, self.runs.1)
+    }
+
+    /// Whether the row's sphere or material changed: what validation reads.
+    fn shape_changed(&self, row: usize) -> bool {
         let (last, this) = self.runs;
-        [self.sphere_ticks, self.material_ticks, self.global_ticks]
+        [self.sphere_ticks, self.material_ticks]
             .iter()
             .any(|t| t[row].is_newer_than(last, this))
     }
@@ -519,9 +525,17 @@ pub fn prepare_objects(
         });
         (*entity, prepared)
     };
-    let prepare_sphere = |table: &SphereTable, row: usize, slot: usize| {
+    // `drew_it`: the slot drew this entity last frame. Unless its sphere
+    // or material changed since, they were validated then.
+    let prepare_sphere = |table: &SphereTable, row: usize, slot: usize, drew_it: bool| {
         let (entity, sphere, material) = (table.entities[row], &table.spheres[row], &table.materials[row]);
-        let prepared = material.validate().and_then(|()| sphere.validate()).map(|()| {
+        let shape_changed = table.shape_changed(row);
+        let valid = if drew_it && !shape_changed {
+            Ok(())
+        } else {
+            material.validate().and_then(|()| sphere.validate())
+        };
+        let prepared = valid.map(|()| {
             let global = &table.globals[row];
             let m = &global.world_from_local;
             let (scale, uniform) = axis_scale(m);
@@ -535,7 +549,7 @@ pub fn prepare_objects(
                 MeshKey::Sphere { lat, lon }
             };
             let drawn = item(slot, entity, mesh, m, material, table.casts_shadow, radius);
-            (drawn, table.changed(row))
+            (drawn, shape_changed || table.moved(row))
         });
         (entity, prepared)
     };
@@ -559,7 +573,8 @@ pub fn prepare_objects(
                 }
                 let table = &tables[t];
                 let row = slot - table.first_slot;
-                let (entity, prepared) = prepare_sphere(table, row, slot);
+                let drew_it = out.entities[i] == table.entities[row] && out.membership[i].drawn;
+                let (entity, prepared) = prepare_sphere(table, row, slot, drew_it);
                 out.set(i, slot, entity, prepared, all, boxes, &mut tally);
                 objects.push(|| table.object(row));
             }
