@@ -530,16 +530,7 @@ fn plan<'a>(
 /// bounding sphere's nearest depth, from this frame's draw list. Returns
 /// how many passes were ordered.
 fn order_batches(batches: &mut Batches, draws: &DrawList, directions: &[glam::Vec3], slots: &mut [GpuInstance]) -> u32 {
-    let stale: Vec<bool> = directions
-        .iter()
-        .enumerate()
-        .map(|(pass, d)| {
-            batches
-                .directions
-                .get(pass)
-                .is_none_or(|old| old.dot(*d) < draw_order::REORDER_COS)
-        })
-        .collect();
+    let stale = turned_passes(&mut batches.directions, directions);
     if !stale.contains(&true) {
         return 0;
     }
@@ -577,15 +568,28 @@ fn order_batches(batches: &mut Batches, draws: &DrawList, directions: &[glam::Ve
             draw_order::order_by_key(&mut run[from..from + b.count as usize], key, scratch);
         }
     });
-    // Only the passes ordered take their new direction: one that has not
-    // turned far enough yet keeps counting from where it was ordered.
-    batches.directions.resize(directions.len(), glam::Vec3::ZERO);
-    for ((kept, now), stale) in batches.directions.iter_mut().zip(directions).zip(&stale) {
+    ordered
+}
+
+/// Which passes are to be ordered again: those with no direction kept
+/// (just rebuilt) and those whose view direction (`now`, the lit pass's
+/// then each shadow layer's) has turned past [`draw_order::REORDER_COS`]
+/// from the one `kept` when they were last ordered. Only those take their
+/// new direction: a pass that has not turned far enough keeps counting
+/// from where it was ordered, however often the others are.
+fn turned_passes(kept: &mut Vec<glam::Vec3>, now: &[glam::Vec3]) -> Vec<bool> {
+    let stale: Vec<bool> = now
+        .iter()
+        .enumerate()
+        .map(|(pass, d)| kept.get(pass).is_none_or(|old| old.dot(*d) < draw_order::REORDER_COS))
+        .collect();
+    kept.resize(now.len(), glam::Vec3::ZERO);
+    for ((kept, now), stale) in kept.iter_mut().zip(now).zip(&stale) {
         if *stale {
             *kept = *now;
         }
     }
-    ordered
+    stale
 }
 
 /// Each slot's bounding sphere, from the draw list (slots without an item
@@ -688,6 +692,29 @@ impl InstancedDraws<'_> {
 mod tests {
     use super::*;
     use crate::core::math::look_at;
+
+    #[test]
+    fn a_slowly_turning_pass_is_ordered_once_it_has_turned_far_enough_however_often_others_are() {
+        // Pass 0 turns 2° a frame, pass 1 turns 6°: pass 1 is ordered every
+        // frame, pass 0 once its 2° steps add up past the threshold (about
+        // 5°), on the third frame, and not before.
+        let at = |deg: f32| glam::Vec3::new(deg.to_radians().sin(), 0.0, deg.to_radians().cos());
+        let mut kept = Vec::new();
+        assert_eq!(
+            turned_passes(&mut kept, &[at(0.0), at(0.0)]),
+            [true, true],
+            "nothing kept yet"
+        );
+        let frames: Vec<Vec<bool>> = (1..=6)
+            .map(|f| turned_passes(&mut kept, &[at(2.0 * f as f32), at(6.0 * f as f32)]))
+            .collect();
+        let pass0: Vec<bool> = frames.iter().map(|f| f[0]).collect();
+        assert_eq!(pass0, [false, false, true, false, false, true]);
+        assert!(frames.iter().all(|f| f[1]));
+        // A pass rebuilt (its direction dropped) is ordered at once.
+        kept.truncate(1);
+        assert_eq!(turned_passes(&mut kept, &[at(12.5), at(36.0)]), [false, true]);
+    }
 
     fn sphere(bands: u32) -> MeshKey {
         MeshKey::Sphere { lat: bands, lon: bands }
