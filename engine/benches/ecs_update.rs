@@ -16,17 +16,13 @@ mod host;
 #[path = "support/steps.rs"]
 mod steps;
 
-use bevy_ecs::prelude::*;
-
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use engine::core::CorePlugin;
 use engine::core::components::*;
-use engine::core::motion::{color_cycle_system, orbit_system, spin_system, wander_system};
 use engine::core::spawner::spawned_sphere;
 use engine::core::time::Time;
-use engine::core::wander_lanes::pack_wander_lanes;
-use engine::core::{CorePlugin, MotionSet};
 use engine::{App, Update};
-use steps::{Steps, mark_step};
+use steps::Steps;
 
 fn app_with(n: u32) -> App {
     let mut app = App::new();
@@ -73,21 +69,7 @@ fn ecs_update(c: &mut Criterion) {
 fn print_steps(n: u32) {
     let mut app = app_with(n);
     app.world.init_resource::<Steps>();
-    app.edit_schedule(Update, |s| {
-        s.add_systems((
-            mark_step("").before(MotionSet::Time),
-            mark_step("time, spawner, camera, validate")
-                .after(MotionSet::Time)
-                .before(MotionSet::Motion),
-            mark_step("pack lanes").after(pack_wander_lanes).before(wander_system),
-            mark_step("wander").after(wander_system).before(spin_system),
-            mark_step("spin").after(spin_system).before(orbit_system),
-            mark_step("orbit, colour")
-                .after(color_cycle_system)
-                .before(MotionSet::Propagate),
-            mark_step("propagate").after(MotionSet::Propagate),
-        ));
-    });
+    app.edit_schedule(Update, steps::mark_update_steps);
     let mut t = 1.0;
     let updates = 200u32;
     let mut whole = Duration::ZERO;

@@ -247,6 +247,8 @@ fn record_at_scale(
     };
     world.init_resource::<Marks>();
     world.init_resource::<Steps>();
+    // The update's steps first (its marks), then the render schedule's.
+    world.schedule_scope(engine::Update, |_, s| steps::mark_update_steps(s));
     world.schedule_scope(Render, |_, s| {
         s.add_systems((
             mark_start.before(RenderSet::Need),

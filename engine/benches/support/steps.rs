@@ -6,6 +6,9 @@
 use std::time::{Duration, Instant};
 
 use bevy_ecs::prelude::*;
+use engine::core::MotionSet;
+use engine::core::motion::{color_cycle_system, orbit_system, spin_system, wander_system};
+use engine::core::wander_lanes::pack_wander_lanes;
 
 /// Time spent in each step, summed over the measured runs of the schedule.
 #[derive(Resource, Default)]
@@ -43,4 +46,23 @@ pub fn mark_step(step: &'static str) -> impl FnMut(ResMut<Steps>) {
         }
         s.last = Some(now);
     }
+}
+
+/// Adds marks between the update schedule's steps to `schedule`: time,
+/// spawner, camera and validation; packing the lanes; wander; spin; orbit
+/// and colour; propagate.
+pub fn mark_update_steps(schedule: &mut Schedule) {
+    schedule.add_systems((
+        mark_step("").before(MotionSet::Time),
+        mark_step("time, spawner, camera, validate")
+            .after(MotionSet::Time)
+            .before(MotionSet::Motion),
+        mark_step("pack lanes").after(pack_wander_lanes).before(wander_system),
+        mark_step("wander").after(wander_system).before(spin_system),
+        mark_step("spin").after(spin_system).before(orbit_system),
+        mark_step("orbit, colour")
+            .after(color_cycle_system)
+            .before(MotionSet::Propagate),
+        mark_step("propagate").after(MotionSet::Propagate),
+    ));
 }
