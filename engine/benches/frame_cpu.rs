@@ -5,7 +5,7 @@
 //! only CPU work is measured: `cargo bench -p engine --bench frame_cpu`.
 //! And the prepare at scale: 100 000 exact spheres, the update and the render
 //! schedule up to the submit (uploads, batches, encoding), timed by marker
-//! systems around those sets — the submit itself is left out, because a
+//! systems around those sets and the update's steps — the submit itself is left out, because a
 //! software adapter rasterises inside it; the target is 64 × 36 with 64²
 //! maps, since none of that CPU work depends on sizes, to keep that
 //! rasterising short. Again without occlusion culling and with it in
