@@ -583,7 +583,11 @@ fn nearest_first(
 fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_no_pixel() {
     use engine::render::batches::Batches;
     use engine::render::draw_order::DrawOrder;
-    for ctx in &adapters() {
+    // With `refused`, the first slot's sphere is given a NaN roughness
+    // after each frame's update and the frame rendered again: the renderer
+    // does not draw it, so the draw list skips a slot, and the bounds are
+    // found by slot another way than when every slot is drawn.
+    for (ctx, refused) in adapters().iter().flat_map(|c| [(c, false), (c, true)]) {
         for mode in SphereMode::ALL {
             let light = Vec3::new(1.0, 8.0, 4.0);
             let mut images = Vec::new();
@@ -594,6 +598,18 @@ fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_
                 r.world().insert_resource(LodSettings::OFF);
                 let camera = r.world().spawn(looking_at_origin(Vec3::new(0.0, 2.0, 10.0))).id();
                 spawn_light(r.world(), light, default_light());
+                let first = spawn_sphere(r.world(), Vec3::new(-0.5, 0.0, 2.0), 0.6, 24, matte(Vec3::ONE));
+                let refuse = |r: &mut HeadlessRenderer| {
+                    let bad = Material {
+                        roughness: f32::NAN,
+                        ..matte(Vec3::ONE)
+                    };
+                    if refused {
+                        // The update took an invalid material off: in again.
+                        r.world().entity_mut(first).insert(bad);
+                        r.render().unwrap();
+                    }
+                };
                 // A diagonal row of overlapping spheres, spawned farthest
                 // first: the storage order is back to front for the camera.
                 for i in (0..16).rev() {
@@ -602,6 +618,7 @@ fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_
                     spawn_sphere(r.world(), centre, 0.6, 24, matte(color));
                 }
                 images.push(pixels(&mut r));
+                refuse(&mut r);
                 let sorted = |r: &mut HeadlessRenderer, eye: Vec3| {
                     let bounds: std::collections::HashMap<u32, (Vec3, f32)> = r
                         .world()
@@ -610,9 +627,16 @@ fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_
                         .iter()
                         .map(|d| (d.slot, (d.centre, d.radius)))
                         .collect();
+                    let dense = bounds.keys().all(|&s| (s as usize) < bounds.len());
+                    assert_eq!(dense, !refused, "{mode:?}: slots {:?}", bounds.keys());
                     let batches = r.world().resource::<Batches>();
                     let slots = batches.instance_slots();
-                    assert!(batches.lit.iter().any(|b| b.count == 16), "{mode:?}: {:?}", batches.lit);
+                    let want = if refused { 16 } else { 17 };
+                    assert!(
+                        batches.lit.iter().any(|b| b.count == want),
+                        "{mode:?}: {:?}",
+                        batches.lit
+                    );
                     assert!(!batches.shadow.is_empty() && batches.shadow.iter().all(|s| !s.is_empty()));
                     let lit = nearest_first(&batches.lit, slots, &bounds, (Vec3::ZERO - eye).normalize());
                     let shadow = (batches.shadow.iter())
@@ -627,8 +651,11 @@ fn front_to_back_orders_every_pass_nearest_first_again_after_a_turn_and_changes_
                 // The camera goes round to the other side: nothing joins or
                 // leaves a batch, but the lit pass is ordered again.
                 let behind = Vec3::new(0.0, 2.0, -16.0);
+                // A frame with no update: the refused sphere keeps its slot
+                // (the update would take its material off, and the table's
+                // last row would take the slot).
                 *r.world().get_mut::<Camera>(camera).unwrap() = looking_at_origin(behind);
-                pixels(&mut r);
+                r.render().unwrap();
                 if front {
                     assert_eq!(sorted(&mut r, behind), (true, true), "{mode:?} after the turn");
                 }

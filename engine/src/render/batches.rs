@@ -76,7 +76,8 @@ pub struct Batches {
     /// Per pass (the lit pass, then each shadow layer), the view direction
     /// its batches were last ordered along.
     directions: Vec<glam::Vec3>,
-    /// Each slot's bounding sphere (centre, radius), gathered to order.
+    /// Each slot's bounding sphere (centre, radius), gathered to order
+    /// when the draw list skips a slot (else its items are read by slot).
     bounds: Vec<glam::Vec4>,
     /// Per pass, the ordering's memory.
     scratch: Vec<OrderScratch>,
@@ -534,8 +535,18 @@ fn order_batches(batches: &mut Batches, draws: &DrawList, directions: &[glam::Ve
     if !stale.contains(&true) {
         return 0;
     }
-    gather_bounds(&mut batches.bounds, draws);
+    // When every slot is drawn the draw list is indexed by slot, and its
+    // items give the bounds; else they are gathered by slot first (a pass
+    // over every item, on this thread).
+    let dense = draws
+        .items
+        .last()
+        .is_none_or(|d| d.slot as usize + 1 == draws.items.len());
+    if !dense {
+        gather_bounds(&mut batches.bounds, draws);
+    }
     let bounds = &batches.bounds;
+    let items = &draws.items;
     batches.scratch.resize_with(directions.len(), OrderScratch::default);
     // Each stale pass's run of slots (its batches lie back to back), with
     // its direction and its own scratch memory, ordered on its own task.
@@ -559,9 +570,15 @@ fn order_batches(batches: &mut Batches, draws: &DrawList, directions: &[glam::Ve
     let ordered = jobs.len() as u32;
     parallel::map_passes(jobs, |(run, start, pass_batches, direction, scratch)| {
         let key = |s: u32| {
-            bounds
-                .get(s as usize)
-                .map_or(f32::NAN, |c| direction.dot(c.truncate()) - c.w)
+            if dense {
+                items
+                    .get(s as usize)
+                    .map_or(f32::NAN, |d| direction.dot(d.centre) - d.radius)
+            } else {
+                bounds
+                    .get(s as usize)
+                    .map_or(f32::NAN, |c| direction.dot(c.truncate()) - c.w)
+            }
         };
         for b in pass_batches.iter().filter(|b| b.count > 1) {
             let from = b.first as usize - start;

@@ -63,7 +63,10 @@ impl GpuObject {
 /// gives back each within 1 / 131 070, 0 and 1 exactly.
 #[inline]
 pub fn pack_unorm16x2(a: f32, b: f32) -> u32 {
-    let q = |v: f32| (0.5 + 65535.0 * v.clamp(0.0, 1.0)).floor() as u32;
+    // The value is at least ½ (NaN is clamped to NaN, which casts to 0,
+    // as its floor would), so truncating is flooring: a conversion where
+    // `floor` is a function call on baseline x86-64 (no SSE4.1).
+    let q = |v: f32| (0.5 + 65535.0 * v.clamp(0.0, 1.0)) as u32;
     q(a) | (q(b) << 16)
 }
 
@@ -358,6 +361,15 @@ mod tests {
         }
         // Out of range is clamped, as the WGSL built-in does.
         assert_eq!(unpack(pack_unorm16x2(-0.5, 7.0)), [0.0, 1.0]);
+        // Every value lands where `floor(0.5 + 65 535 v)` puts it, the
+        // steps' midpoints and their neighbours included.
+        for k in 0..=65535u32 * 4 {
+            let v = k as f32 / (65535.0 * 4.0);
+            for v in [v.next_down(), v, v.next_up()].map(|v| v.clamp(0.0, 1.0)) {
+                let want = (0.5 + 65535.0 * v).floor() as u32;
+                assert_eq!(pack_unorm16x2(v, 0.0), want, "{v}");
+            }
+        }
     }
 
     #[test]
