@@ -1,8 +1,10 @@
 //! The update schedule (time, spawner, camera, validation, wander, spin,
 //! orbit, colour cycles, world matrices) for 1, 1 000 and 100 000 wandering,
-//! spinning spheres: `cargo bench -p engine --bench ecs_update`.
-//! After the 100 000, it prints where their update goes, by step (marker
-//! systems between the steps, over 200 more updates).
+//! spinning spheres (the spawner's, two terms an axis), and for the 100 000
+//! of `bench perf`'s field (one term an axis, no spin):
+//! `cargo bench -p engine --bench ecs_update`. After each 100 000, it
+//! prints where their update goes, by step (marker systems between the
+//! steps, over 200 more updates).
 
 #![allow(missing_docs, clippy::unwrap_used)]
 
@@ -24,9 +26,24 @@ use engine::core::time::Time;
 use engine::{App, Update};
 use steps::Steps;
 
-fn app_with(n: u32) -> App {
+/// Which spheres the update moves.
+#[derive(Clone, Copy, PartialEq)]
+enum Layout {
+    /// The spawner's: two terms an axis and a spin.
+    Cloud,
+    /// `bench perf`'s field: one term an axis, no spin.
+    Field,
+}
+
+fn app_with(n: u32, layout: Layout) -> App {
     let mut app = App::new();
     app.add_plugin(CorePlugin);
+    if layout == Layout::Field {
+        let camera = engine::core::scene::default_camera();
+        engine::core::field::spawn_field(&mut app.world, n, &camera, 16.0 / 9.0);
+        app.update();
+        return app;
+    }
     for i in 0..n {
         let (sphere, material, wander, spin) = spawned_sphere(i);
         app.world.spawn((
@@ -46,10 +63,14 @@ fn app_with(n: u32) -> App {
 fn ecs_update(c: &mut Criterion) {
     let steal = host::StealMeter::start();
     let mut group = c.benchmark_group("ecs_update");
-    for n in [1u32, 1_000, 100_000] {
-        let mut app = app_with(n);
+    let runs = [1u32, 1_000, 100_000]
+        .map(|n| (BenchmarkId::from_parameter(n), n, Layout::Cloud))
+        .into_iter()
+        .chain([(BenchmarkId::new("field", 100_000), 100_000, Layout::Field)]);
+    for (id, n, layout) in runs {
+        let mut app = app_with(n, layout);
         let mut t = 1.0;
-        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+        group.bench_with_input(id, &n, |b, _| {
             b.iter(|| {
                 t += 1.0 / 60.0;
                 app.world.resource_mut::<Time>().set_seconds(t);
@@ -59,15 +80,17 @@ fn ecs_update(c: &mut Criterion) {
         });
     }
     group.finish();
-    print_steps(100_000);
+    print_steps(100_000, Layout::Cloud);
+    print_steps(100_000, Layout::Field);
     if let Some(sentence) = steal.sentence() {
         eprintln!("ecs_update: {sentence}");
     }
 }
 
-/// Prints the update of `n` spheres by step: `ecs_update/N by step, ms: …`.
-fn print_steps(n: u32) {
-    let mut app = app_with(n);
+/// Prints the update of `n` spheres by step: `ecs_update/N by step, ms: …`
+/// (`ecs_update/field/N` for the field).
+fn print_steps(n: u32, layout: Layout) {
+    let mut app = app_with(n, layout);
     app.world.init_resource::<Steps>();
     app.edit_schedule(Update, steps::mark_update_steps);
     let mut t = 1.0;
@@ -87,7 +110,8 @@ fn print_steps(n: u32) {
     }
     let steps = app.world.resource::<Steps>();
     eprintln!(
-        "ecs_update/{n} by step, ms an update over {updates} updates (whole update {:.3}): {}",
+        "ecs_update/{}{n} by step, ms an update over {updates} updates (whole update {:.3}): {}",
+        if layout == Layout::Field { "field/" } else { "" },
         whole.as_secs_f64() * 1e3 / f64::from(updates),
         steps.line(updates, 3)
     );

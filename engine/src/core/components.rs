@@ -151,6 +151,9 @@ impl Default for Transform {
     }
 }
 
+/// The bits of [`Quat::IDENTITY`], +0 in x, y and z.
+const IDENTITY_BITS: [u32; 4] = [0, 0, 0, 0x3f80_0000];
+
 impl Transform {
     /// A transform with no rotation.
     pub fn from_translation(translation: Vec3) -> Self {
@@ -170,6 +173,17 @@ impl Transform {
     /// place of 2 is that of q/|q| (no square root); a zero or non-finite
     /// quaternion gives no rotation.
     pub fn world_from_local(&self) -> Mat4 {
+        // No rotation about its own centre (the field's spheres, any prop
+        // that only moves): the general way below gives the translation
+        // matrix, +0 off the diagonal, so it is built as that directly.
+        if self.pivot == Pivot::Local && self.rotation.to_array().map(f32::to_bits) == IDENTITY_BITS {
+            return Mat4::from_translation(self.translation);
+        }
+        self.rotated()
+    }
+
+    /// [`Self::world_from_local`] the general way, whatever the rotation.
+    fn rotated(&self) -> Mat4 {
         let q = self.rotation.as_dquat();
         let n = q.length_squared();
         let (q, s) = if n > 0.0 && n.is_finite() {
@@ -533,4 +547,47 @@ pub fn propagate_transforms(mut query: Query<(&Transform, &mut GlobalTransform),
             global.world_from_local = m;
         }
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bits(m: Mat4) -> [u32; 16] {
+        m.to_cols_array().map(f32::to_bits)
+    }
+
+    #[test]
+    fn an_unrotated_transform_gives_the_general_ways_bits_and_the_translation_matrix() {
+        let translations = [
+            Vec3::ZERO,
+            Vec3::new(-0.0, 0.0, -0.0),
+            Vec3::new(1.5, -2.25, 1e7),
+            Vec3::new(f32::MIN_POSITIVE, -3e-39, 123.456),
+        ];
+        let rotations = [
+            Quat::IDENTITY,
+            // Not the identity's bits: the general way, still no rotation.
+            Quat::from_xyzw(-0.0, 0.0, 0.0, 1.0),
+            Quat::from_xyzw(0.0, 0.0, 0.0, 2.0),
+            Quat::from_rotation_y(0.7),
+        ];
+        for translation in translations {
+            for rotation in rotations {
+                for pivot in [Pivot::Local, Pivot::WorldOrigin] {
+                    let t = Transform {
+                        translation,
+                        rotation,
+                        pivot,
+                    };
+                    assert_eq!(bits(t.world_from_local()), bits(t.rotated()), "{t:?}");
+                }
+            }
+            let unrotated = Transform::from_translation(translation).world_from_local();
+            let [x, y, z] = translation.to_array();
+            let by_hand =
+                Mat4::from_cols_array(&[1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, x, y, z, 1.0]);
+            assert_eq!(bits(unrotated), bits(by_hand), "{translation:?}");
+        }
+    }
 }

@@ -406,6 +406,17 @@ mod tests {
                 axes: [terms(n, f), terms(11 - n, f + 0.1), terms(n % 3, f + 0.2)],
             });
         }
+        // One term an axis at most (two pairs for three axes), as in the field.
+        for (k, counts) in [[1, 1, 1], [1, 0, 1], [0, 1, 1], [1, 1, 0], [0, 0, 1], [0, 0, 0]]
+            .iter()
+            .enumerate()
+        {
+            let f = k as f64 * 0.61;
+            wanders.push(Wander {
+                origin: Vec3::new(0.25, -0.0, 3.0),
+                axes: counts.map(|n| terms(n, f)),
+            });
+        }
         // A lone term whose value is −0 (phase −0 at t = 0): the lanes' pad must keep its sign.
         wanders.push(Wander {
             origin: Vec3::new(-0.0, -0.0, 0.0),

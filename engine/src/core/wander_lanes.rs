@@ -59,11 +59,19 @@ impl TermPair {
 /// The spawner's two terms per axis fit inline: the three first pairs are
 /// then evaluated side by side, with no loop, and 100 000 of these take
 /// 17.6 MB where a general list of pairs took 20.8 MB.
+///
+/// Where no axis has more than one term (the benchmark's field), a pair
+/// per axis would be half padding: the three terms then share two pairs
+/// instead, x's and y's in the first, z's in the second, and two
+/// evaluations do the work of three.
 #[derive(Component, Debug, Clone, PartialEq)]
 pub struct WanderLanes {
     first: [TermPair; 3],
     origin: glam::Vec3,
     more: Option<Box<MorePairs>>,
+    /// Each axis has one term at most, laid out as (x, y), (z, pad) in
+    /// `first[0]` and `first[1]`; `first[2]` unused.
+    one_each: bool,
 }
 
 /// The pairs after each axis's first, axis after axis.
@@ -82,6 +90,7 @@ impl Default for WanderLanes {
             first: [pad; 3],
             origin: glam::Vec3::ZERO,
             more: None,
+            one_each: false,
         }
     }
 }
@@ -101,6 +110,14 @@ impl WanderLanes {
             TermPair::new(p.first().unwrap_or(pad), p.get(1).unwrap_or(pad))
         };
         self.origin = wander.origin;
+        let pad = &TermPair::PAD;
+        let [x, y, z] = wander.axes.each_ref().map(|a| a.first().unwrap_or(pad));
+        self.one_each = wander.axes.iter().all(|a| a.len() <= 1);
+        if self.one_each {
+            self.first = [TermPair::new(x, y), TermPair::new(z, pad), TermPair::new(pad, pad)];
+            self.more = None;
+            return;
+        }
         let mut pairs = Vec::new();
         let mut ends = [0; 3];
         for ((axis, first), end) in wander.axes.iter().zip(&mut self.first).zip(&mut ends) {
@@ -115,6 +132,13 @@ impl WanderLanes {
     /// lanes were filled from, bit for bit.
     #[inline]
     pub fn position_at(&self, t: f64) -> DVec3 {
+        if self.one_each {
+            // An axis's sum is −0 + its term (−0 + the pad's −0 when it
+            // has none), as the sum of its terms one by one.
+            let [x, y] = self.first[0].at(t);
+            let [z, _] = self.first[1].at(t);
+            return self.origin.as_dvec3() + DVec3::new(-0.0 + x, -0.0 + y, -0.0 + z);
+        }
         let mut sums = self.first.map(|p| {
             let [a, b] = p.at(t);
             -0.0 + a + b
@@ -177,6 +201,29 @@ mod tests {
             "{}",
             std::mem::size_of::<WanderLanes>()
         );
+    }
+
+    #[test]
+    fn one_term_an_axis_takes_two_pairs_and_refilling_switches_layouts_both_ways() {
+        let one = |phase| crate::core::motion::WanderTerms::from_slice(&[SineTerm::new(0.1, 1.0, phase)]);
+        let field_like = Wander {
+            origin: glam::Vec3::new(1.0, 2.0, -3.0),
+            axes: [one(0.0), one(1.0), one(2.0)],
+        };
+        let mut lanes = WanderLanes::new(&field_like);
+        assert!(lanes.one_each && lanes.more.is_none(), "{lanes:?}");
+        for w in [
+            Wander::seed(),
+            field_like.clone(),
+            crate::core::spawner::spawned_sphere(5).2,
+        ] {
+            lanes.set(&w);
+            assert_eq!(lanes, WanderLanes::new(&w));
+            assert_eq!(lanes.one_each, w.axes.iter().all(|a| a.len() <= 1));
+            for t in [0.0, 2.5, 1e6 + 0.3] {
+                assert_eq!(lanes.position_at(t), w.position_at(t), "t = {t}");
+            }
+        }
     }
 
     #[test]
