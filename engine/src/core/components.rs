@@ -172,6 +172,7 @@ impl Transform {
     /// not normalised first: the rotation matrix of q with s = 2/|q|² in
     /// place of 2 is that of q/|q| (no square root); a zero or non-finite
     /// quaternion gives no rotation.
+    #[inline]
     pub fn world_from_local(&self) -> Mat4 {
         // No rotation about its own centre (the field's spheres, any prop
         // that only moves): the general way below gives the translation
@@ -183,6 +184,7 @@ impl Transform {
     }
 
     /// [`Self::world_from_local`] the general way, whatever the rotation.
+    #[inline]
     fn rotated(&self) -> Mat4 {
         let q = self.rotation.as_dquat();
         let n = q.length_squared();
