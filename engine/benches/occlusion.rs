@@ -19,7 +19,7 @@ use engine::render::occlusion::{CullView, Culler, ShadowBias};
 use glam::{Vec3, Vec4};
 
 fn occlusion(c: &mut Criterion) {
-    bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+    engine::app::compute_pool();
     let camera = default_camera();
     let perspective = CullView::perspective(camera_clip_from_world(&camera, 16.0 / 9.0), camera.eye).unwrap();
     // Light 1 of the default scene at t = 1: orbit radius 5, height 5, ω = +1.

@@ -270,7 +270,7 @@ mod tests {
     #[test]
     fn a_change_in_one_table_after_quiet_frames_is_packed() {
         // 400 added wanders are packed in parallel on the first run.
-        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        crate::app::compute_pool();
         let mut world = World::new();
         let spawned = |i| crate::core::spawner::spawned_sphere(i).2;
         for i in 0..200 {

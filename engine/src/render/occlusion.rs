@@ -792,7 +792,7 @@ impl Culler {
                 .collect();
             (grid, probes)
         };
-        let pool = bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        let pool = crate::app::compute_pool();
         let chunk = self.slots.len().div_ceil(pool.thread_num().max(1)).max(parallel::CHUNK);
         let parts: Vec<(OcclusionGrid, Vec<Probe>)> = if self.slots.len() <= chunk {
             vec![build(&self.slots)]
@@ -884,7 +884,7 @@ mod tests {
 
     /// The slots `view` keeps of `spheres`, one run.
     fn kept(view: &CullView, spheres: &[Vec4]) -> Vec<u32> {
-        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        crate::app::compute_pool();
         let slots: Vec<u32> = (0..spheres.len() as u32).collect();
         let bounds = |s: u32| spheres.get(s as usize).copied();
         Culler::default().cull(view, &[&slots], &bounds).remove(0)

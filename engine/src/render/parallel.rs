@@ -71,7 +71,7 @@ mod tests {
 
     #[test]
     fn chunks_come_back_in_order_with_their_first_index() {
-        bevy_tasks::ComputeTaskPool::get_or_init(bevy_tasks::TaskPool::default);
+        crate::app::compute_pool();
         let items: Vec<u32> = (0..5 * CHUNK as u32 + 17).collect();
         let firsts = map_chunks(&items, |first, chunk| (first, chunk.len()));
         assert_eq!(firsts.len(), 6);
