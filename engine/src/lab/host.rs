@@ -7,7 +7,8 @@
 //! code. Linux counts the stolen time in `/proc/stat` (the eighth number of
 //! the `cpu` line, in clock ticks); [`StealMeter`] reads it before and after
 //! a run so that a report can say how much of the run the machine really
-//! had. Elsewhere (no `/proc/stat`), nothing is reported.
+//! had, and how many threads the compute pool had. Elsewhere (no
+//! `/proc/stat`), nothing is reported.
 
 /// The machine's CPU time so far, summed over its cores, in clock ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,12 +80,21 @@ impl StealMeter {
     pub fn sentence(&self) -> Option<String> {
         self.share().map(|s| {
             format!(
-                "Host: {} logical CPUs; {:.1} % of their time during the run was stolen by the hypervisor (`/proc/stat`).",
+                "Host: {} logical CPUs{}; {:.1} % of their time during the run was stolen by the hypervisor (`/proc/stat`).",
                 std::thread::available_parallelism().map_or(0, |n| n.get()),
+                pool_clause(bevy_tasks::ComputeTaskPool::try_get().map(|p| p.thread_num())),
                 100.0 * s
             )
         })
     }
+}
+
+/// ", a compute pool of n threads" for a report, where the pool is made
+/// (its size may differ from the CPUs: `ENGINE_COMPUTE_THREADS`).
+fn pool_clause(threads: Option<usize>) -> String {
+    threads.map_or_else(String::new, |n| {
+        format!(", a compute pool of {n} thread{}", if n == 1 { "" } else { "s" })
+    })
 }
 
 #[cfg(test)]
@@ -97,6 +107,13 @@ mod tests {
                           intr 1 2 3\n";
     const AFTER: &str = "cpu  5105 12 1850 137040 94 0 63 1420 0 0\n\
                          cpu0 2550 6 925 68520 47 0 31 710 0 0\n";
+
+    #[test]
+    fn a_report_names_the_pools_threads_where_there_is_a_pool() {
+        assert_eq!(pool_clause(None), "");
+        assert_eq!(pool_clause(Some(1)), ", a compute pool of 1 thread");
+        assert_eq!(pool_clause(Some(15)), ", a compute pool of 15 threads");
+    }
 
     #[test]
     fn the_aggregate_line_is_read_and_guest_time_not_added_twice() {
