@@ -5,6 +5,7 @@
 //! validates again before building anything, so a component built by hand with
 //! bad values is skipped with a log line rather than a panic.
 
+use bevy_ecs::change_detection::ContiguousRef;
 use bevy_ecs::prelude::*;
 use glam::{Mat4, Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
@@ -538,15 +539,15 @@ impl ShadowSettings {
 
 /// Computes [`GlobalTransform`] from [`Transform`] after motion has run, for
 /// transforms that changed (or were added) only.
-pub fn propagate_transforms(mut query: Query<(&Transform, &mut GlobalTransform), Changed<Transform>>) {
-    // Counting the changed ones would be a pass of its own over every
-    // entity: the size hint's upper bound (all that match, changed or not)
-    // decides whether to go parallel.
-    let at_most = query.iter().size_hint().1.unwrap_or(usize::MAX);
-    crate::for_each_item!(query, at_most, |(transform, mut global)| {
-        let m = transform.world_from_local();
-        if global.world_from_local != m {
-            global.world_from_local = m;
+pub fn propagate_transforms(mut query: Query<(Ref<Transform>, &mut GlobalTransform)>) {
+    let rows = query.iter().len();
+    super::columns::for_each_column(&mut query, rows, |(transforms, globals)| {
+        let (transforms, ticks) = ContiguousRef::split(transforms);
+        let mut globals = super::columns::Written::new(globals);
+        for (i, (transform, changed)) in transforms.iter().zip(ticks.is_changed_iter()).enumerate() {
+            if changed {
+                globals.set(i, |global| &mut global.world_from_local, transform.world_from_local());
+            }
         }
     });
 }

@@ -5,6 +5,7 @@
 pub mod camera;
 pub mod camera_control;
 pub mod color;
+pub mod columns;
 pub mod components;
 pub mod field;
 pub mod lanes;

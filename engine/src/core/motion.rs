@@ -9,6 +9,7 @@ use bevy_ecs::prelude::*;
 use glam::{DVec3, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
+use super::columns::{Written, for_each_column};
 use super::components::{PointLight, Transform};
 use super::time::{Time, phase};
 use super::trig::{sin, sin_cos};
@@ -325,10 +326,15 @@ macro_rules! for_each_item {
 /// `Wander` was removed keeps its lanes but is no longer moved.
 pub fn wander_system(time: Res<Time>, mut query: Query<(&WanderLanes, &mut Transform), With<Wander>>) {
     let t = time.seconds;
-    crate::for_each_item!(query, query.iter().len(), |(lanes, mut transform)| {
-        let p = lanes.position_at(t).as_vec3();
-        if transform.translation != p {
-            transform.translation = p;
+    let rows = query.iter().len();
+    for_each_column(&mut query, rows, |(lanes, transforms)| {
+        let mut transforms = Written::new(transforms);
+        for (i, lanes) in lanes.iter().enumerate() {
+            transforms.set(
+                i,
+                |transform| &mut transform.translation,
+                lanes.position_at(t).as_vec3(),
+            );
         }
     });
 }
@@ -336,10 +342,11 @@ pub fn wander_system(time: Res<Time>, mut query: Query<(&WanderLanes, &mut Trans
 /// Turns [`Spin`] entities.
 pub fn spin_system(time: Res<Time>, mut query: Query<(&Spin, &mut Transform)>) {
     let t = time.seconds;
-    crate::for_each_item!(query, query.iter().len(), |(spin, mut transform)| {
-        let r = spin.rotation_at(t);
-        if transform.rotation != r {
-            transform.rotation = r;
+    let rows = query.iter().len();
+    for_each_column(&mut query, rows, |(spins, transforms)| {
+        let mut transforms = Written::new(transforms);
+        for (i, spin) in spins.iter().enumerate() {
+            transforms.set(i, |transform| &mut transform.rotation, spin.rotation_at(t));
         }
     });
 }
