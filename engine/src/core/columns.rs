@@ -2,105 +2,136 @@
 //!
 //! Bevy's `par_iter_mut` calls its body once per entity, with each mutable
 //! component wrapped in a `Mut` that stamps the row's change tick when it is
-//! written. A dense query can instead be walked as slices of its table's
-//! columns (`contiguous_par_iter_mut`): [`for_each_column`] runs a body over
-//! such slices, in the same parallel batches as [`crate::for_each_item!`],
-//! and [`Written::set`] stamps only the rows whose value changed, so
-//! `Changed<T>` downstream sees the same rows as before.
+//! written. A dense query can instead be walked as slices of its tables'
+//! columns: [`for_each_table`] hands a body each table's columns, and
+//! [`write_column`] writes one of them in runs of rows ([`Rows`]), in
+//! parallel from [`PARALLEL_FROM`] rows, stamping only the rows whose value
+//! changed (and the column's summary tick), so `Changed<T>` downstream sees
+//! the same rows as with `set_if_neq`.
+//!
+//! The chunks are this module's own, not bevy's `contiguous_par_iter_mut`:
+//! in bevy 0.20.1 that hands each batch's `&T` and `Ref<T>` columns a
+//! debug assertion that compares the batch with the whole table, so every
+//! debug build (the tests) panics as soon as a table is split.
 //!
 //! Wander, spin and the world matrices walk their columns this way. On the
-//! two-core machine, six alternating runs of `cargo bench -p engine --bench
-//! ecs_update` (2026-12-24) gave the update of 100 000 spheres a median of
-//! 3.3 ms against 3.9 ms entity by entity for the spawner's cloud (five of
-//! six pairs faster), and 1.64 ms against 2.16 ms for `bench perf`'s field
-//! (all six faster).
+//! two-core machine, fourteen alternating runs of `cargo bench -p engine
+//! --bench ecs_update` (2026-12-24) gave the update of 100 000 spheres a
+//! median of 2.98 ms against 3.64 ms entity by entity for the spawner's
+//! cloud, and 1.61 ms against 2.09 ms for `bench perf`'s field
+//! (docs/perf/prepare-at-scale.md).
 
 use std::panic::Location;
 
-use bevy_ecs::batching::BatchingStrategy;
-use bevy_ecs::change_detection::{ContiguousComponentTicksMut, ContiguousMut};
+use bevy_ecs::change_detection::{ContiguousMut, Tick};
 use bevy_ecs::query::{ArchetypeFilter, ContiguousQueryData};
 use bevy_ecs::system::Query;
 
 use super::motion::{BATCHES_PER_THREAD, PARALLEL_FROM};
 
-/// A mutable column's values and the means to stamp a row changed.
-pub struct Written<'w, T> {
-    values: &'w mut [T],
-    ticks: ContiguousComponentTicksMut<'w>,
-    /// The column's summary tick (where its component keeps one) was moved.
-    summary_moved: bool,
-}
-
-impl<'w, T> Written<'w, T> {
-    /// Splits a contiguous column into its values and ticks, stamping none.
-    #[inline]
-    pub fn new(column: ContiguousMut<'w, T>) -> Self {
-        let (values, ticks) = ContiguousMut::bypass_change_detection_split(column);
-        Self {
-            values,
-            ticks,
-            summary_moved: false,
-        }
-    }
-
-    /// The rows' values, to read.
-    #[inline]
-    pub fn values(&self) -> &[T] {
-        self.values
-    }
-
-    /// Sets the part of row `i` that `part` picks to `value`, and stamps the
-    /// row changed, only where the two differ: as bevy's `set_if_neq`.
-    #[inline]
-    #[track_caller]
-    pub fn set<V: PartialEq>(&mut self, i: usize, part: impl FnOnce(&mut T) -> &mut V, value: V) {
-        let slot = part(&mut self.values[i]);
-        if *slot != value {
-            *slot = value;
-            let now = self.ticks.this_run();
-            self.ticks.changed_mut()[i] = now;
-            if let Some(callers) = self.ticks.changed_by_mut().into_option() {
-                callers[i] = Location::caller();
-            }
-            if !self.summary_moved {
-                // Marking no rows at all moves only the column's summary
-                // tick, for a component that keeps one (bevy has no other
-                // way to move it from here).
-                self.ticks.reborrow().slice(0..0).mark_all_as_changed();
-                self.summary_moved = true;
-            }
-        }
-    }
-}
-
-/// Runs `body` over each batch of a dense query's rows, as slices of its
-/// table's columns: in parallel batches ([`BATCHES_PER_THREAD`] a thread)
-/// from [`PARALLEL_FROM`] rows, one table at a time below.
+/// Runs `body` on each table of a dense query, with the table's columns as
+/// slices.
 ///
 /// Density is a property of the query's types: every component and filter
 /// stored in tables, as all of the engine's are (the motion systems' tests
 /// would see nothing move otherwise). A query that is not dense runs
 /// nothing and logs an error naming it.
-pub fn for_each_column<'s, D, F>(
-    query: &mut Query<'_, 's, D, F>,
-    rows: usize,
-    body: impl for<'a> Fn(D::Contiguous<'a, 's>) + Send + Sync + Clone,
-) where
+pub fn for_each_table<'s, D, F>(query: &mut Query<'_, 's, D, F>, body: impl for<'a> FnMut(D::Contiguous<'a, 's>))
+where
     D: ContiguousQueryData,
     F: ArchetypeFilter,
 {
-    let walked = if rows >= PARALLEL_FROM {
-        query.contiguous_par_iter_mut().map(|par| {
-            par.batching_strategy(BatchingStrategy::new().batches_per_thread(BATCHES_PER_THREAD))
-                .for_each(body)
-        })
-    } else {
-        query.contiguous_iter_mut().map(|columns| columns.for_each(body))
-    };
-    if let Err(e) = walked {
-        log::error!("{}: {e}", std::any::type_name::<Query<'_, 's, D, F>>());
+    match query.contiguous_iter_mut() {
+        Ok(tables) => tables.for_each(body),
+        Err(e) => log::error!("{}: {e}", std::any::type_name::<Query<'_, 's, D, F>>()),
     }
+}
+
+/// A run of one column's rows, `range()` of its table, handed to a
+/// [`write_column`] body: [`Self::set`] writes a row and stamps it changed
+/// only where its value differs.
+pub struct Rows<'a, T> {
+    values: &'a mut [T],
+    changed: &'a mut [Tick],
+    first: usize,
+    this_run: Tick,
+    stamped: bool,
+}
+
+impl<T> Rows<'_, T> {
+    /// Which rows of the table these are.
+    #[inline]
+    pub fn range(&self) -> std::ops::Range<usize> {
+        self.first..self.first + self.values.len()
+    }
+
+    /// Sets the part of row `k` of these (row `range().start + k` of the
+    /// table) that `part` picks to `value`, and stamps the
+    /// row changed, only where the two differ: as bevy's `set_if_neq`.
+    #[inline]
+    pub fn set<V: PartialEq>(&mut self, k: usize, part: impl FnOnce(&mut T) -> &mut V, value: V) {
+        let slot = part(&mut self.values[k]);
+        if *slot != value {
+            *slot = value;
+            self.changed[k] = self.this_run;
+            self.stamped = true;
+        }
+    }
+}
+
+/// Runs `write` over a table's column in runs of rows ([`Rows`]): all of
+/// them at once below [`PARALLEL_FROM`] rows, else on the compute pool in
+/// [`BATCHES_PER_THREAD`] runs a thread. Where any row was stamped, the
+/// column's summary tick moves too (for a component that keeps one), and
+/// where bevy tracks who changed a row (its `track_location` feature) the
+/// caller is named for the rows stamped.
+#[track_caller]
+pub fn write_column<T: Send>(column: ContiguousMut<'_, T>, write: impl Fn(&mut Rows<'_, T>) + Sync) {
+    let (values, mut ticks) = ContiguousMut::bypass_change_detection_split(column);
+    let this_run = ticks.this_run();
+    let run = |first: usize, values: &mut [T], changed: &mut [Tick]| {
+        let mut rows = Rows {
+            values,
+            changed,
+            first,
+            this_run,
+            stamped: false,
+        };
+        write(&mut rows);
+        rows.stamped
+    };
+    let count = values.len();
+    let pool = crate::app::compute_pool();
+    let threads = pool.thread_num();
+    let stamped = if count < PARALLEL_FROM || threads <= 1 {
+        run(0, values, ticks.changed_mut())
+    } else {
+        let chunk = count.div_ceil(threads * BATCHES_PER_THREAD);
+        let run = &run;
+        pool.scope(|scope| {
+            let chunks = values.chunks_mut(chunk).zip(ticks.changed_mut().chunks_mut(chunk));
+            for (k, (values, changed)) in chunks.enumerate() {
+                scope.spawn(async move { run(k * chunk, values, changed) });
+            }
+        })
+        .contains(&true)
+    };
+    if !stamped {
+        return;
+    }
+    if ticks.changed_by().into_option().is_some() {
+        let stamped: Vec<bool> = ticks.changed().iter().map(|&t| t == this_run).collect();
+        if let Some(callers) = ticks.changed_by_mut().into_option() {
+            for (caller, stamped) in callers.iter_mut().zip(stamped) {
+                if stamped {
+                    *caller = Location::caller();
+                }
+            }
+        }
+    }
+    // Marking no rows at all moves only the column's summary tick (bevy
+    // has no other way to move it from here).
+    ticks.slice(0..0).mark_all_as_changed();
 }
 
 #[cfg(test)]
@@ -108,7 +139,7 @@ mod tests {
     use bevy_ecs::prelude::*;
     use glam::Vec3;
 
-    use super::{Written, for_each_column};
+    use super::{for_each_table, write_column};
     use crate::core::components::{GlobalTransform, Transform};
     use crate::core::motion::{PARALLEL_FROM, Spin, Wander};
     use crate::core::spawner::spawned_sphere;
@@ -134,11 +165,12 @@ mod tests {
         let set_to = |world: &mut World, value: u32| {
             world.clear_trackers();
             let mut system = IntoSystem::into_system(move |mut q: Query<&mut Summarised>| {
-                for_each_column(&mut q, 10, |column| {
-                    let mut column = Written::new(column);
-                    for i in 0..column.values().len() {
-                        column.set(i, |s| &mut s.0, value.max(i as u32));
-                    }
+                for_each_table(&mut q, |column| {
+                    write_column(column, |rows| {
+                        for (k, i) in rows.range().enumerate() {
+                            rows.set(k, |s| &mut s.0, value.max(i as u32));
+                        }
+                    });
                 });
             });
             system.initialize(world);

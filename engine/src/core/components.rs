@@ -540,15 +540,18 @@ impl ShadowSettings {
 /// Computes [`GlobalTransform`] from [`Transform`] after motion has run, for
 /// transforms that changed (or were added) only.
 pub fn propagate_transforms(mut query: Query<(Ref<Transform>, &mut GlobalTransform)>) {
-    let rows = query.iter().len();
-    super::columns::for_each_column(&mut query, rows, |(transforms, globals)| {
+    use super::columns::{for_each_table, write_column};
+    for_each_table(&mut query, |(transforms, globals)| {
         let (transforms, ticks) = ContiguousRef::split(transforms);
-        let mut globals = super::columns::Written::new(globals);
-        for (i, (transform, changed)) in transforms.iter().zip(ticks.is_changed_iter()).enumerate() {
-            if changed {
-                globals.set(i, |global| &mut global.world_from_local, transform.world_from_local());
+        let (changed, last_run, this_run) = (ticks.changed(), ticks.last_run(), ticks.this_run());
+        write_column(globals, |rows| {
+            let range = rows.range();
+            for (k, (transform, tick)) in transforms[range.clone()].iter().zip(&changed[range]).enumerate() {
+                if tick.is_newer_than(last_run, this_run) {
+                    rows.set(k, |global| &mut global.world_from_local, transform.world_from_local());
+                }
             }
-        }
+        });
     });
 }
 

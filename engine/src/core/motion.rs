@@ -9,7 +9,7 @@ use bevy_ecs::prelude::*;
 use glam::{DVec3, Quat, Vec3};
 use serde::{Deserialize, Serialize};
 
-use super::columns::{Written, for_each_column};
+use super::columns::{for_each_table, write_column};
 use super::components::{PointLight, Transform};
 use super::time::{Time, phase};
 use super::trig::{sin, sin_cos};
@@ -326,28 +326,28 @@ macro_rules! for_each_item {
 /// `Wander` was removed keeps its lanes but is no longer moved.
 pub fn wander_system(time: Res<Time>, mut query: Query<(&WanderLanes, &mut Transform), With<Wander>>) {
     let t = time.seconds;
-    let rows = query.iter().len();
-    for_each_column(&mut query, rows, |(lanes, transforms)| {
-        let mut transforms = Written::new(transforms);
-        for (i, lanes) in lanes.iter().enumerate() {
-            transforms.set(
-                i,
-                |transform| &mut transform.translation,
-                lanes.position_at(t).as_vec3(),
-            );
-        }
+    for_each_table(&mut query, |(lanes, transforms)| {
+        write_column(transforms, |rows| {
+            for (k, lanes) in lanes[rows.range()].iter().enumerate() {
+                rows.set(
+                    k,
+                    |transform| &mut transform.translation,
+                    lanes.position_at(t).as_vec3(),
+                );
+            }
+        });
     });
 }
 
 /// Turns [`Spin`] entities.
 pub fn spin_system(time: Res<Time>, mut query: Query<(&Spin, &mut Transform)>) {
     let t = time.seconds;
-    let rows = query.iter().len();
-    for_each_column(&mut query, rows, |(spins, transforms)| {
-        let mut transforms = Written::new(transforms);
-        for (i, spin) in spins.iter().enumerate() {
-            transforms.set(i, |transform| &mut transform.rotation, spin.rotation_at(t));
-        }
+    for_each_table(&mut query, |(spins, transforms)| {
+        write_column(transforms, |rows| {
+            for (k, spin) in spins[rows.range()].iter().enumerate() {
+                rows.set(k, |transform| &mut transform.rotation, spin.rotation_at(t));
+            }
+        });
     });
 }
 
