@@ -15,11 +15,12 @@
 //! debug build (the tests) panics as soon as a table is split.
 //!
 //! Wander, spin and the world matrices walk their columns this way. On the
-//! two-core machine, fourteen alternating runs of `cargo bench -p engine
-//! --bench ecs_update` (2026-12-24) gave the update of 100 000 spheres a
-//! median of 2.98 ms against 3.64 ms entity by entity for the spawner's
-//! cloud, and 1.61 ms against 2.09 ms for `bench perf`'s field
-//! (docs/perf/prepare-at-scale.md).
+//! two-core machine (`cargo bench -p engine --bench ecs_update`, 2026-12-24,
+//! alternating with the entity-by-entity build) the update of 100 000
+//! spheres read, in medians: with bevy's batches, fourteen pairs, 2.98 ms
+//! against 3.64 for the spawner's cloud and 1.61 against 2.09 for `bench
+//! perf`'s field; with these runs, six pairs, 3.26 against 3.53 and 1.73
+//! against 1.98 (docs/perf/prepare-at-scale.md).
 
 use std::panic::Location;
 
