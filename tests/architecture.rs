@@ -1,7 +1,7 @@
 //! The engine's dependency direction, enforced on its sources:
 //!
-//! `app`, `error` ← `core` ← `render` ← `headless` ← `lab`, and the ground
-//! truth (`lab/reference/`) sees `core` only.
+//! `fork_join` ← `app`, `error` ← `core` ← `render` ← `headless` ← `lab`,
+//! and the ground truth (`lab/reference/`) sees `core` only.
 //!
 //! * nothing under `core/` names `render`, `headless` or `lab`, nor any
 //!   `wgpu` type: a test can tick the core with no device;
@@ -129,13 +129,15 @@ fn allowed_roots(file: &str) -> Option<&'static [&'static str]> {
     if file.starts_with("lab/reference/") {
         Some(&["core", "error"])
     } else if file.starts_with("core/") {
-        Some(&["core", "error", "app"])
+        Some(&["core", "error", "app", "fork_join"])
     } else if file.starts_with("render/") || file == "headless.rs" {
-        Some(&["core", "error", "app", "render", "headless"])
+        Some(&["core", "error", "app", "fork_join", "render", "headless"])
     } else if file.starts_with("budget/") {
-        Some(&["core", "error", "app", "render", "budget"])
+        Some(&["core", "error", "app", "fork_join", "render", "budget"])
     } else if file == "app.rs" || file == "error.rs" || file == "schedule_order.rs" {
-        Some(&["app", "error"])
+        Some(&["app", "error", "fork_join"])
+    } else if file == "fork_join.rs" {
+        Some(&["fork_join"])
     } else {
         None
     }

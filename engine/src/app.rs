@@ -1,8 +1,9 @@
 //! The application shell: a [`World`] plus two schedules, [`Update`] (time and
 //! motion) and [`Render`] (GPU passes), and the [`Plugin`] trait through which
 //! every feature adds its resources and systems. This mirrors bevy_app's shape
-//! without pulling in the rest of Bevy. The process's one compute pool, on
-//! which the parallel systems run, is made here too ([`compute_pool`]).
+//! without pulling in the rest of Bevy. Bevy's compute pool, on which
+//! `par_iter` runs, is made here too ([`compute_pool`]), with the thread
+//! count that the engine's own pool ([`crate::fork_join`]) shares.
 
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::{IntoScheduleConfigs, ScheduleLabel};
@@ -23,41 +24,20 @@ pub trait Plugin {
     fn build(&self, app: &mut App);
 }
 
-/// The environment variable that sets the [`compute_pool`]'s thread count.
-pub const COMPUTE_THREADS_VAR: &str = "ENGINE_COMPUTE_THREADS";
+pub use crate::fork_join::{COMPUTE_THREADS_VAR, compute_threads};
 
-/// Bevy's compute pool, which the parallel motion systems (`par_iter`) and
-/// the render's per-object passes run on, made on first use: one thread per
-/// core this process may run on, or [`COMPUTE_THREADS_VAR`]'s count. A
-/// process has one; whichever of the engine's parts asks first makes it.
+/// Bevy's compute pool, which the motion systems that use `par_iter` (the
+/// orbits, the colours, the wander lanes' packing) run on, made on first
+/// use, of [`crate::fork_join::thread_count`] threads (one a core unless
+/// [`COMPUTE_THREADS_VAR`] says otherwise). A process has one; whichever of
+/// the engine's parts asks first makes it.
 pub fn compute_pool() -> &'static bevy_tasks::TaskPool {
     bevy_tasks::ComputeTaskPool::get_or_init(|| {
-        let cores = bevy_tasks::available_parallelism();
-        let var = std::env::var(COMPUTE_THREADS_VAR).ok();
-        let threads = compute_threads(var.as_deref(), cores).unwrap_or_else(|e| {
-            log::warn!("{e}; using {cores}, one a core");
-            cores
-        });
         bevy_tasks::TaskPoolBuilder::new()
-            .num_threads(threads)
+            .num_threads(crate::fork_join::thread_count())
             .thread_name("compute".to_string())
             .build()
     })
-}
-
-/// The compute pool's thread count: `var` (the value of
-/// [`COMPUTE_THREADS_VAR`], if set) or one a core. A count must be a whole
-/// number from 1 to 1 024; anything else is refused with the reason.
-pub fn compute_threads(var: Option<&str>, cores: usize) -> Result<usize, String> {
-    let Some(text) = var.map(str::trim).filter(|t| !t.is_empty()) else {
-        return Ok(cores.max(1));
-    };
-    match text.parse::<usize>() {
-        Ok(n @ 1..=1024) => Ok(n),
-        _ => Err(format!(
-            "{COMPUTE_THREADS_VAR}={text:?} is not a thread count (a whole number from 1 to 1024)"
-        )),
-    }
 }
 
 /// A world and its schedules.
@@ -96,9 +76,11 @@ impl Default for App {
 impl App {
     /// An empty app with empty [`Update`] and [`Render`] schedules.
     pub fn new() -> Self {
-        // `par_iter` in the motion systems runs on bevy's compute pool,
-        // created once per process.
+        // `par_iter` in the motion systems runs on bevy's compute pool, and
+        // the engine's own parallel loops on its fork-join pool; each is
+        // made once per process, here rather than in the first frame.
         compute_pool();
+        crate::fork_join::global();
         let mut world = World::new();
         // The systems are small and mostly ordered: spawning a task per system
         // costs more than it saves (measured: a paused frame took 0.17 ms with
@@ -160,27 +142,5 @@ impl App {
     pub fn frame(&mut self) {
         self.update();
         self.render();
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_thread_count_is_one_a_core_unless_a_valid_count_is_set() {
-        assert_eq!(compute_threads(None, 16), Ok(16));
-        assert_eq!(compute_threads(Some(" "), 2), Ok(2));
-        assert_eq!(compute_threads(None, 0), Ok(1), "a pool needs a thread");
-        assert_eq!(compute_threads(Some("8"), 16), Ok(8));
-        assert_eq!(
-            compute_threads(Some(" 24 "), 16),
-            Ok(24),
-            "more threads than cores is allowed"
-        );
-        for bad in ["0", "-3", "1.5", "many", "1025", "99999999999999999999"] {
-            let e = compute_threads(Some(bad), 16).expect_err(bad);
-            assert!(e.contains(COMPUTE_THREADS_VAR) && e.contains(bad), "{e}");
-        }
     }
 }

@@ -4,10 +4,13 @@
 //! shadow maps sampled with a comparison sampler, and a compute job whose result
 //! is read back without stalling the frame.
 //!
-//! Its parts depend on each other one way, `app`, `error` ← `core` ←
-//! `render` ← `headless` ← `lab` (a test enforces it; docs/architecture.md
-//! draws it):
+//! Its parts depend on each other one way, `fork_join` ← `app`, `error` ←
+//! `core` ← `render` ← `headless` ← `lab` (a test enforces it;
+//! docs/architecture.md draws it):
 //!
+//! * [`fork_join`] is the engine's pool for its data-parallel loops (the
+//!   motion over table columns, the per-object prepare), which wakes its
+//!   threads at once and keeps them looking for work between steps.
 //! * [`core`] is GPU-free: components, motion systems, time, meshes, math, the
 //!   default scene and its files, the camera choice. A test can tick it
 //!   headless with no device at all.
@@ -131,6 +134,7 @@ pub mod app;
 pub mod budget;
 pub mod core;
 pub mod error;
+pub mod fork_join;
 pub mod headless;
 #[cfg(feature = "lab")]
 pub mod lab;

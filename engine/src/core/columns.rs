@@ -81,7 +81,7 @@ impl<T> Rows<'_, T> {
 }
 
 /// Runs `write` over a table's column in runs of rows ([`Rows`]): all of
-/// them at once below [`PARALLEL_FROM`] rows, else on the compute pool in
+/// them at once below [`PARALLEL_FROM`] rows, else on the engine's pool ([`crate::fork_join`]) in
 /// [`BATCHES_PER_THREAD`] runs a thread. Where any row was stamped, the
 /// column's summary tick moves too (for a component that keeps one), and
 /// where bevy tracks who changed a row (its `track_location` feature) the
@@ -102,20 +102,19 @@ pub fn write_column<T: Send>(column: ContiguousMut<'_, T>, write: impl Fn(&mut R
         rows.stamped
     };
     let count = values.len();
-    let pool = crate::app::compute_pool();
-    let threads = pool.thread_num();
+    let pool = crate::fork_join::global();
+    let threads = pool.threads();
     let stamped = if count < PARALLEL_FROM || threads <= 1 {
         run(0, values, ticks.changed_mut())
     } else {
         let chunk = count.div_ceil(threads * BATCHES_PER_THREAD);
-        let run = &run;
-        pool.scope(|scope| {
-            let chunks = values.chunks_mut(chunk).zip(ticks.changed_mut().chunks_mut(chunk));
-            for (k, (values, changed)) in chunks.enumerate() {
-                scope.spawn(async move { run(k * chunk, values, changed) });
-            }
-        })
-        .contains(&true)
+        let runs: Vec<_> = values
+            .chunks_mut(chunk)
+            .zip(ticks.changed_mut().chunks_mut(chunk))
+            .enumerate()
+            .collect();
+        pool.map(runs, |(k, (values, changed))| run(k * chunk, values, changed))
+            .contains(&true)
     };
     if !stamped {
         return;
@@ -214,7 +213,7 @@ mod tests {
 
     #[test]
     fn column_walks_stamp_exactly_the_rows_they_change_one_by_one_and_in_parallel() {
-        crate::app::compute_pool();
+        crate::fork_join::global();
         for n in [12, 3 * PARALLEL_FROM as u32] {
             let mut app = App::new();
             app.add_plugin(CorePlugin);

@@ -11,7 +11,7 @@
 //! [`shaders`], [`readback`] (mapping a readback buffer), [`exact`] (the exact spheres' pipeline pieces),
 //! [`draw_order`] (instances nearest first), [`occlusion`] (exact spheres
 //! hidden by nearer ones) and [`parallel`] (per-object work over the
-//! compute pool) beside them; then the prepare steps in their
+//! engine's pool) beside them; then the prepare steps in their
 //! order —
 //! [`view`], [`objects`] and [`meshes`], [`lights`], [`packed`] (the runs
 //! the GPU's test packed), [`batches`] — then the passes ([`gpu_occlusion`],

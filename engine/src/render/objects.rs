@@ -401,13 +401,15 @@ fn fill_in_parallel(
     // thread; a slice's cannot), the remainder here.
     let (whole, rest) = bytes.into_chunks::<{ CHUNK * STRIDE }>();
     let tail = first + whole.len() * CHUNK;
-    bevy_tasks::ComputeTaskPool::get().scope(|scope| {
-        for (k, piece) in whole.into_iter().enumerate() {
+    let pieces: Vec<_> = whole.into_iter().enumerate().collect();
+    crate::fork_join::global().map_beside(
+        pieces,
+        |(k, piece)| {
             let start = first + k * CHUNK;
-            scope.spawn(async move { fill(piece.into(), start..start + CHUNK, object_at) });
-        }
-        fill(rest, tail..first + count, object_at);
-    });
+            fill(piece.into(), start..start + CHUNK, object_at);
+        },
+        || fill(rest, tail..first + count, object_at),
+    );
 }
 
 /// Builds the draw list (frustum culling against the camera, LOD bands or
@@ -581,7 +583,7 @@ pub fn prepare_objects(
         }
         tally
     };
-    // Every slot, in chunks of `CHUNK` on the compute pool; with `staging`
+    // Every slot, in chunks of `CHUNK` on the engine's pool; with `staging`
     // (the objects of all slots, in order) each chunk also writes its
     // slots' objects into its part of it.
     let prepare_all = |mut slots: SlotsMut, staging: Option<wgpu::WriteOnly<'_, [u8]>>| -> Tally {
@@ -598,24 +600,26 @@ pub fn prepare_objects(
             }
             None => (None, None),
         };
-        let mut here = None;
-        let prepare_range = &prepare_range;
-        let mut tallies = bevy_tasks::ComputeTaskPool::get().scope(|scope| {
-            let mut start = 0;
-            while start < n {
-                let len = (n - start).min(CHUNK);
-                let (chunk, more) = slots.take().split(len);
-                slots = more;
-                let range = start..start + len;
-                start += len;
-                if len == CHUNK {
-                    let piece = whole.as_mut().and_then(Iterator::next);
-                    scope.spawn(async move { prepare_range(range, chunk, ObjectWriter(piece.map(Into::into))) });
-                } else {
-                    here = Some(prepare_range(range, chunk, ObjectWriter(rest.take())));
-                }
+        let mut jobs = Vec::with_capacity(n / CHUNK);
+        let mut last = None;
+        let mut start = 0;
+        while start < n {
+            let len = (n - start).min(CHUNK);
+            let (chunk, more) = slots.take().split(len);
+            slots = more;
+            let range = start..start + len;
+            start += len;
+            if len == CHUNK {
+                jobs.push((range, chunk, whole.as_mut().and_then(Iterator::next)));
+            } else {
+                last = Some((range, chunk));
             }
-        });
+        }
+        let (mut tallies, here) = crate::fork_join::global().map_beside(
+            jobs,
+            |(range, chunk, piece)| prepare_range(range, chunk, ObjectWriter(piece.map(Into::into))),
+            || last.map(|(range, chunk)| prepare_range(range, chunk, ObjectWriter(rest.take()))),
+        );
         tallies.extend(here);
         let mut tally = Tally::SAME;
         for t in tallies {

@@ -68,7 +68,7 @@ pub enum OcclusionCulling {
 /// changes; what differs is who pays for it.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum OcclusionDevice {
-    /// On the CPU, in parallel over the compute pool, the culled passes'
+    /// On the CPU, in parallel over the engine's pool, the culled passes'
     /// instances uploaded without the hidden spheres
     /// ([`Culler::cull`]).
     Cpu,
@@ -751,7 +751,7 @@ impl Culler {
     /// slot's sphere (centre, radius), `None` for one that is never culled
     /// and hides nothing.
     ///
-    /// The grid is built by as many tasks as the compute pool has threads,
+    /// The grid is built by as many jobs as the engine's pool ([`crate::fork_join`]) has threads,
     /// each into a grid of its own (no atomics, no shared cache lines),
     /// merged after; then the spheres are tested in parallel chunks.
     pub fn cull(
@@ -792,17 +792,12 @@ impl Culler {
                 .collect();
             (grid, probes)
         };
-        let pool = crate::app::compute_pool();
-        let chunk = self.slots.len().div_ceil(pool.thread_num().max(1)).max(parallel::CHUNK);
+        let pool = crate::fork_join::global();
+        let chunk = self.slots.len().div_ceil(pool.threads()).max(parallel::CHUNK);
         let parts: Vec<(OcclusionGrid, Vec<Probe>)> = if self.slots.len() <= chunk {
             vec![build(&self.slots)]
         } else {
-            let build = &build;
-            pool.scope(|scope| {
-                for part in self.slots.chunks(chunk) {
-                    scope.spawn(async move { build(part) });
-                }
-            })
+            pool.map(self.slots.chunks(chunk).collect(), build)
         };
         let (grids, probes): (Vec<OcclusionGrid>, Vec<Vec<Probe>>) = parts.into_iter().unzip();
         let mut grids = grids.into_iter();
@@ -842,12 +837,7 @@ impl Culler {
         let tested: Vec<Vec<Vec<u32>>> = if probes.len() == 1 {
             vec![test(0, &probes[0])]
         } else {
-            let test = &test;
-            pool.scope(|scope| {
-                for (part, probes) in probes.iter().enumerate() {
-                    scope.spawn(async move { test(part, probes) });
-                }
-            })
+            pool.map(probes.iter().enumerate().collect(), |(part, probes)| test(part, probes))
         };
         let mut out: Vec<Vec<u32>> = runs.iter().map(|r| Vec::with_capacity(r.len())).collect();
         for part in tested {
@@ -884,7 +874,6 @@ mod tests {
 
     /// The slots `view` keeps of `spheres`, one run.
     fn kept(view: &CullView, spheres: &[Vec4]) -> Vec<u32> {
-        crate::app::compute_pool();
         let slots: Vec<u32> = (0..spheres.len() as u32).collect();
         let bounds = |s: u32| spheres.get(s as usize).copied();
         Culler::default().cull(view, &[&slots], &bounds).remove(0)

@@ -1,4 +1,4 @@
-//! Work over many drawables split across the compute pool: [`map_chunks`]
+//! Work over many drawables split across the engine's pool ([`crate::fork_join`]): [`map_chunks`]
 //! runs a function on each chunk of a slice and returns the chunks' results
 //! in order, on the pool when there is more than one chunk; [`map_items`]
 //! and [`map_items_into`] do it per item; [`map_passes`] runs a few large
@@ -8,9 +8,9 @@
 pub const CHUNK: usize = 2048;
 
 /// `f(first_index, chunk)` for each [`CHUNK`]-sized chunk of `items`, in
-/// order; on the compute pool when there is more than one chunk, else on
+/// order; on the pool when there is more than one chunk, else on
 /// this thread. An empty slice gives no result.
-pub fn map_chunks<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &[T]) -> U + Sync) -> Vec<U> {
+pub fn map_chunks<T: Sync, U: Send>(items: &[T], f: impl Fn(usize, &[T]) -> U + Sync) -> Vec<U> {
     if items.len() <= CHUNK {
         return if items.is_empty() {
             Vec::new()
@@ -18,16 +18,12 @@ pub fn map_chunks<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &[T
             vec![f(0, items)]
         };
     }
-    let f = &f;
-    bevy_tasks::ComputeTaskPool::get().scope(|scope| {
-        for (k, chunk) in items.chunks(CHUNK).enumerate() {
-            scope.spawn(async move { f(k * CHUNK, chunk) });
-        }
-    })
+    let chunks: Vec<_> = items.chunks(CHUNK).enumerate().collect();
+    crate::fork_join::global().map(chunks, |(k, chunk)| f(k * CHUNK, chunk))
 }
 
 /// `f(index, item)` for every item, in order, computed by [`map_chunks`].
-pub fn map_items<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &T) -> U + Sync) -> Vec<U> {
+pub fn map_items<T: Sync, U: Send>(items: &[T], f: impl Fn(usize, &T) -> U + Sync) -> Vec<U> {
     let mut out = Vec::with_capacity(items.len());
     map_items_into(items, &mut out, f);
     out
@@ -36,7 +32,7 @@ pub fn map_items<T: Sync, U: Send + 'static>(items: &[T], f: impl Fn(usize, &T) 
 /// [`map_items`] appended to `out`: a vector kept from frame to frame
 /// keeps its memory, so a frame of 100 000 items allocates only the
 /// chunks' small vectors, not a new list the size of them all.
-pub fn map_items_into<T: Sync, U: Send + 'static>(items: &[T], out: &mut Vec<U>, f: impl Fn(usize, &T) -> U + Sync) {
+pub fn map_items_into<T: Sync, U: Send>(items: &[T], out: &mut Vec<U>, f: impl Fn(usize, &T) -> U + Sync) {
     out.reserve(items.len());
     for chunk in map_chunks(items, |first, chunk| {
         chunk
@@ -50,19 +46,14 @@ pub fn map_items_into<T: Sync, U: Send + 'static>(items: &[T], out: &mut Vec<U>,
 }
 
 /// `f(job)` for each of a few large jobs (a frame's passes, say), each on
-/// its own task of the compute pool, their results in order; on this
+/// its own job of the pool, their results in order; on this
 /// thread when there is only one.
-pub fn map_passes<J: Send, U: Send + 'static>(jobs: impl IntoIterator<Item = J>, f: impl Fn(J) -> U + Sync) -> Vec<U> {
+pub fn map_passes<J: Send, U: Send>(jobs: impl IntoIterator<Item = J>, f: impl Fn(J) -> U + Sync) -> Vec<U> {
     let mut jobs: Vec<J> = jobs.into_iter().collect();
     if jobs.len() <= 1 {
         return jobs.pop().map(&f).into_iter().collect();
     }
-    let f = &f;
-    bevy_tasks::ComputeTaskPool::get().scope(|scope| {
-        for job in jobs {
-            scope.spawn(async move { f(job) });
-        }
-    })
+    crate::fork_join::global().map(jobs, f)
 }
 
 #[cfg(test)]
@@ -71,7 +62,6 @@ mod tests {
 
     #[test]
     fn chunks_come_back_in_order_with_their_first_index() {
-        crate::app::compute_pool();
         let items: Vec<u32> = (0..5 * CHUNK as u32 + 17).collect();
         let firsts = map_chunks(&items, |first, chunk| (first, chunk.len()));
         assert_eq!(firsts.len(), 6);
