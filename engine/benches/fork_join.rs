@@ -11,7 +11,7 @@
 #![allow(missing_docs, clippy::unwrap_used)]
 
 use std::hint::black_box;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use engine::fork_join::ForkJoin;
@@ -28,6 +28,21 @@ fn work(seed: usize, units: usize) -> f64 {
     x
 }
 
+/// `iters` runs of `step`, each after a 1 ms sleep when `pause`, the
+/// sleeps left out of the time.
+fn timed(iters: u64, pause: bool, mut step: impl FnMut()) -> Duration {
+    let mut total = Duration::ZERO;
+    for _ in 0..iters {
+        if pause {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let t0 = Instant::now();
+        step();
+        total += t0.elapsed();
+    }
+    total
+}
+
 fn pools(c: &mut Criterion) {
     let threads = engine::fork_join::thread_count();
     let bevy = bevy_tasks::TaskPoolBuilder::new().num_threads(threads).build();
@@ -36,42 +51,28 @@ fn pools(c: &mut Criterion) {
     let mut group = c.benchmark_group("fork_join");
     group.warm_up_time(Duration::from_millis(500));
     group.measurement_time(Duration::from_secs(2));
-    // 0: only the cost of the step; 1 500 units a job ≈ 64 × 1 500 sines,
-    // about the spin of 100 000 spheres on one core (0.9 ms).
+    // 0: only the cost of the step; 1 500 units a job: 64 × 1 500 sines,
+    // 1.5–2.5 ms of work on one core, a step of the size of the wander of
+    // 100 000 spheres.
     for units in [0, 1_500] {
         for pause in [false, true] {
             let when = if pause { "after a pause" } else { "back to back" };
-            let pause = || {
-                if pause {
-                    std::thread::sleep(Duration::from_millis(1));
-                }
-            };
             group.bench_function(format!("engine pool, {units} units a job, {when}"), |b| {
                 b.iter_custom(|iters| {
-                    let mut total = Duration::ZERO;
-                    for _ in 0..iters {
-                        pause();
-                        let t0 = std::time::Instant::now();
+                    timed(iters, pause, || {
                         black_box(ours.map((0..JOBS).collect(), |k| work(k, units)));
-                        total += t0.elapsed();
-                    }
-                    total
+                    })
                 })
             });
             group.bench_function(format!("bevy pool, {units} units a job, {when}"), |b| {
                 b.iter_custom(|iters| {
-                    let mut total = Duration::ZERO;
-                    for _ in 0..iters {
-                        pause();
-                        let t0 = std::time::Instant::now();
+                    timed(iters, pause, || {
                         black_box(bevy.scope(|s| {
                             for k in 0..JOBS {
                                 s.spawn(async move { work(k, units) });
                             }
                         }));
-                        total += t0.elapsed();
-                    }
-                    total
+                    })
                 })
             });
         }
