@@ -807,16 +807,68 @@ fn readme_schedule() -> String {
         .to_string()
 }
 
+/// Each system of a `game schedule` listing with the sets it is under
+/// (`Render/Prepare/Objects/prepare_objects`), sorted: what two listings
+/// share whatever the order of the systems a set leaves unordered.
+fn systems_by_set(listing: &str) -> Vec<String> {
+    let depth = |l: &str| l.len() - l.trim_start().len();
+    let lines: Vec<&str> = listing.lines().filter(|l| !l.trim().is_empty()).collect();
+    let mut sets: Vec<(usize, &str)> = Vec::new();
+    let mut systems = Vec::new();
+    for (i, line) in lines.iter().enumerate() {
+        while sets.last().is_some_and(|&(d, _)| d >= depth(line)) {
+            sets.pop();
+        }
+        if lines.get(i + 1).is_some_and(|next| depth(next) > depth(line)) {
+            sets.push((depth(line), line.trim()));
+        } else {
+            let path: Vec<&str> = sets.iter().map(|&(_, name)| name).collect();
+            systems.push(format!("{}/{}", path.join("/"), line.trim()));
+        }
+    }
+    systems.sort();
+    systems
+}
+
+#[test]
+fn a_listings_systems_by_set_ignore_the_order_within_a_set_and_not_the_set() {
+    let a = "Render\n  Need\n    one\n    two\n  Begin\n    three\n";
+    let b = "Render\n  Need\n    two\n    one\n  Begin\n    three\n";
+    let c = "Render\n  Need\n    one\n  Begin\n    two\n    three\n";
+    assert_eq!(
+        systems_by_set(a),
+        ["Render/Begin/three", "Render/Need/one", "Render/Need/two"]
+    );
+    assert_eq!(systems_by_set(a), systems_by_set(b));
+    assert_ne!(systems_by_set(a), systems_by_set(c));
+}
+
 #[test]
 fn game_schedule_lists_both_schedules_as_the_readme_shows_them() {
     let o = game().arg("schedule").output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
     let listing = String::from_utf8_lossy(&o.stdout).into_owned();
-    assert_eq!(
-        readme_schedule(),
-        listing,
-        "README.md's \"shape of a frame\" is out of date: paste `game schedule`'s output between its markers"
-    );
+    let readme = readme_schedule();
+    if listing.contains("record_lit_splats") {
+        assert_eq!(
+            readme, listing,
+            "README.md's \"shape of a frame\" is out of date: paste `game schedule`'s output between its markers"
+        );
+    } else {
+        // An adapter without the lit splats (no compute: a GL one): the
+        // README's systems but that one, each under the same sets; the
+        // order of the systems a set leaves unordered may differ.
+        let without: String = readme
+            .lines()
+            .filter(|l| l.trim() != "record_lit_splats")
+            .map(|l| format!("{l}\n"))
+            .collect();
+        assert_eq!(
+            systems_by_set(&without),
+            systems_by_set(&listing),
+            "README.md's \"shape of a frame\" lists other systems or sets than `game schedule`"
+        );
+    }
     // The order a frame needs, whatever the listing's layout.
     let at = |name: &str| {
         listing
