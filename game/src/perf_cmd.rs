@@ -169,10 +169,15 @@ struct Peer {
 }
 
 /// What one run of the peer reported.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 struct PeerRun {
     ms: f64,
     fps: f64,
+    /// It waited for its GPU before starting and before stopping its clock
+    /// (built with `docs/perf/peer-drain.patch` and run with `PEER_DRAIN=1`,
+    /// it says `drained`): its GPU-bound rate. Else the rate its CPU queues
+    /// frames at, which can be several times faster.
+    drained: bool,
 }
 
 impl Peer {
@@ -230,6 +235,12 @@ impl Peer {
             return None;
         };
         let run = parse_peer(&text);
+        if std::env::var("PEER_DRAIN").is_ok_and(|v| v == "1") && run.is_some_and(|r| !r.drained) {
+            eprintln!(
+                "PEER_DRAIN=1, but the peer did not drain its clock: build it with docs/perf/peer-drain.patch; \
+                 its figure (marked *) is the rate it queues frames at"
+            );
+        }
         match (status.success(), run) {
             // Its frames were timed before it failed (e.g. while shutting down): keep them, and say so.
             (false, Some(r)) => eprintln!(
@@ -251,7 +262,8 @@ fn last_line(text: &str) -> &str {
     text.lines().rev().map(str::trim).find(|l| !l.is_empty()).unwrap_or("")
 }
 
-/// The timing line of the peer: `bevy peer: N frames, X ms/frame, Y fps`.
+/// The timing line of the peer: `bevy peer: N frames, X ms/frame, Y fps`,
+/// then `, drained` when its clock was drained.
 fn parse_peer(text: &str) -> Option<PeerRun> {
     let line = text.lines().find(|l| l.starts_with("bevy peer:"))?;
     let field = |suffix: &str| {
@@ -261,7 +273,12 @@ fn parse_peer(text: &str) -> Option<PeerRun> {
     };
     // The peer rounds its fps to a whole number (0 below 0.5 fps): derive it from the time.
     let ms = field("ms/frame")?;
-    (ms > 0.0).then(|| PeerRun { ms, fps: 1e3 / ms })
+    let drained = line.split(',').any(|f| f.trim() == "drained");
+    (ms > 0.0).then(|| PeerRun {
+        ms,
+        fps: 1e3 / ms,
+        drained,
+    })
 }
 
 /// The series of a CSV written by [`run`], as plot lines.
@@ -362,9 +379,11 @@ fn peer_line(run: PeerRun, n: u32) -> Line {
     }
 }
 
+/// The peer's fps and the engine's ratio to it; `*` marks a peer whose
+/// clock was not drained ([`PeerRun::drained`]).
 fn peer_cells(run: Option<PeerRun>, fps: f64) -> String {
     match run {
-        Some(p) => format!("{:.1} | {:.2}", p.fps, fps / p.fps),
+        Some(p) => format!("{:.1}{} | {:.2}", p.fps, if p.drained { "" } else { "*" }, fps / p.fps),
         None => "— | —".into(),
     }
 }
@@ -470,7 +489,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         engine::lab::perf::WARM_UP,
         engine::lab::perf::WARM_UP_SECONDS,
         if peer.is_some() {
-            " Peer: the same scene in Bevy (`../shared/peers/bevy-sphere`), wall time per frame over `--peer-frames` frames after its 30 of warm-up, run right after the engine's rows."
+            " Peer: the same scene in Bevy (`../shared/peers/bevy-sphere`), wall time per frame over `--peer-frames` frames after its 30 of warm-up, run right after the engine's rows; a peer figure marked * is the peer's clock not drained, the rate its CPU queues frames at, not its GPU's (build it with `docs/perf/peer-drain.patch`, run with `PEER_DRAIN=1`)."
         } else {
             ""
         }
@@ -825,4 +844,28 @@ fn plot(path: &Path, lines: &[Line], adapter: &str) -> Result<(), String> {
     }
     crate::plots::draw_legend(&mut chart, plotters::prelude::SeriesLabelPosition::UpperLeft)?;
     root.present().map_err(|e| e.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{PeerRun, parse_peer, peer_cells};
+
+    #[test]
+    fn the_peers_line_says_whether_its_clock_was_drained_and_the_table_marks_it_when_not() {
+        let drained = parse_peer("x\nbevy peer: 400 frames, 12.500 ms/frame, 80 fps, drained\n").expect("a timing");
+        assert_eq!(
+            drained,
+            PeerRun {
+                ms: 12.5,
+                fps: 80.0,
+                drained: true
+            }
+        );
+        let as_given = parse_peer("bevy peer: 400 frames, 8.000 ms/frame, 125 fps").expect("a timing");
+        assert!(!as_given.drained && as_given.ms == 8.0, "{as_given:?}");
+        assert_eq!(parse_peer("no timing here"), None);
+        assert_eq!(peer_cells(Some(drained), 160.0), "80.0 | 2.00");
+        assert_eq!(peer_cells(Some(as_given), 250.0), "125.0* | 2.00");
+        assert_eq!(peer_cells(None, 250.0), "— | —");
+    }
 }

@@ -582,9 +582,11 @@ fn stand_in_peer(path: &std::path::Path, body: &str) -> std::path::PathBuf {
     path.to_owned()
 }
 
-/// `game bench perf --quick --frames 2` beside `peer`, writing `md`, with `extra` arguments.
+/// `game bench perf --quick --frames 2` beside `peer`, writing `md`, with
+/// `extra` arguments; `PEER_DRAIN=1`, as the peer is meant to be run.
 fn bench_perf_quick(peer: &std::path::Path, md: &std::path::Path, extra: &[&str]) -> std::process::Output {
     game()
+        .env("PEER_DRAIN", "1")
         .args(["bench", "perf", "--quick", "--frames", "2"])
         .args(extra)
         .arg("--peer")
@@ -599,11 +601,12 @@ fn bench_perf_quick(peer: &std::path::Path, md: &std::path::Path, extra: &[&str]
 fn bench_perf_writes_the_table_the_csv_and_the_plot() {
     let dir = out_dir("bench_perf");
     let md = dir.join("quick.md");
-    // A stand-in for the peer engine: prints its timing line as the Bevy peer does.
+    // A stand-in for the peer engine: prints its timing line as the Bevy
+    // peer does with its clock drained.
     let peer = stand_in_peer(
         &dir.join("peer.sh"),
         // With 9 extra spheres it hangs: `--peer-timeout` must stop it and go on.
-        "[ \"$PEER_N\" = 9 ] && exec sleep 60\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps\"",
+        "[ \"$PEER_N\" = 9 ] && exec sleep 60\necho \"args $* n=$PEER_N\"\necho \"bevy peer: $3 frames, 40.000 ms/frame, 25 fps, drained\"",
     );
     let o = bench_perf_quick(&peer, &md, &["--max-spheres", "10", "--peer-timeout", "3"]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -680,7 +683,8 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
     let _ = std::fs::remove_file(&backend_file);
     let _ = std::fs::remove_file(md.with_extension("png"));
     // A peer that reports its timing and then crashes, as the Bevy peer can
-    // while shutting down; it notes the backend it was given.
+    // while shutting down; it notes the backend it was given. It is the
+    // peer as given: its clock not drained.
     let peer = stand_in_peer(
         &dir.join("crashing-peer.sh"),
         &format!(
@@ -702,8 +706,11 @@ fn bench_perf_runs_only_the_parts_asked_and_the_peer_on_the_engines_backend() {
     assert!(!md.with_extension("png").exists(), "no scaling, so no plot");
     // The timing it printed before crashing is kept, and the crash is told.
     let row = table.lines().find(|l| l.starts_with("| 320×240 | exact |")).unwrap();
-    assert_eq!(row.split('|').nth(11).map(str::trim), Some("20.0"), "{table}");
+    assert_eq!(row.split('|').nth(11).map(str::trim), Some("20.0*"), "{table}");
     assert!(log.contains("then it failed"), "{log}");
+    // Its figure is marked as not drained, and the log says so.
+    assert!(table.contains("marked * is the peer's clock not drained"), "{table}");
+    assert!(log.contains("the peer did not drain its clock"), "{log}");
     // It ran on the engine's backend (or the one the user set).
     let given = std::fs::read_to_string(&backend_file).expect("the peer ran");
     let adapter = log
