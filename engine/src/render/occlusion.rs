@@ -41,7 +41,6 @@ use bevy_ecs::prelude::*;
 use glam::{Mat4, Vec3, Vec4};
 
 use super::gpu_types::GpuCullView;
-use super::parallel;
 
 /// In which passes exact spheres hidden behind other exact spheres are
 /// culled (where the test runs: [`OcclusionDevice`]). No sample changes
@@ -106,6 +105,11 @@ pub const MIN_HIDDEN: f32 = 0.05;
 /// test's whole cost (about 2.5 ms a shadow map at 100 000 spheres on the
 /// H100 machine): every 30th frame, half a second at 60 fps.
 pub const REST_FRAMES: u32 = 30;
+
+/// Fewest exact spheres a part of the CPU's test builds its grid from:
+/// each part fills a grid of its own, and the grids are merged after, so
+/// a part must be worth a grid's merge.
+const GRID_PART: usize = 2048;
 
 /// Fraction of the radius of the disk through a sphere's centre that a lit
 /// pass counts as covered: slack for the sample rays' reconstruction and the
@@ -793,7 +797,7 @@ impl Culler {
             (grid, probes)
         };
         let pool = crate::fork_join::global();
-        let chunk = self.slots.len().div_ceil(pool.threads()).max(parallel::CHUNK);
+        let chunk = self.slots.len().div_ceil(pool.threads()).max(GRID_PART);
         let parts: Vec<(OcclusionGrid, Vec<Probe>)> = if self.slots.len() <= chunk {
             vec![build(&self.slots)]
         } else {

@@ -4,8 +4,15 @@
 //! and [`map_items_into`] do it per item; [`map_passes`] runs a few large
 //! jobs side by side. The prepare steps build their per-object passes on it.
 
-/// Items per task.
-pub const CHUNK: usize = 2048;
+/// Items per task. A pool thread claims the next task when it is done
+/// with one, so a step waits at its end for the last task claimed, up to a
+/// whole task beyond the others: small tasks keep that wait short. At 512,
+/// 100 000 objects are 196 tasks, 12 to 13 for each of 16 threads; at
+/// 2 048 (before) they were 49, three for most threads and a fourth for
+/// one, which the whole step waited for. A task costs the pool about a
+/// microsecond to hand out, under 3 % of the objects step's work on 512
+/// objects.
+pub const CHUNK: usize = 512;
 
 /// `f(first_index, chunk)` for each [`CHUNK`]-sized chunk of `items`, in
 /// order; on the pool when there is more than one chunk, else on
