@@ -13,8 +13,10 @@
 //! the draw list's order, with no sort over the items. Under
 //! [`DrawOrder::FrontToBack`] each batch's instances are then ordered
 //! nearest first for its pass ([`super::draw_order`]): on a rebuild, and
-//! again when the pass's view direction has turned. Passes are built and
-//! ordered side by side, one task each. Every frame, each
+//! again when the pass's view direction has turned. A few items are
+//! grouped a pass a task, side by side; many, in parts on the engine's
+//! pool, pass after pass; every pass's batches are ordered together, each
+//! large one in parts. Every frame, each
 //! pass's exact spheres that nearer exact spheres hide are then culled
 //! ([`super::occlusion`]): by default the batches plan the test for the GPU
 //! ([`Batches::gpu_plan`], recorded by `gpu_occlusion`), which flags the
@@ -26,7 +28,7 @@ use bevy_ecs::prelude::*;
 use super::bindings;
 use super::context::GpuContext;
 use super::data::{RenderSettings, Work};
-use super::draw_list::{DrawList, MeshKey, ShadowBatched};
+use super::draw_list::{DrawItem, DrawList, MeshKey, ShadowBatched};
 use super::draw_order::{self, DrawOrder, OrderScratch};
 use super::exact;
 use super::gpu_types::{GpuCullView, GpuInstance, INSTANCE_STRIDE};
@@ -76,11 +78,10 @@ pub struct Batches {
     /// Per pass (the lit pass, then each shadow layer), the view direction
     /// its batches were last ordered along.
     directions: Vec<glam::Vec3>,
-    /// Each slot's bounding sphere (centre, radius), gathered to order
-    /// when the draw list skips a slot (else its items are read by slot).
-    bounds: Vec<glam::Vec4>,
-    /// Per pass, the ordering's memory.
-    scratch: Vec<OrderScratch>,
+    /// Per pass ordered this frame, each slot's key ([`depths_by_slot`]).
+    depths: Vec<Vec<f32>>,
+    /// The ordering's memory.
+    scratch: OrderScratch,
     culler: Culler,
     /// Per pass, the frames it goes untested after a test that hid fewer
     /// than [`occlusion::MIN_HIDDEN`] of its exact spheres.
@@ -135,9 +136,9 @@ impl Batches {
             uploaded_drawn: false,
             ordered: DrawOrder::AsListed,
             directions: Vec::new(),
-            bounds: Vec::new(),
+            depths: Vec::new(),
             resting: Vec::new(),
-            scratch: Vec::new(),
+            scratch: OrderScratch::default(),
             culler: Culler::default(),
             gpu_plan: GpuCullPlan::default(),
             gpu_flagged: Vec::new(),
@@ -151,57 +152,80 @@ impl Batches {
     }
 }
 
-/// Appends one batch per distinct key of `items` ((key, slot) pairs), in
-/// the keys' order, each holding its items' slots in the order they come.
-/// No sort over the items: the distinct keys (a handful: meshes and
-/// variants) are found by a short search that remembers the last hit.
-fn group<K: Copy + Ord>(
-    items: impl Iterator<Item = (K, u32)> + Clone,
+/// Appends one batch per distinct key of the `items` that `select` gives
+/// one, in the keys' order, each holding its items' slots in the order the
+/// items come. No sort over the items: the distinct keys (a handful:
+/// meshes and variants) are found by a short search that remembers the
+/// last hit. Many items are grouped in parts across the engine's pool
+/// ([`draw_order::PART`] each, at most one a thread): each part counts its
+/// items of each key, the counts cut each batch into one run per part in
+/// the parts' order, and each part fills its runs.
+fn group<K: Copy + Ord + Send + Sync>(
+    items: &[DrawItem],
+    select: impl Fn(&DrawItem) -> Option<K> + Sync,
     batch: impl Fn(K) -> (MeshKey, bool),
     slots: &mut Vec<GpuInstance>,
     out: &mut Vec<Batch>,
 ) {
-    let mut keys: Vec<(K, u32)> = Vec::new();
-    let mut last = 0;
-    let mut index_of = |key: K, keys: &mut Vec<(K, u32)>| -> usize {
-        if keys.get(last).is_some_and(|(k, _)| *k == key) {
-            return last;
+    let parts = (items.len() / draw_order::PART).clamp(1, crate::fork_join::global().threads());
+    let size = items.len().div_ceil(parts).max(1);
+    // Where key `key` is in `keys`, trying `last` (the last hit) first.
+    fn find<K: PartialEq, V>(keys: &[(K, V)], key: K, last: &mut usize) -> Option<usize> {
+        if keys.get(*last).is_none_or(|(k, _)| *k != key) {
+            *last = keys.iter().position(|(k, _)| *k == key)?;
         }
-        last = match keys.iter().position(|(k, _)| *k == key) {
-            Some(i) => i,
-            None => {
-                keys.push((key, 0));
-                keys.len() - 1
-            }
-        };
-        last
-    };
-    for (key, _) in items.clone() {
-        let i = index_of(key, &mut keys);
-        keys[i].1 += 1;
+        Some(*last)
     }
-    let mut order: Vec<usize> = (0..keys.len()).collect();
-    order.sort_unstable_by_key(|&i| keys[i].0);
+    let counts = parallel::map_passes(items.chunks(size), |items| {
+        let mut counts: Vec<(K, u32)> = Vec::new();
+        let mut last = 0;
+        for key in items.iter().filter_map(&select) {
+            match find(&counts, key, &mut last) {
+                Some(i) => counts[i].1 += 1,
+                None => counts.push((key, 1)),
+            }
+        }
+        counts
+    });
+    let mut keys: Vec<K> = counts.iter().flat_map(|part| part.iter().map(|(k, _)| *k)).collect();
+    keys.sort_unstable();
+    keys.dedup();
+    let count_of = |part: &[(K, u32)], key: K| part.iter().find(|(k, _)| *k == key).map_or(0, |(_, c)| *c);
     let base = slots.len();
-    let mut start = vec![0u32; keys.len()];
-    let mut next = base as u32;
-    for &i in &order {
-        start[i] = next;
-        let (mesh, ripple) = batch(keys[i].0);
+    let total: u32 = counts.iter().flatten().map(|(_, c)| c).sum();
+    slots.resize(base + total as usize, 0);
+    // Each part's runs, key by key: the batches' slots cut in order.
+    let mut runs: Vec<Vec<(K, &mut [GpuInstance])>> = (0..counts.len()).map(|_| Vec::new()).collect();
+    let mut rest = &mut slots[base..];
+    let mut first = base as u32;
+    for key in keys {
+        let mut count = 0;
+        for (part, part_runs) in counts.iter().zip(&mut runs) {
+            let (run, after) = std::mem::take(&mut rest).split_at_mut(count_of(part, key) as usize);
+            rest = after;
+            count += run.len() as u32;
+            part_runs.push((key, run));
+        }
+        let (mesh, ripple) = batch(key);
         out.push(Batch {
             mesh,
             ripple,
-            first: next,
-            count: keys[i].1,
+            first,
+            count,
         });
-        next += keys[i].1;
+        first += count;
     }
-    slots.resize(next as usize, 0);
-    for (key, slot) in items {
-        let i = index_of(key, &mut keys);
-        slots[start[i] as usize] = slot;
-        start[i] += 1;
-    }
+    parallel::map_passes(items.chunks(size).zip(runs), |(items, mut runs)| {
+        let mut filled = vec![0usize; runs.len()];
+        let mut last = 0;
+        for item in items {
+            let Some(key) = select(item) else { continue };
+            if let Some(i) = find(&runs, key, &mut last) {
+                runs[i].1[filled[i]] = item.slot;
+                filled[i] += 1;
+            }
+        }
+    });
 }
 
 /// What [`prepare_batches`] reads besides the draw list and the lights.
@@ -261,25 +285,25 @@ pub fn prepare_batches(
         // items in view, each layer's from the casters its box holds.
         let build = |pass: usize| {
             let (mut slots, mut out) = (Vec::new(), Vec::new());
+            let items = &draws.items;
             if pass == 0 {
-                let lit = draws
-                    .items
-                    .iter()
-                    .filter(|d| d.in_view)
-                    .map(|d| ((d.ripple, d.mesh), d.slot));
-                group(lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut out);
+                let lit = |d: &DrawItem| d.in_view.then_some((d.ripple, d.mesh));
+                group(items, lit, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut out);
             } else {
                 let bit = layers[pass - 1].light_bit;
-                let held = draws
-                    .items
-                    .iter()
-                    .filter(|d| d.casts_shadow && (forced || d.near_boxes & bit != 0))
-                    .map(|d| (d.mesh, d.slot));
-                group(held, |mesh| (mesh, false), &mut slots, &mut out);
+                let held = |d: &DrawItem| (d.casts_shadow && (forced || d.near_boxes & bit != 0)).then_some(d.mesh);
+                group(items, held, |mesh| (mesh, false), &mut slots, &mut out);
             }
             (slots, out)
         };
-        let built = parallel::map_passes(first_pass..1 + layers.len(), build);
+        // Many items: one pass after another, each grouped across the
+        // pool; else the passes side by side, one task each.
+        let passes = first_pass..1 + layers.len();
+        let built: Vec<_> = if draws.items.len() >= 2 * draw_order::PART {
+            passes.map(build).collect()
+        } else {
+            parallel::map_passes(passes, build)
+        };
         built_passes = built.len() as u32;
         batches.built_shadow.resize_with(layers.len(), Vec::new);
         for (pass, (pass_slots, mut pass_batches)) in (first_pass..).zip(built) {
@@ -535,57 +559,81 @@ fn order_batches(batches: &mut Batches, draws: &DrawList, directions: &[glam::Ve
     if !stale.contains(&true) {
         return 0;
     }
-    // When every slot is drawn the draw list is indexed by slot, and its
-    // items give the bounds; else they are gathered by slot first (a pass
-    // over every item, on this thread).
-    let dense = draws
-        .items
-        .last()
-        .is_none_or(|d| d.slot as usize + 1 == draws.items.len());
-    if !dense {
-        gather_bounds(&mut batches.bounds, draws);
-    }
-    let bounds = &batches.bounds;
-    let items = &draws.items;
-    batches.scratch.resize_with(directions.len(), OrderScratch::default);
-    // Each stale pass's run of slots (its batches lie back to back), with
-    // its direction and its own scratch memory, ordered on its own task.
-    let mut jobs = Vec::new();
+    // Each stale pass's keys by slot, read in the draw list's order; the
+    // ordering then looks up a key by slot in them, not in the items.
+    let turned: Vec<glam::Vec3> = directions
+        .iter()
+        .zip(&stale)
+        .filter(|(_, s)| **s)
+        .map(|(d, _)| *d)
+        .collect();
+    depths_by_slot(&mut batches.depths, draws, &turned);
+    // Each stale pass's batches of two or more, every one a run.
+    let mut runs = Vec::new();
     let mut rest = &mut slots[..];
     let mut offset = 0usize;
+    let mut keys = batches.depths.iter();
     let passes = std::iter::once(&batches.built_lit).chain(batches.built_shadow.iter());
-    for (((pass_batches, direction), stale), scratch) in passes.zip(directions).zip(&stale).zip(&mut batches.scratch) {
-        let (Some(first), Some(last)) = (pass_batches.first(), pass_batches.last()) else {
+    for (pass_batches, stale) in passes.zip(&stale) {
+        let pass_keys = if *stale { keys.next() } else { None };
+        let (Some(pass_keys), Some(first), Some(last)) = (pass_keys, pass_batches.first(), pass_batches.last()) else {
             continue;
         };
         let (start, end) = (first.first as usize, (last.first + last.count) as usize);
         let (_, after) = std::mem::take(&mut rest).split_at_mut(start - offset);
-        let (run, after) = after.split_at_mut(end - start);
+        let (mut pass_slots, after) = after.split_at_mut(end - start);
         rest = after;
         offset = end;
-        if *stale {
-            jobs.push((run, start, pass_batches, *direction, scratch));
+        // Batches lie back to back in the pass's run of slots.
+        for b in pass_batches {
+            let (run, more) = std::mem::take(&mut pass_slots).split_at_mut(b.count as usize);
+            pass_slots = more;
+            if run.len() > 1 {
+                runs.push(draw_order::Run {
+                    slots: run,
+                    keys: pass_keys,
+                });
+            }
         }
     }
-    let ordered = jobs.len() as u32;
-    parallel::map_passes(jobs, |(run, start, pass_batches, direction, scratch)| {
-        let key = |s: u32| {
-            if dense {
-                items
-                    .get(s as usize)
-                    .map_or(f32::NAN, |d| direction.dot(d.centre) - d.radius)
-            } else {
-                bounds
-                    .get(s as usize)
-                    .map_or(f32::NAN, |c| direction.dot(c.truncate()) - c.w)
+    draw_order::order_runs(runs, &mut batches.scratch);
+    turned.len() as u32
+}
+
+/// For each of `directions`, every slot's key along it (its bounding
+/// sphere's nearest depth, `direction · centre − radius`), by slot, into
+/// `depths` (a slot with no item: NaN). When every slot is drawn the draw
+/// list is indexed by slot and is read in parallel chunks; else item by
+/// item, on this thread.
+fn depths_by_slot(depths: &mut Vec<Vec<f32>>, draws: &DrawList, directions: &[glam::Vec3]) {
+    let items = &draws.items;
+    let slots = items.last().map_or(0, |d| d.slot as usize + 1);
+    depths.resize_with(directions.len(), Vec::new);
+    for d in depths.iter_mut() {
+        d.clear();
+        d.resize(slots, f32::NAN);
+    }
+    let key = |direction: &glam::Vec3, d: &DrawItem| direction.dot(d.centre) - d.radius;
+    if slots != items.len() {
+        for item in items {
+            for (depth, direction) in depths.iter_mut().zip(directions) {
+                depth[item.slot as usize] = key(direction, item);
             }
-        };
-        for b in pass_batches.iter().filter(|b| b.count > 1) {
-            let from = b.first as usize - start;
-            draw_order::order_by_key(&mut run[from..from + b.count as usize], key, scratch);
+        }
+        return;
+    }
+    let mut columns: Vec<_> = depths.iter_mut().map(|d| d.chunks_mut(draw_order::PART)).collect();
+    let jobs: Vec<(&[DrawItem], Vec<&mut [f32]>)> = items
+        .chunks(draw_order::PART)
+        .map(|chunk| (chunk, columns.iter_mut().filter_map(Iterator::next).collect()))
+        .collect();
+    parallel::map_passes(jobs, |(chunk, mut columns)| {
+        for (column, direction) in columns.iter_mut().zip(directions) {
+            for (depth, item) in column.iter_mut().zip(chunk) {
+                *depth = key(direction, item);
+            }
         }
     });
-    ordered
 }
 
 /// Which passes are to be ordered again: those with no direction kept
@@ -607,18 +655,6 @@ fn turned_passes(kept: &mut Vec<glam::Vec3>, now: &[glam::Vec3]) -> Vec<bool> {
         }
     }
     stale
-}
-
-/// Each slot's bounding sphere, from the draw list (slots without an item
-/// keep what they had: no batch names them).
-fn gather_bounds(bounds: &mut Vec<glam::Vec4>, draws: &DrawList) {
-    for d in &draws.items {
-        let slot = d.slot as usize;
-        if bounds.len() <= slot {
-            bounds.resize(slot + 1, glam::Vec4::ZERO);
-        }
-        bounds[slot] = d.centre.extend(d.radius);
-    }
 }
 
 /// What a pass records instanced draws from: the frame's batches, the
@@ -737,20 +773,37 @@ mod tests {
         MeshKey::Sphere { lat: bands, lon: bands }
     }
 
+    fn item(slot: u32, ripple: bool, mesh: MeshKey) -> DrawItem {
+        DrawItem {
+            mesh,
+            slot,
+            ripple,
+            casts_shadow: true,
+            in_view: true,
+            boxes: 0,
+            near_boxes: 0,
+            centre: glam::Vec3::ZERO,
+            radius: 1.0,
+            entity: Entity::PLACEHOLDER,
+        }
+    }
+
     #[test]
     fn equal_keys_become_one_batch_each_in_key_order_with_slots_in_item_order() {
-        // Unsorted, interleaved keys: a bucket per key, keys ordered, each
-        // key's slots in the order the items came.
+        // Unsorted, interleaved keys, one item not selected: a bucket per
+        // key, keys ordered, each key's slots in the order the items came.
         let items = [
-            ((true, sphere(16)), 2),
-            ((false, sphere(8)), 4),
-            ((false, sphere(16)), 1),
-            ((false, sphere(8)), 9),
-            ((true, sphere(16)), 3),
-            ((false, sphere(8)), 0),
+            item(2, true, sphere(16)),
+            item(4, false, sphere(8)),
+            item(1, false, sphere(16)),
+            item(6, true, MeshKey::SphereExact),
+            item(9, false, sphere(8)),
+            item(3, true, sphere(16)),
+            item(0, false, sphere(8)),
         ];
+        let select = |d: &DrawItem| d.mesh.has_mesh().then_some((d.ripple, d.mesh));
         let (mut slots, mut out) = (vec![7], Vec::new());
-        group(items.into_iter(), |(ripple, mesh)| (mesh, ripple), &mut slots, &mut out);
+        group(&items, select, |(ripple, mesh)| (mesh, ripple), &mut slots, &mut out);
         assert_eq!(slots, [7, 4, 9, 0, 1, 2, 3]);
         let spans: Vec<_> = out.iter().map(|b| (b.mesh, b.first, b.count, b.ripple)).collect();
         assert_eq!(
@@ -761,6 +814,44 @@ mod tests {
                 (sphere(16), 5, 2, true)
             ]
         );
+    }
+
+    #[test]
+    fn many_items_grouped_in_parts_keep_the_item_order_within_each_batch() {
+        // Enough items for several parts: four keys spread over all of
+        // them, every fifth item left out. Each batch must list its slots
+        // exactly as a filter over the items in their order does.
+        let keys = [sphere(8), sphere(16), MeshKey::SphereExact, sphere(32)];
+        let n = 5 * draw_order::PART as u32 + 123;
+        let items: Vec<DrawItem> = (0..n)
+            .map(|i| {
+                item(
+                    n - 1 - i,
+                    false,
+                    keys[(i.wrapping_mul(2_654_435_761) >> 7) as usize % 4],
+                )
+            })
+            .collect();
+        let select = |d: &DrawItem| (!d.slot.is_multiple_of(5)).then_some(d.mesh);
+        let (mut slots, mut out) = (Vec::new(), Vec::new());
+        group(&items, select, |mesh| (mesh, false), &mut slots, &mut out);
+        let mut ordered = keys.to_vec();
+        ordered.sort_unstable();
+        assert_eq!(out.iter().map(|b| b.mesh).collect::<Vec<_>>(), ordered);
+        for b in &out {
+            let expected: Vec<u32> = items
+                .iter()
+                .filter(|d| d.mesh == b.mesh && !d.slot.is_multiple_of(5))
+                .map(|d| d.slot)
+                .collect();
+            assert_eq!(
+                &slots[b.first as usize..(b.first + b.count) as usize],
+                expected,
+                "{:?}",
+                b.mesh
+            );
+        }
+        assert_eq!(slots.len(), items.iter().filter(|d| !d.slot.is_multiple_of(5)).count());
     }
 
     #[test]
