@@ -667,12 +667,18 @@ fn the_shadow_disks_write_the_depths_the_fragments_write() {
     // the bias, their fragments would: the maps agree texel by texel (the
     // slope comes from the quad partners either way, but the fragments'
     // positions are interpolated, the disks' exact), and the frame keeps
-    // its shadows.
+    // its shadows. A merged layer is loaded, not cleared: its merge writes
+    // every texel first and its meshes then test against it. So the maps
+    // are read after a second frame (last frame's disks must not linger),
+    // and once with the plane casting too, a mesh under the disks.
     for ctx in adapters() {
         let name = ctx.describe();
-        let run = |raster: ShadowRaster| {
+        let run = |raster: ShadowRaster, plane_casts: bool| {
             let mut r = renderer(&ctx, 4);
-            engine::core::scene::spawn_default_scene(r.world());
+            let scene = engine::core::scene::spawn_default_scene(r.world());
+            if plane_casts {
+                r.world().entity_mut(scene.plane).insert(ShadowCaster);
+            }
             r.world().insert_resource(raster);
             r.world().resource_mut::<SphereSpawner>().spawn = 1500;
             r.render_at(0.9).unwrap();
@@ -686,51 +692,65 @@ fn the_shadow_disks_write_the_depths_the_fragments_write() {
             (pixels, merged.unwrap_or_default(), depths)
         };
         // The default leaves 1 500 casters a map to the fragments.
-        let (_, auto_layers, _) = run(ShadowRaster::default());
+        let (_, auto_layers, _) = run(ShadowRaster::default(), false);
         assert!(auto_layers.is_empty(), "{name}: {auto_layers:?}");
-        let (fragment_pixels, fragment_layers, fragment) = run(ShadowRaster::Fragment);
-        let (compute_pixels, compute_layers, compute) = run(ShadowRaster::Compute);
-        assert!(fragment_layers.is_empty(), "{name}: {fragment_layers:?}");
-        assert_eq!(compute_layers, [0, 1], "{name}: both maps' spheres in compute");
-        // GL cannot copy a depth map out: there only the frames are compared.
-        let maps = fragment.zip(compute);
-        assert!(maps.is_some() || ctx.info.backend == wgpu::Backend::Gl, "{name}");
-        for (layer, (f, c)) in maps.iter().flat_map(|(f, c)| f.iter().zip(c)).enumerate() {
-            let covered = f.iter().filter(|&&d| d < 1.0).count();
-            let coverage_differs = f.iter().zip(c).filter(|(a, b)| (**a < 1.0) != (**b < 1.0)).count();
-            let both: Vec<f32> = f
+        // Texels covered per layer without the plane.
+        let mut spheres_only: Vec<usize> = Vec::new();
+        for plane_casts in [false, true] {
+            let name = format!("{name}, the plane casting: {plane_casts}");
+            let (fragment_pixels, fragment_layers, fragment) = run(ShadowRaster::Fragment, plane_casts);
+            let (compute_pixels, compute_layers, compute) = run(ShadowRaster::Compute, plane_casts);
+            assert!(fragment_layers.is_empty(), "{name}: {fragment_layers:?}");
+            assert_eq!(compute_layers, [0, 1], "{name}: both maps' spheres in compute");
+            // GL cannot copy a depth map out: there only the frames are compared.
+            let maps = fragment.zip(compute);
+            assert!(maps.is_some() || ctx.info.backend == wgpu::Backend::Gl, "{name}");
+            for (layer, (f, c)) in maps.iter().flat_map(|(f, c)| f.iter().zip(c)).enumerate() {
+                let covered = f.iter().filter(|&&d| d < 1.0).count();
+                let coverage_differs = f.iter().zip(c).filter(|(a, b)| (**a < 1.0) != (**b < 1.0)).count();
+                let both: Vec<f32> = f
+                    .iter()
+                    .zip(c)
+                    .filter(|(a, b)| **a < 1.0 && **b < 1.0)
+                    .map(|(a, b)| (a - b).abs())
+                    .collect();
+                let depth_differs = both.iter().filter(|&&d| d > 1e-5).count();
+                let most = both.iter().copied().fold(0.0_f32, f32::max);
+                eprintln!(
+                    "{name}: layer {layer}: {covered} of {} texels covered, coverage differs at {coverage_differs}, depth by > 1e-5 at {depth_differs} (at most {most:e})",
+                    f.len()
+                );
+                assert!(covered > f.len() / 20, "{name}: layer {layer}: {covered} covered");
+                // The plane adds texels the disks leave bare.
+                if plane_casts {
+                    assert!(
+                        covered > spheres_only[layer],
+                        "{name}: layer {layer}: {covered} covered"
+                    );
+                } else {
+                    spheres_only.push(covered);
+                }
+                assert!(
+                    coverage_differs <= covered / 1000,
+                    "{name}: layer {layer}: {coverage_differs}"
+                );
+                assert!(
+                    depth_differs <= covered / 1000,
+                    "{name}: layer {layer}: {depth_differs}"
+                );
+            }
+            let differ = fragment_pixels
                 .iter()
-                .zip(c)
-                .filter(|(a, b)| **a < 1.0 && **b < 1.0)
-                .map(|(a, b)| (a - b).abs())
-                .collect();
-            let depth_differs = both.iter().filter(|&&d| d > 1e-5).count();
-            let most = both.iter().copied().fold(0.0_f32, f32::max);
-            eprintln!(
-                "{name}: layer {layer}: {covered} of {} texels covered, coverage differs at {coverage_differs}, depth by > 1e-5 at {depth_differs} (at most {most:e})",
-                f.len()
-            );
-            assert!(covered > f.len() / 20, "{name}: layer {layer}: {covered} covered");
-            assert!(
-                coverage_differs <= covered / 1000,
-                "{name}: layer {layer}: {coverage_differs}"
-            );
-            assert!(
-                depth_differs <= covered / 1000,
-                "{name}: layer {layer}: {depth_differs}"
-            );
+                .zip(&compute_pixels)
+                .filter(|(a, b)| {
+                    a.iter()
+                        .zip(b.iter())
+                        .any(|(x, y)| (x - y).abs() > 1e-3 * x.abs().max(1e-2))
+                })
+                .count();
+            eprintln!("{name}: {differ} of {} pixels differ", fragment_pixels.len());
+            assert!(differ <= fragment_pixels.len() / 1000, "{name}: {differ} pixels differ");
         }
-        let differ = fragment_pixels
-            .iter()
-            .zip(&compute_pixels)
-            .filter(|(a, b)| {
-                a.iter()
-                    .zip(b.iter())
-                    .any(|(x, y)| (x - y).abs() > 1e-3 * x.abs().max(1e-2))
-            })
-            .count();
-        eprintln!("{name}: {differ} of {} pixels differ", fragment_pixels.len());
-        assert!(differ <= fragment_pixels.len() / 1000, "{name}: {differ} pixels differ");
     }
 }
 

@@ -396,9 +396,9 @@ pub fn prepare_shadow_maps(
 }
 
 /// Layers whose exact spheres' depths were rasterised before the shadow
-/// pass (by `shadow_disks`, this frame), and how their pass writes them after
-/// its meshes: `pipeline` over one triangle, `group` at the layer's dynamic
-/// offset.
+/// pass (by `shadow_disks`, this frame), and how their pass writes them
+/// before its meshes, in place of the clear: `pipeline` over one triangle,
+/// `group` at the layer's dynamic offset.
 #[derive(Resource, Default)]
 pub struct ShadowMerge {
     /// The merge's pipeline.
@@ -433,9 +433,11 @@ pub struct ShadowDraws<'w> {
 }
 
 /// Records one depth pass per shadow layer, drawing the casters inside that
-/// light's box, one instanced draw per mesh (a layer whose exact spheres the
-/// shadow disks rasterised merges their depths instead of drawing them). No layer (no casting light, or
-/// none with a caster and a receiver in its box): no pass.
+/// light's box, one instanced draw per mesh. A layer whose exact spheres the
+/// shadow disks rasterised is not cleared: its merge writes every texel
+/// first (their depths, or the clear's value), then its meshes draw. No
+/// layer (no casting light, or none with a caster and a receiver in its
+/// box): no pass.
 pub fn shadow_pass(
     draws: ShadowDraws,
     mut timer: ResMut<GpuTimer>,
@@ -457,13 +459,20 @@ pub fn shadow_pass(
     let mut done = Work::default();
     encoder.push_debug_group("shadow passes");
     for layer in 0..maps.active_layers {
+        // A merged layer's first triangle writes every texel: no clear.
+        let merged = merge.as_deref().filter(|m| m.layers.contains(&layer));
+        let load = if merged.is_some() {
+            wgpu::LoadOp::Load
+        } else {
+            wgpu::LoadOp::Clear(1.0)
+        };
         let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
             label: Some("shadow pass"),
             color_attachments: &[],
             depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
                 view: &maps.layer_views[layer as usize],
                 depth_ops: Some(wgpu::Operations {
-                    load: wgpu::LoadOp::Clear(1.0),
+                    load,
                     store: wgpu::StoreOp::Store,
                 }),
                 stencil_ops: None,
@@ -474,6 +483,9 @@ pub fn shadow_pass(
         });
         done.passes += 1;
         done.shadow_passes += 1;
+        if let Some(merge) = merged {
+            merge.record(&mut pass, layer, &mut done);
+        }
         pass.set_pipeline(&pipeline.pipeline);
         pass.set_bind_group(
             bindings::group::VIEW,
@@ -482,11 +494,8 @@ pub fn shadow_pass(
         );
         let batches = draws.batches.shadow.get(layer as usize).map_or(&[][..], Vec::as_slice);
         draws.draw(&mut pass, batches, &mut done);
-        if let Some(merge) = merge.as_deref()
-            && merge.layers.contains(&layer)
-        {
-            merge.record(&mut pass, layer, &mut done);
-        } else if let Some(exact) = &pipeline.exact
+        if merged.is_none()
+            && let Some(exact) = &pipeline.exact
             && batches.iter().any(|b| b.mesh == MeshKey::SphereExact)
         {
             pass.set_pipeline(exact);

@@ -16,8 +16,11 @@
 //!    them ([`ShadowRaster::min_casters`]; hidden ones, flagged by the GPU's
 //!    occlusion test, skipped), its threads over the sphere's texels, keeps
 //!    each texel's nearest biased depth with an atomic (timed as "disks");
-//! 3. the shadow pass draws the layer's meshes, then one triangle over the
-//!    layer (`fs_merge`) writes the kept depths through the depth test.
+//! 3. the shadow pass loads the layer instead of clearing it: one triangle
+//!    over it (`fs_merge`) first writes every texel, the kept depth or the
+//!    clear's 1.0 where no disk is, untested; the layer's meshes then draw
+//!    through the depth test as after a clear. A clear of two 2048² maps took
+//!    about 0.6 ms on the H100, where fragment work runs on few cores.
 //!
 //! A layer with fewer exact casters, a software adapter (by default), an
 //! adapter without compute or fragment storage, or maps too large for one
@@ -198,7 +201,9 @@ impl ShadowDisks {
             depth_stencil: Some(wgpu::DepthStencilState {
                 format: SHADOW_FORMAT,
                 depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                // First in its pass, over every texel: what it writes stands
+                // in for the clear.
+                depth_compare: Some(wgpu::CompareFunction::Always),
                 stencil: Default::default(),
                 bias: Default::default(),
             }),
