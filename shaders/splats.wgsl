@@ -23,10 +23,14 @@
 //          where the centre's ray misses), as fs_lit_sphere does, and keeps
 //          the mean colour over the held samples, their mask and the nearest
 //          depth.
-//   vs_splat_merge / fs_splat_merge: a triangle over the target writes each
-//          pixel's colour to its held samples (the sample mask), at its
-//          depth, through the depth test. The resolve then averages exactly
-//          what per-sphere fragments would have left in the samples.
+//   vs_splat_merge / fs_splat_merge: a triangle over the target, first in
+//          the lit pass, writes each pixel's colour to its held samples (the
+//          sample mask), at its depth, untested. The resolve then averages
+//          exactly what per-sphere fragments would have left in the samples.
+//   vs_splat_background / fs_splat_background: a second triangle writes
+//          the clear colour (the blend constant) and the far depth to the
+//          samples no sphere holds. The two stand in for the pass's clear,
+//          writing each sample once.
 // Every sample casts its own ray: its coverage and its depth are its own.
 // Rust twins: engine::render::gpu_types::GpuSplatJob, GpuSplatView.
 
@@ -442,6 +446,11 @@ struct MergeFragment {
 #endif
 }
 
+// The samples a pixel has, as a mask.
+fn all_samples() -> u32 {
+    return 0xffffffffu >> (32u - SAMPLES);
+}
+
 @fragment
 fn fs_splat_merge(@builtin(position) at: vec4<f32>) -> MergeFragment {
     let texel = vec2<u32>(at.xy);
@@ -457,5 +466,36 @@ fn fs_splat_merge(@builtin(position) at: vec4<f32>) -> MergeFragment {
     out.mask = held;
 #endif
     out.depth = bitcast<f32>(v.w);
+    return out;
+}
+
+// A triangle over the whole target, at the far plane (the clear's depth).
+@vertex
+fn vs_splat_background(@builtin(vertex_index) index: u32) -> @builtin(position) vec4<f32> {
+    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
+    return vec4<f32>(uv * 2.0 - 1.0, 1.0, 1.0);
+}
+
+struct BackgroundFragment {
+    // Blended to the clear colour: the pipeline's blend takes the constant.
+    @location(0) color: vec4<f32>,
+#ifdef SAMPLE_MASK
+    @builtin(sample_mask) mask: u32,
+#endif
+}
+
+@fragment
+fn fs_splat_background(@builtin(position) at: vec4<f32>) -> BackgroundFragment {
+    let texel = vec2<u32>(at.xy);
+    let held = merged[2u * (texel.y * splat_view.width + texel.x) + 1u].x;
+    let rest = ~held & all_samples();
+    if rest == 0u {
+        discard;
+    }
+    var out: BackgroundFragment;
+    out.color = vec4<f32>(1.0);
+#ifdef SAMPLE_MASK
+    out.mask = rest;
+#endif
     return out;
 }

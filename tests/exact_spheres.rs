@@ -809,12 +809,15 @@ fn the_lit_splats_draw_the_frame_the_fragments_draw() {
     // the meshes (the plane) depth-tested against them. The two differ
     // where a pixel's samples see two spheres that cut into each other
     // (per-sample depths in compute, one per pixel as fragments), so edge
-    // pixels may differ; nothing else.
+    // pixels may differ; nothing else. The background is a colour, not
+    // black: in compute no clear writes it, the merge's second triangle does.
+    let background = Vec3::new(0.25, 0.4, 0.6);
     for ctx in adapters() {
         let name = ctx.describe();
         let run_with = |raster: LitRaster, pool: Option<u32>| {
             let mut r = renderer(&ctx, 4);
             engine::core::scene::spawn_default_scene(r.world());
+            r.world().insert_resource(ClearColor(background));
             r.world().insert_resource(raster);
             if let (Some(pool), Some(mut splats)) = (pool, r.world().get_resource_mut::<LitSplats>()) {
                 splats.pool = pool;
@@ -882,6 +885,18 @@ fn the_lit_splats_draw_the_frame_the_fragments_draw() {
             .filter(|&i| !close(&fragment[i], &compute[i], 1e-3) && smooth(i))
             .count();
         let lit = compute.iter().filter(|p| p[0] + p[1] + p[2] > 0.0).count();
+        let sky = [background.x, background.y, background.z, 1.0];
+        let bare = |frame: &[[f32; 4]]| frame.iter().filter(|p| close(p, &sky, 1e-3)).count();
+        let (bare_fragment, bare_compute) = (bare(&fragment), bare(&compute));
+        eprintln!("{name}: the background in {bare_fragment} pixels (fragments), {bare_compute} (compute)");
+        assert!(
+            bare_fragment > compute.len() / 100,
+            "{name}: {bare_fragment} background pixels"
+        );
+        assert!(
+            bare_compute.abs_diff(bare_fragment) <= bare_fragment / 100,
+            "{name}: {bare_compute} against {bare_fragment}"
+        );
         eprintln!(
             "{name}: {differ} of {} pixels differ by more than 0.1 % ({inside} away from edges), {far} by more than 25 % ({lit} lit)",
             compute.len()

@@ -258,17 +258,30 @@ impl LitTargets {
 }
 
 /// This frame's exact spheres in the lit pass when
-/// [`super::lit_splats`] took them to compute: the merge's pipeline and
+/// [`super::lit_splats`] took them to compute: the merge's pipelines and
 /// bind group (group 2), drawn before the meshes in place of the spheres'
-/// polygons. Default: none (the spheres are drawn as fragments).
+/// polygons and of the pass's clear. Default: none (the spheres are drawn as
+/// fragments, after a clear).
 #[derive(Resource, Default)]
 pub struct SplatMerge {
     /// The merge into this frame's target format and samples.
-    pub pipeline: Option<wgpu::RenderPipeline>,
+    pub pipelines: Option<MergePipelines>,
     /// Its bind group: the splats' view and shaded pixels.
     pub group: Option<wgpu::BindGroup>,
     /// Exact spheres the splats took (the hidden included).
     pub spheres: u32,
+}
+
+/// The two triangles that open a lit pass whose exact spheres were splatted,
+/// each over the samples the other leaves, so that every sample is written
+/// once and the pass needs no clear: on a GPU with few fragment units the
+/// clears of a 1080p 4× target cost about as much as a triangle over it.
+#[derive(Clone)]
+pub struct MergePipelines {
+    /// The held samples: their sphere's colour and depth.
+    pub merge: wgpu::RenderPipeline,
+    /// The rest: the clear colour (the blend constant) and the far depth.
+    pub background: wgpu::RenderPipeline,
 }
 
 /// The lit pass's group 0 bind group, rebuilt when a buffer or texture under
@@ -499,7 +512,23 @@ pub fn lit_pass(
         None => (output, None),
     };
     let [r, g, b] = clear.0.as_dvec3().to_array();
-    let a = 1.0;
+    let clear_color = wgpu::Color { r, g, b, a: 1.0 };
+    // The splats' two triangles write every sample: the pass loads instead
+    // of clearing. It then stores, since wgpu clears a discarded target that
+    // a later pass loads.
+    let merge = match (&splats.pipelines, &splats.group) {
+        (Some(pipelines), Some(group)) if view.camera.is_some() => Some((pipelines, group)),
+        _ => None,
+    };
+    let (color_load, depth_load, store) = if merge.is_some() {
+        (wgpu::LoadOp::Load, wgpu::LoadOp::Load, wgpu::StoreOp::Store)
+    } else {
+        (
+            wgpu::LoadOp::Clear(clear_color),
+            wgpu::LoadOp::Clear(1.0),
+            wgpu::StoreOp::Discard,
+        )
+    };
     let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
         label: Some("lit pass"),
         color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -507,10 +536,10 @@ pub fn lit_pass(
             depth_slice: None,
             resolve_target,
             ops: wgpu::Operations {
-                load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a }),
+                load: color_load,
                 // The multisampled target is only needed until it is resolved.
                 store: if resolve_target.is_some() {
-                    wgpu::StoreOp::Discard
+                    store
                 } else {
                     wgpu::StoreOp::Store
                 },
@@ -519,8 +548,8 @@ pub fn lit_pass(
         depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
             view: depth,
             depth_ops: Some(wgpu::Operations {
-                load: wgpu::LoadOp::Clear(1.0),
-                store: wgpu::StoreOp::Discard,
+                load: depth_load,
+                store,
             }),
             stencil_ops: None,
         }),
@@ -538,13 +567,17 @@ pub fn lit_pass(
         return;
     }
     pass.set_bind_group(bindings::group::VIEW, group, &[]);
-    // The exact spheres, rasterised and shaded in compute: one triangle.
-    let merged = if let (Some(pipeline), Some(group)) = (&splats.pipeline, &splats.group) {
-        pass.set_pipeline(pipeline);
+    // The exact spheres, rasterised and shaded in compute: one triangle,
+    // and one more for the background they leave.
+    let merged = if let Some((pipelines, group)) = merge {
         pass.set_bind_group(bindings::group::SPLATS, group, &[]);
+        pass.set_pipeline(&pipelines.merge);
         pass.draw(0..3, 0..1);
-        done.draws += 1;
-        done.triangles += 1;
+        pass.set_pipeline(&pipelines.background);
+        pass.set_blend_constant(clear_color);
+        pass.draw(0..3, 0..1);
+        done.draws += 2;
+        done.triangles += 2;
         true
     } else {
         false

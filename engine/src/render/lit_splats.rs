@@ -30,9 +30,11 @@
 //! 4. `splat_shade`: a thread per pixel shades each sphere its samples hold
 //!    (`engine::shading`, the fragments' shading), and keeps the mean colour,
 //!    the sample mask and the nearest depth ("splat shade");
-//! 5. the lit pass draws, before its meshes, one triangle (`fs_splat_merge`)
-//!    that writes each pixel's colour to its held samples at its depth,
-//!    through the depth test ([`SplatMerge`]), and no exact-sphere polygon.
+//! 5. the lit pass, loaded and not cleared, opens with two triangles
+//!    ([`SplatMerge`]): `fs_splat_merge` writes each pixel's colour to its
+//!    held samples at its depth, `fs_splat_background` the clear colour and
+//!    the far depth to the rest, so each sample is written once; its meshes
+//!    follow through the depth test, and no exact-sphere polygon.
 //!
 //! The resolved image is what per-sphere fragments leave: each sample holds
 //! the colour of the sphere it sees, shaded at the pixel centre's hit, and
@@ -56,7 +58,7 @@ use super::context::GpuContext;
 use super::data::{FrameEncoder, Work};
 use super::draw_list::MeshKey;
 use super::gpu_types::{GpuSplatJob, GpuSplatView};
-use super::lit::{LitBindGroup, LitPipelines, LitTargets, SplatMerge, lit_pass};
+use super::lit::{LitBindGroup, LitPipelines, LitTargets, MergePipelines, SplatMerge, lit_pass};
 use super::objects::ObjectBuffer;
 use super::schedule::{RenderSet, frame_drawn};
 use super::shaders;
@@ -184,7 +186,7 @@ pub struct LitSplats {
     merge_pipeline_layout: wgpu::PipelineLayout,
     module: wgpu::ShaderModule,
     compute: HashMap<(NoiseKind, ShadowFilter, u32), SplatPipelines>,
-    merges: HashMap<(wgpu::TextureFormat, u32), wgpu::RenderPipeline>,
+    merges: HashMap<(wgpu::TextureFormat, u32), MergePipelines>,
     jobs: DirtyUpload<GpuSplatJob>,
     view: DirtyUpload<GpuSplatView>,
     depths: wgpu::Buffer,
@@ -348,50 +350,71 @@ impl LitSplats {
         true
     }
 
-    /// The merge pipeline into `format` with `samples` (created once); whether it was created.
+    /// The merge pipelines into `format` with `samples` (created once); whether they were created.
     fn ensure_merge(&mut self, ctx: &GpuContext, format: wgpu::TextureFormat, samples: u32) -> bool {
         if self.merges.contains_key(&(format, samples)) {
             return false;
         }
         let constants = [("SAMPLES", f64::from(samples))];
-        let pipeline = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("lit splats merge"),
-            layout: Some(&self.merge_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &self.module,
-                entry_point: Some("vs_splat_merge"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: super::lit::DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState {
-                count: samples,
-                ..Default::default()
-            },
-            fragment: Some(wgpu::FragmentState {
-                module: &self.module,
-                entry_point: Some("fs_splat_merge"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &constants,
+        let make = |label: &str, stage: &str, blend: Option<wgpu::BlendState>| {
+            ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&self.merge_pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &self.module,
+                    entry_point: Some(&format!("vs_{stage}")),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                // First in the pass, each over the samples the other leaves:
+                // together they stand in for the clear.
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: super::lit::DEPTH_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(wgpu::CompareFunction::Always),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: wgpu::MultisampleState {
+                    count: samples,
                     ..Default::default()
                 },
-                targets: &[Some(wgpu::ColorTargetState {
-                    format,
-                    blend: None,
-                    write_mask: wgpu::ColorWrites::ALL,
-                })],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        self.merges.insert((format, samples), pipeline);
+                fragment: Some(wgpu::FragmentState {
+                    module: &self.module,
+                    entry_point: Some(&format!("fs_{stage}")),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &constants,
+                        ..Default::default()
+                    },
+                    targets: &[Some(wgpu::ColorTargetState {
+                        format,
+                        blend,
+                        write_mask: wgpu::ColorWrites::ALL,
+                    })],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        // The background's colour is the blend constant: 1 × constant + 0 × target.
+        let constant = wgpu::BlendComponent {
+            src_factor: wgpu::BlendFactor::Constant,
+            dst_factor: wgpu::BlendFactor::Zero,
+            operation: wgpu::BlendOperation::Add,
+        };
+        let pipelines = MergePipelines {
+            merge: make("lit splats merge", "splat_merge", None),
+            background: make(
+                "lit splats background",
+                "splat_background",
+                Some(wgpu::BlendState {
+                    color: constant,
+                    alpha: constant,
+                }),
+            ),
+        };
+        self.merges.insert((format, samples), pipelines);
         true
     }
 
@@ -619,7 +642,7 @@ pub fn record_lit_splats(
     done.dispatches += 6;
     done.send(&mut work);
     *merge = SplatMerge {
-        pipeline: splats.merges.get(&(target.format, samples)).cloned(),
+        pipelines: splats.merges.get(&(target.format, samples)).cloned(),
         group: Some(merge_group),
         spheres,
     };
