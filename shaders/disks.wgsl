@@ -7,9 +7,11 @@
 //          with an atomic on the depth's complement (cleared: no caster).
 //          What fs_shadow_sphere writes, the same bias included: the slope
 //          from the texel's quad partners, as a fragment's dpdx and dpdy.
-//   vs_merge / fs_merge: a triangle over a layer, drawn first in its pass
-//          instead of a clear: every texel's kept depth written (none: the
-//          clear's 1.0), untested; the layer's meshes then test against it.
+//   vs_merge / fs_merge: a triangle over a layer, each texel's kept depth
+//          written. COVER off: after the layer's clear and meshes, through
+//          the depth test, a texel with none discarded. COVER on: first in
+//          the pass, in place of the clear, untested, a texel with none
+//          given the clear's 1.0; the meshes then test against it.
 // A texel's depth in an orthographic map is the centre's minus the depth
 // scale times the height of the sphere over the disk's plane there.
 // Rust twins: engine::render::gpu_types::GpuDiskJob, GpuMergeView.
@@ -148,9 +150,10 @@ struct MergeView {
 @group(0) @binding(3) var<uniform> merge_view: MergeView;
 @group(0) @binding(4) var<storage, read> kept: array<u32>;
 
-// A triangle over the whole layer: it writes every texel, so the pass loads
-// the layer instead of clearing it (a clear of a 2048² map costs about as much
-// as this triangle on a GPU with few fragment units).
+// Whether the merge stands in for the layer's clear (MergeStart::Cover).
+override COVER: bool = false;
+
+// A triangle over the whole layer.
 @vertex
 fn vs_merge(@builtin(vertex_index) index: u32) -> @builtin(position) vec4<f32> {
     let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
@@ -162,8 +165,11 @@ fn fs_merge(@builtin(position) at: vec4<f32>) -> @builtin(frag_depth) f32 {
     let texel = vec2<u32>(at.xy);
     let stored = kept[merge_view.layer * merge_view.size * merge_view.size + texel.y * merge_view.size + texel.x];
     if stored == 0u {
-        // No disk: what the pass's clear would have left.
-        return 1.0;
+        if COVER {
+            // No disk: what the pass's clear would have left.
+            return 1.0;
+        }
+        discard;
     }
     return bitcast<f32>(~stored);
 }

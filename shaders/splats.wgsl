@@ -25,12 +25,14 @@
 //          depth.
 //   vs_splat_merge / fs_splat_merge: a triangle over the target, first in
 //          the lit pass, writes each pixel's colour to its held samples (the
-//          sample mask), at its depth, untested. The resolve then averages
-//          exactly what per-sphere fragments would have left in the samples.
-//   vs_splat_background / fs_splat_background: a second triangle writes
-//          the clear colour (the blend constant) and the far depth to the
-//          samples no sphere holds. The two stand in for the pass's clear,
-//          writing each sample once.
+//          sample mask), at its depth: through the depth test after the
+//          pass's clear, or untested where it covers (MergeStart::Cover).
+//          The resolve then averages exactly what per-sphere fragments
+//          would have left in the samples.
+//   vs_splat_background / fs_splat_background: where the merge covers, a
+//          second triangle writes the clear colour (the blend constant) and
+//          the far depth to the samples no sphere holds. The two stand in
+//          for the pass's clear, writing each sample once.
 // Every sample casts its own ray: its coverage and its depth are its own.
 // Rust twins: engine::render::gpu_types::GpuSplatJob, GpuSplatView.
 

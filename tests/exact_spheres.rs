@@ -15,7 +15,7 @@ use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::batches::Batches;
 use engine::render::capture::{Capture, CapturePixels};
 use engine::render::context::GpuContext;
-use engine::render::data::FrameStats;
+use engine::render::data::{FrameStats, MergeStart};
 use engine::render::draw_list::{DrawList, MeshKey};
 use engine::render::draw_order::DrawOrder;
 use engine::render::gpu_occlusion::{HiddenSpheres, OcclusionCounts};
@@ -667,19 +667,21 @@ fn the_shadow_disks_write_the_depths_the_fragments_write() {
     // the bias, their fragments would: the maps agree texel by texel (the
     // slope comes from the quad partners either way, but the fragments'
     // positions are interpolated, the disks' exact), and the frame keeps
-    // its shadows. A merged layer is loaded, not cleared: its merge writes
-    // every texel first and its meshes then test against it. So the maps
+    // its shadows. Both ways a merge may start: after the layer's clear and
+    // meshes, and covering (the layer loaded, not cleared: its merge writes
+    // every texel first and its meshes then test against it). So the maps
     // are read after a second frame (last frame's disks must not linger),
     // and once with the plane casting too, a mesh under the disks.
     for ctx in adapters() {
         let name = ctx.describe();
-        let run = |raster: ShadowRaster, plane_casts: bool| {
+        let run = |raster: ShadowRaster, plane_casts: bool, start: MergeStart| {
             let mut r = renderer(&ctx, 4);
             let scene = engine::core::scene::spawn_default_scene(r.world());
             if plane_casts {
                 r.world().entity_mut(scene.plane).insert(ShadowCaster);
             }
             r.world().insert_resource(raster);
+            r.world().insert_resource(start);
             r.world().resource_mut::<SphereSpawner>().spawn = 1500;
             r.render_at(0.9).unwrap();
             let pixels = match r.render_at(1.0).unwrap().pixels {
@@ -692,14 +694,15 @@ fn the_shadow_disks_write_the_depths_the_fragments_write() {
             (pixels, merged.unwrap_or_default(), depths)
         };
         // The default leaves 1 500 casters a map to the fragments.
-        let (_, auto_layers, _) = run(ShadowRaster::default(), false);
+        let (_, auto_layers, _) = run(ShadowRaster::default(), false, MergeStart::default());
         assert!(auto_layers.is_empty(), "{name}: {auto_layers:?}");
         // Texels covered per layer without the plane.
         let mut spheres_only: Vec<usize> = Vec::new();
-        for plane_casts in [false, true] {
-            let name = format!("{name}, the plane casting: {plane_casts}");
-            let (fragment_pixels, fragment_layers, fragment) = run(ShadowRaster::Fragment, plane_casts);
-            let (compute_pixels, compute_layers, compute) = run(ShadowRaster::Compute, plane_casts);
+        let starts = [MergeStart::Clear, MergeStart::Cover];
+        for (plane_casts, start) in [false, true].into_iter().flat_map(|p| starts.map(|s| (p, s))) {
+            let name = format!("{name}, the plane casting: {plane_casts}, {start:?}");
+            let (fragment_pixels, fragment_layers, fragment) = run(ShadowRaster::Fragment, plane_casts, start);
+            let (compute_pixels, compute_layers, compute) = run(ShadowRaster::Compute, plane_casts, start);
             assert!(fragment_layers.is_empty(), "{name}: {fragment_layers:?}");
             assert_eq!(compute_layers, [0, 1], "{name}: both maps' spheres in compute");
             // GL cannot copy a depth map out: there only the frames are compared.
@@ -727,7 +730,7 @@ fn the_shadow_disks_write_the_depths_the_fragments_write() {
                         covered > spheres_only[layer],
                         "{name}: layer {layer}: {covered} covered"
                     );
-                } else {
+                } else if start == MergeStart::Clear {
                     spheres_only.push(covered);
                 }
                 assert!(
@@ -814,11 +817,12 @@ fn the_lit_splats_draw_the_frame_the_fragments_draw() {
     let background = Vec3::new(0.25, 0.4, 0.6);
     for ctx in adapters() {
         let name = ctx.describe();
-        let run_with = |raster: LitRaster, pool: Option<u32>| {
+        let run_with = |raster: LitRaster, pool: Option<u32>, start: MergeStart| {
             let mut r = renderer(&ctx, 4);
             engine::core::scene::spawn_default_scene(r.world());
             r.world().insert_resource(ClearColor(background));
             r.world().insert_resource(raster);
+            r.world().insert_resource(start);
             if let (Some(pool), Some(mut splats)) = (pool, r.world().get_resource_mut::<LitSplats>()) {
                 splats.pool = pool;
             }
@@ -832,92 +836,102 @@ fn the_lit_splats_draw_the_frame_the_fragments_draw() {
             let stats = *r.world().resource::<FrameStats>();
             (capture, pixels, splatted(&mut r), stats)
         };
-        let run = |raster| run_with(raster, None);
+        let run = |raster| run_with(raster, None, MergeStart::default());
         // The default leaves the software adapters' spheres to the fragments.
         let (_, _, auto, _) = run(LitRaster::default());
         assert_eq!(auto, 0, "{name}");
         let (fragment_capture, fragment, none, fragment_stats) = run(LitRaster::Fragment);
         assert_eq!(none, 0, "{name}");
-        let (capture, compute, taken, compute_stats) = run(LitRaster::Compute);
-        if !lit_splats::supported(&ctx) {
-            assert_eq!(taken, 0, "{name}: no compute path here");
-            continue;
-        }
-        assert!(taken > 1000, "{name}: {taken} spheres splatted");
-        // With no pool every sphere is walked by one workgroup: slower, the
-        // same frame, bit for bit (the atomics keep no order).
-        let (_, unsplit, _, _) = run_with(LitRaster::Compute, Some(0));
-        assert!(unsplit == compute, "{name}: the frame without the pool differs");
-        // The same spheres counted; one merge triangle instead of a polygon each.
-        assert_eq!(compute_stats.instances, fragment_stats.instances, "{name}");
-        assert!(compute_stats.triangles < fragment_stats.triangles, "{name}");
-        let close = |a: &[f32; 4], b: &[f32; 4], tolerance: f32| {
-            a.iter()
-                .zip(b)
-                .all(|(x, y)| (x - y).abs() <= tolerance * x.abs().max(1e-2))
-        };
-        // Away from edges (every neighbour within 5 % in the fragments'
-        // frame) the two must agree; at edges, where fragments misplace the
-        // curves along which spheres cut into each other
-        // (`intersecting_spheres_meet_where_each_sample_sees_the_nearer`), they may not.
-        let smooth = |i: usize| {
-            let (x, y) = ((i as u32 % W) as i64, (i as u32 / W) as i64);
-            (-1..=1).all(|dy| {
-                (-1..=1).all(|dx| {
-                    let (nx, ny) = (x + dx, y + dy);
-                    !(0..i64::from(W)).contains(&nx)
-                        || !(0..i64::from(H)).contains(&ny)
-                        || close(&fragment[i], &fragment[(ny * i64::from(W) + nx) as usize], 0.05)
-                })
-            })
-        };
-        let differ = fragment
-            .iter()
-            .zip(&compute)
-            .filter(|(a, b)| !close(a, b, 1e-3))
-            .count();
-        let far = fragment
-            .iter()
-            .zip(&compute)
-            .filter(|(a, b)| !close(a, b, 0.25))
-            .count();
-        let inside = (0..fragment.len())
-            .filter(|&i| !close(&fragment[i], &compute[i], 1e-3) && smooth(i))
-            .count();
-        let lit = compute.iter().filter(|p| p[0] + p[1] + p[2] > 0.0).count();
-        let sky = [background.x, background.y, background.z, 1.0];
-        let bare = |frame: &[[f32; 4]]| frame.iter().filter(|p| close(p, &sky, 1e-3)).count();
-        let (bare_fragment, bare_compute) = (bare(&fragment), bare(&compute));
-        eprintln!("{name}: the background in {bare_fragment} pixels (fragments), {bare_compute} (compute)");
-        assert!(
-            bare_fragment > compute.len() / 100,
-            "{name}: {bare_fragment} background pixels"
-        );
-        assert!(
-            bare_compute.abs_diff(bare_fragment) <= bare_fragment / 100,
-            "{name}: {bare_compute} against {bare_fragment}"
-        );
-        eprintln!(
-            "{name}: {differ} of {} pixels differ by more than 0.1 % ({inside} away from edges), {far} by more than 25 % ({lit} lit)",
-            compute.len()
-        );
-        if inside > compute.len() / 1000 || differ > compute.len() / 20 || lit < compute.len() / 2 {
-            let folder = format!("lit-splats-{:?}", ctx.info.backend);
-            let a = save_failure_image(&folder, "compute.png", &capture.to_rgba8());
-            save_failure_image(&folder, "fragment.png", &fragment_capture.to_rgba8());
-            let mut diff = image::RgbaImage::new(W, H);
-            for (i, (f, c)) in fragment.iter().zip(&compute).enumerate() {
-                let shade = if !close(f, c, 0.25) {
-                    255
-                } else if !close(f, c, 1e-3) {
-                    96
-                } else {
-                    0
-                };
-                diff.put_pixel(i as u32 % W, i as u32 / W, image::Rgba([shade, 0, 0, 255]));
+        // Both ways the merge may start: after the pass's clear, and covering,
+        // which leaves the same frame, bit for bit.
+        let mut cleared = None;
+        for start in [MergeStart::Clear, MergeStart::Cover] {
+            let name = format!("{name}, {start:?}");
+            let (capture, compute, taken, compute_stats) = run_with(LitRaster::Compute, None, start);
+            if !lit_splats::supported(&ctx) {
+                assert_eq!(taken, 0, "{name}: no compute path here");
+                break;
             }
-            save_failure_image(&folder, "difference.png", &diff);
-            panic!("{name}: {differ} pixels differ, {far} far; see {}", a.display());
+            match &cleared {
+                None => cleared = Some(compute.clone()),
+                Some(cleared) => assert!(*cleared == compute, "{name}: the frame differs from the cleared pass's"),
+            }
+            assert!(taken > 1000, "{name}: {taken} spheres splatted");
+            // With no pool every sphere is walked by one workgroup: slower, the
+            // same frame, bit for bit (the atomics keep no order).
+            let (_, unsplit, _, _) = run_with(LitRaster::Compute, Some(0), start);
+            assert!(unsplit == compute, "{name}: the frame without the pool differs");
+            // The same spheres counted; one merge triangle instead of a polygon each.
+            assert_eq!(compute_stats.instances, fragment_stats.instances, "{name}");
+            assert!(compute_stats.triangles < fragment_stats.triangles, "{name}");
+            let close = |a: &[f32; 4], b: &[f32; 4], tolerance: f32| {
+                a.iter()
+                    .zip(b)
+                    .all(|(x, y)| (x - y).abs() <= tolerance * x.abs().max(1e-2))
+            };
+            // Away from edges (every neighbour within 5 % in the fragments'
+            // frame) the two must agree; at edges, where fragments misplace the
+            // curves along which spheres cut into each other
+            // (`intersecting_spheres_meet_where_each_sample_sees_the_nearer`), they may not.
+            let smooth = |i: usize| {
+                let (x, y) = ((i as u32 % W) as i64, (i as u32 / W) as i64);
+                (-1..=1).all(|dy| {
+                    (-1..=1).all(|dx| {
+                        let (nx, ny) = (x + dx, y + dy);
+                        !(0..i64::from(W)).contains(&nx)
+                            || !(0..i64::from(H)).contains(&ny)
+                            || close(&fragment[i], &fragment[(ny * i64::from(W) + nx) as usize], 0.05)
+                    })
+                })
+            };
+            let differ = fragment
+                .iter()
+                .zip(&compute)
+                .filter(|(a, b)| !close(a, b, 1e-3))
+                .count();
+            let far = fragment
+                .iter()
+                .zip(&compute)
+                .filter(|(a, b)| !close(a, b, 0.25))
+                .count();
+            let inside = (0..fragment.len())
+                .filter(|&i| !close(&fragment[i], &compute[i], 1e-3) && smooth(i))
+                .count();
+            let lit = compute.iter().filter(|p| p[0] + p[1] + p[2] > 0.0).count();
+            let sky = [background.x, background.y, background.z, 1.0];
+            let bare = |frame: &[[f32; 4]]| frame.iter().filter(|p| close(p, &sky, 1e-3)).count();
+            let (bare_fragment, bare_compute) = (bare(&fragment), bare(&compute));
+            eprintln!("{name}: the background in {bare_fragment} pixels (fragments), {bare_compute} (compute)");
+            assert!(
+                bare_fragment > compute.len() / 100,
+                "{name}: {bare_fragment} background pixels"
+            );
+            assert!(
+                bare_compute.abs_diff(bare_fragment) <= bare_fragment / 100,
+                "{name}: {bare_compute} against {bare_fragment}"
+            );
+            eprintln!(
+                "{name}: {differ} of {} pixels differ by more than 0.1 % ({inside} away from edges), {far} by more than 25 % ({lit} lit)",
+                compute.len()
+            );
+            if inside > compute.len() / 1000 || differ > compute.len() / 20 || lit < compute.len() / 2 {
+                let folder = format!("lit-splats-{:?}-{start:?}", ctx.info.backend);
+                let a = save_failure_image(&folder, "compute.png", &capture.to_rgba8());
+                save_failure_image(&folder, "fragment.png", &fragment_capture.to_rgba8());
+                let mut diff = image::RgbaImage::new(W, H);
+                for (i, (f, c)) in fragment.iter().zip(&compute).enumerate() {
+                    let shade = if !close(f, c, 0.25) {
+                        255
+                    } else if !close(f, c, 1e-3) {
+                        96
+                    } else {
+                        0
+                    };
+                    diff.put_pixel(i as u32 % W, i as u32 / W, image::Rgba([shade, 0, 0, 255]));
+                }
+                save_failure_image(&folder, "difference.png", &diff);
+                panic!("{name}: {differ} pixels differ, {far} far; see {}", a.display());
+            }
         }
     }
 }

@@ -404,6 +404,26 @@ impl PerfShadowRaster {
     }
 }
 
+/// How `bench perf`'s passes with a merge over their whole target start.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfMergeStart {
+    /// A clear, then the merge through the depth test (the default).
+    Clear,
+    /// No clear: the merge writes every texel or sample first.
+    Cover,
+}
+
+impl PerfMergeStart {
+    /// The renderer's setting.
+    pub fn start(self) -> engine::render::data::MergeStart {
+        use engine::render::data::MergeStart;
+        match self {
+            Self::Clear => MergeStart::Clear,
+            Self::Cover => MergeStart::Cover,
+        }
+    }
+}
+
 /// Where `bench perf` rasterises and shades the lit pass's exact spheres.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfLitRaster {
@@ -555,6 +575,13 @@ pub struct BenchArgs {
     /// one) or `fragment`.
     #[arg(long, value_enum, default_value_t = PerfLitRaster::Auto)]
     pub lit_raster: PerfLitRaster,
+    /// `perf`: how a pass whose merge covers its whole target (a shadow map
+    /// whose disks ran in compute, a lit pass whose spheres were splatted)
+    /// starts: `clear` (a clear, then the merge through the depth test: the
+    /// renderer's default) or `cover` (no clear: the merge writes every
+    /// texel or sample first).
+    #[arg(long, value_enum, default_value_t = PerfMergeStart::Clear)]
+    pub merge_start: PerfMergeStart,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
     pub budgets: Vec<f64>,

@@ -28,6 +28,7 @@ use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
+use engine::render::data::MergeStart;
 use engine::render::draw_order::DrawOrder;
 use engine::render::gpu_occlusion::HiddenSpheres;
 use engine::render::lit_splats::LitRaster;
@@ -118,6 +119,7 @@ struct Knobs {
     hidden: HiddenSpheres,
     shadow_raster: ShadowRaster,
     lit_raster: LitRaster,
+    merge_start: MergeStart,
 }
 
 /// [`engine::lab::perf::measure`], with its result printed as it comes, so a
@@ -137,6 +139,7 @@ fn measured(
         w.insert_resource(knobs.hidden);
         w.insert_resource(knobs.shadow_raster);
         w.insert_resource(knobs.lit_raster);
+        w.insert_resource(knobs.merge_start);
     };
     let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
@@ -432,6 +435,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         hidden: args.hidden.hidden(),
         shadow_raster: args.shadow_raster.raster(),
         lit_raster: args.lit_raster.raster(),
+        merge_start: args.merge_start.start(),
     };
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -456,7 +460,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), the lit pass's exact spheres {}, instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), the lit pass's exact spheres {}{}, instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         match knobs.shadow_raster {
             ShadowRaster::Auto => "rasterised in compute where a map has 8 192 or more, on a GPU",
@@ -467,6 +471,10 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             LitRaster::Auto => "rasterised and shaded in compute from 100 on, on a GPU",
             LitRaster::Compute => "rasterised and shaded in compute",
             LitRaster::Fragment => "as fragments",
+        },
+        match knobs.merge_start {
+            MergeStart::Clear => "",
+            MergeStart::Cover => " (each merge over a whole target in place of its clear)",
         },
         match knobs.order {
             DrawOrder::AsListed => "in storage order",

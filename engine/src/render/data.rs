@@ -32,6 +32,31 @@ impl SkipMode {
     }
 }
 
+/// How a pass starts whose merge triangle covers its whole target: a shadow
+/// layer whose exact spheres' depths the disks rasterised in compute
+/// ([`super::shadow_disks`]), a lit pass whose exact spheres the splats took
+/// ([`super::lit_splats`]).
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum MergeStart {
+    /// The pass clears its target, then its merge writes what compute kept,
+    /// through the depth test (measured on the H100 and H200).
+    #[default]
+    Clear,
+    /// No clear: the merge writes every texel or sample first, untested,
+    /// what compute kept or what the clear would have left, and the pass
+    /// loads and stores its target. It writes each texel once instead of
+    /// twice, where a clear costs about as much as a triangle over the
+    /// target (a GPU with few fragment units). Not yet measured on a GPU.
+    Cover,
+}
+
+impl MergeStart {
+    /// Whether the merge stands in for the clear.
+    pub fn covers(self) -> bool {
+        self == Self::Cover
+    }
+}
+
 /// Frame-wide render settings.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RenderSettings {

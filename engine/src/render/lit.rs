@@ -270,15 +270,21 @@ pub struct SplatMerge {
     pub group: Option<wgpu::BindGroup>,
     /// Exact spheres the splats took (the hidden included).
     pub spheres: u32,
+    /// This frame's [`super::data::MergeStart`]: whether the merge stands in for the clear.
+    pub covers: bool,
 }
 
-/// The two triangles that open a lit pass whose exact spheres were splatted,
-/// each over the samples the other leaves, so that every sample is written
-/// once and the pass needs no clear: on a GPU with few fragment units the
-/// clears of a 1080p 4× target cost about as much as a triangle over it.
+/// The triangles that open a lit pass whose exact spheres were splatted:
+/// after the pass's clear, `tested`; with [`super::data::MergeStart::Cover`], `merge` and
+/// `background`, each over the samples the other leaves, so that every
+/// sample is written once and the pass needs no clear (on a GPU with few
+/// fragment units the clears of a 1080p 4× target cost about as much as a
+/// triangle over it).
 #[derive(Clone)]
 pub struct MergePipelines {
-    /// The held samples: their sphere's colour and depth.
+    /// The held samples' colour and depth, through the depth test.
+    pub tested: wgpu::RenderPipeline,
+    /// The held samples' colour and depth, untested.
     pub merge: wgpu::RenderPipeline,
     /// The rest: the clear colour (the blend constant) and the far depth.
     pub background: wgpu::RenderPipeline,
@@ -513,14 +519,15 @@ pub fn lit_pass(
     };
     let [r, g, b] = clear.0.as_dvec3().to_array();
     let clear_color = wgpu::Color { r, g, b, a: 1.0 };
-    // The splats' two triangles write every sample: the pass loads instead
-    // of clearing. It then stores, since wgpu clears a discarded target that
-    // a later pass loads.
     let merge = match (&splats.pipelines, &splats.group) {
         (Some(pipelines), Some(group)) if view.camera.is_some() => Some((pipelines, group)),
         _ => None,
     };
-    let (color_load, depth_load, store) = if merge.is_some() {
+    // Covering, the splats' two triangles write every sample: the pass
+    // loads instead of clearing. It then stores, since wgpu clears a
+    // discarded target that a later pass loads.
+    let covers = merge.is_some() && splats.covers;
+    let (color_load, depth_load, store) = if covers {
         (wgpu::LoadOp::Load, wgpu::LoadOp::Load, wgpu::StoreOp::Store)
     } else {
         (
@@ -568,16 +575,23 @@ pub fn lit_pass(
     }
     pass.set_bind_group(bindings::group::VIEW, group, &[]);
     // The exact spheres, rasterised and shaded in compute: one triangle,
-    // and one more for the background they leave.
+    // and, covering, one more for the background they leave.
     let merged = if let Some((pipelines, group)) = merge {
         pass.set_bind_group(bindings::group::SPLATS, group, &[]);
-        pass.set_pipeline(&pipelines.merge);
-        pass.draw(0..3, 0..1);
-        pass.set_pipeline(&pipelines.background);
-        pass.set_blend_constant(clear_color);
-        pass.draw(0..3, 0..1);
-        done.draws += 2;
-        done.triangles += 2;
+        if covers {
+            pass.set_pipeline(&pipelines.merge);
+            pass.draw(0..3, 0..1);
+            pass.set_pipeline(&pipelines.background);
+            pass.set_blend_constant(clear_color);
+            pass.draw(0..3, 0..1);
+            done.draws += 2;
+            done.triangles += 2;
+        } else {
+            pass.set_pipeline(&pipelines.tested);
+            pass.draw(0..3, 0..1);
+            done.draws += 1;
+            done.triangles += 1;
+        }
         true
     } else {
         false

@@ -30,11 +30,13 @@
 //! 4. `splat_shade`: a thread per pixel shades each sphere its samples hold
 //!    (`engine::shading`, the fragments' shading), and keeps the mean colour,
 //!    the sample mask and the nearest depth ("splat shade");
-//! 5. the lit pass, loaded and not cleared, opens with two triangles
-//!    ([`SplatMerge`]): `fs_splat_merge` writes each pixel's colour to its
-//!    held samples at its depth, `fs_splat_background` the clear colour and
-//!    the far depth to the rest, so each sample is written once; its meshes
-//!    follow through the depth test, and no exact-sphere polygon.
+//! 5. the lit pass draws, before its meshes, one triangle (`fs_splat_merge`)
+//!    that writes each pixel's colour to its held samples at its depth,
+//!    through the depth test ([`SplatMerge`]), and no exact-sphere polygon.
+//!    With [`MergeStart::Cover`] the pass is loaded, not cleared, and opens
+//!    with two untested triangles: the merge, and `fs_splat_background`
+//!    writing the clear colour and the far depth to the samples no sphere
+//!    holds, so each sample is written once.
 //!
 //! The resolved image is what per-sphere fragments leave: each sample holds
 //! the colour of the sphere it sees, shaded at the pixel centre's hit, and
@@ -55,7 +57,7 @@ use glam::{DVec3, Vec4};
 use super::batches::Batches;
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, Work};
+use super::data::{FrameEncoder, MergeStart, Work};
 use super::draw_list::MeshKey;
 use super::gpu_types::{GpuSplatJob, GpuSplatView};
 use super::lit::{LitBindGroup, LitPipelines, LitTargets, MergePipelines, SplatMerge, lit_pass};
@@ -139,6 +141,7 @@ impl Plugin for LitSplatsPlugin {
     fn build(&self, app: &mut App) {
         let ctx = app.world.resource::<GpuContext>().clone();
         app.world.init_resource::<LitRaster>();
+        app.world.init_resource::<MergeStart>();
         if !supported(&ctx) {
             return;
         }
@@ -356,7 +359,7 @@ impl LitSplats {
             return false;
         }
         let constants = [("SAMPLES", f64::from(samples))];
-        let make = |label: &str, stage: &str, blend: Option<wgpu::BlendState>| {
+        let make = |label: &str, stage: &str, compare: wgpu::CompareFunction, blend: Option<wgpu::BlendState>| {
             ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(label),
                 layout: Some(&self.merge_pipeline_layout),
@@ -367,12 +370,10 @@ impl LitSplats {
                     buffers: &[],
                 },
                 primitive: wgpu::PrimitiveState::default(),
-                // First in the pass, each over the samples the other leaves:
-                // together they stand in for the clear.
                 depth_stencil: Some(wgpu::DepthStencilState {
                     format: super::lit::DEPTH_FORMAT,
                     depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::Always),
+                    depth_compare: Some(compare),
                     stencil: Default::default(),
                     bias: Default::default(),
                 }),
@@ -403,11 +404,16 @@ impl LitSplats {
             dst_factor: wgpu::BlendFactor::Zero,
             operation: wgpu::BlendOperation::Add,
         };
+        // After the clear, through the depth test; or, covering, first in
+        // the pass, each over the samples the other leaves, untested.
+        use wgpu::CompareFunction::{Always, Less};
         let pipelines = MergePipelines {
-            merge: make("lit splats merge", "splat_merge", None),
+            tested: make("lit splats merge", "splat_merge", Less, None),
+            merge: make("lit splats merge, covering", "splat_merge", Always, None),
             background: make(
                 "lit splats background",
                 "splat_background",
+                Always,
                 Some(wgpu::BlendState {
                     color: constant,
                     alpha: constant,
@@ -469,6 +475,7 @@ pub fn splat_view(
 pub struct SplatInputs<'w> {
     ctx: Res<'w, GpuContext>,
     raster: Res<'w, LitRaster>,
+    start: Res<'w, MergeStart>,
     view: Res<'w, PreparedView>,
     targets: Res<'w, LitTargets>,
     target: Res<'w, super::data::FrameTarget>,
@@ -493,6 +500,7 @@ pub fn record_lit_splats(
     let SplatInputs {
         ctx,
         raster,
+        start,
         view,
         targets,
         target,
@@ -645,6 +653,7 @@ pub fn record_lit_splats(
         pipelines: splats.merges.get(&(target.format, samples)).cloned(),
         group: Some(merge_group),
         spheres,
+        covers: start.covers(),
     };
 }
 

@@ -396,13 +396,17 @@ pub fn prepare_shadow_maps(
 }
 
 /// Layers whose exact spheres' depths were rasterised before the shadow
-/// pass (by `shadow_disks`, this frame), and how their pass writes them
-/// before its meshes, in place of the clear: `pipeline` over one triangle,
-/// `group` at the layer's dynamic offset.
+/// pass (by `shadow_disks`, this frame), and how their pass writes them: one
+/// triangle, after the meshes (`pipeline`) or, where `covers`, first and in
+/// place of the clear (`cover`); `group` at the layer's dynamic offset.
 #[derive(Resource, Default)]
 pub struct ShadowMerge {
-    /// The merge's pipeline.
+    /// The merge through the depth test, after the layer's meshes.
     pub pipeline: Option<wgpu::RenderPipeline>,
+    /// The merge over every texel, first in an uncleared pass.
+    pub cover: Option<wgpu::RenderPipeline>,
+    /// This frame's [`super::data::MergeStart`]: whether `cover` is drawn.
+    pub covers: bool,
     /// Its group 0, bound at `layer · UNIFORM_STRIDE`.
     pub group: Option<wgpu::BindGroup>,
     /// This frame's merged layers.
@@ -410,9 +414,15 @@ pub struct ShadowMerge {
 }
 
 impl ShadowMerge {
+    /// Whether the merges stand in for the clears this frame.
+    fn covering(&self) -> bool {
+        self.covers && self.cover.is_some()
+    }
+
     /// Records layer `layer`'s merge into its pass.
     fn record(&self, pass: &mut wgpu::RenderPass<'_>, layer: u32, work: &mut Work) {
-        let (Some(pipeline), Some(group)) = (&self.pipeline, &self.group) else {
+        let pipeline = if self.covering() { &self.cover } else { &self.pipeline };
+        let (Some(pipeline), Some(group)) = (pipeline, &self.group) else {
             return;
         };
         pass.set_pipeline(pipeline);
@@ -434,10 +444,11 @@ pub struct ShadowDraws<'w> {
 
 /// Records one depth pass per shadow layer, drawing the casters inside that
 /// light's box, one instanced draw per mesh. A layer whose exact spheres the
-/// shadow disks rasterised is not cleared: its merge writes every texel
-/// first (their depths, or the clear's value), then its meshes draw. No
-/// layer (no casting light, or none with a caster and a receiver in its
-/// box): no pass.
+/// shadow disks rasterised merges their depths after its meshes, or, with
+/// [`super::data::MergeStart::Cover`], is not cleared: its merge writes
+/// every texel first (their depths, or the clear's value), then its meshes
+/// draw. No layer (no casting light, or none with a caster and a receiver
+/// in its box): no pass.
 pub fn shadow_pass(
     draws: ShadowDraws,
     mut timer: ResMut<GpuTimer>,
@@ -459,9 +470,10 @@ pub fn shadow_pass(
     let mut done = Work::default();
     encoder.push_debug_group("shadow passes");
     for layer in 0..maps.active_layers {
-        // A merged layer's first triangle writes every texel: no clear.
         let merged = merge.as_deref().filter(|m| m.layers.contains(&layer));
-        let load = if merged.is_some() {
+        // A covering merge's triangle writes every texel: no clear.
+        let covering = merged.filter(|m| m.covering());
+        let load = if covering.is_some() {
             wgpu::LoadOp::Load
         } else {
             wgpu::LoadOp::Clear(1.0)
@@ -483,7 +495,7 @@ pub fn shadow_pass(
         });
         done.passes += 1;
         done.shadow_passes += 1;
-        if let Some(merge) = merged {
+        if let Some(merge) = covering {
             merge.record(&mut pass, layer, &mut done);
         }
         pass.set_pipeline(&pipeline.pipeline);
@@ -494,8 +506,11 @@ pub fn shadow_pass(
         );
         let batches = draws.batches.shadow.get(layer as usize).map_or(&[][..], Vec::as_slice);
         draws.draw(&mut pass, batches, &mut done);
-        if merged.is_none()
-            && let Some(exact) = &pipeline.exact
+        if let Some(merge) = merged {
+            if covering.is_none() {
+                merge.record(&mut pass, layer, &mut done);
+            }
+        } else if let Some(exact) = &pipeline.exact
             && batches.iter().any(|b| b.mesh == MeshKey::SphereExact)
         {
             pass.set_pipeline(exact);

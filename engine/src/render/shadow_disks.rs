@@ -16,11 +16,12 @@
 //!    them ([`ShadowRaster::min_casters`]; hidden ones, flagged by the GPU's
 //!    occlusion test, skipped), its threads over the sphere's texels, keeps
 //!    each texel's nearest biased depth with an atomic (timed as "disks");
-//! 3. the shadow pass loads the layer instead of clearing it: one triangle
-//!    over it (`fs_merge`) first writes every texel, the kept depth or the
-//!    clear's 1.0 where no disk is, untested; the layer's meshes then draw
-//!    through the depth test as after a clear. A clear of two 2048² maps took
-//!    about 0.6 ms on the H100, where fragment work runs on few cores.
+//! 3. the shadow pass clears the layer, draws its meshes, then one triangle
+//!    over the layer (`fs_merge`) writes the kept depths through the depth
+//!    test. With [`MergeStart::Cover`] the pass loads the layer instead: the
+//!    triangle first writes every texel, the kept depth or the clear's 1.0,
+//!    untested, and the meshes then draw as after a clear (two 2048² clears
+//!    took about 0.6 ms on the H100, where fragment work runs on few SMs).
 //!
 //! A layer with fewer exact casters, a software adapter (by default), an
 //! adapter without compute or fragment storage, or maps too large for one
@@ -34,7 +35,7 @@ use bytemuck::Zeroable;
 use super::batches::Batches;
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, Work};
+use super::data::{FrameEncoder, MergeStart, Work};
 use super::draw_list::MeshKey;
 use super::gpu_types::{GpuDiskJob, GpuMergeView, GpuMergeViewSlot, MAX_SHADOW_LIGHTS};
 use super::lights::PreparedLights;
@@ -102,6 +103,7 @@ impl Plugin for ShadowDisksPlugin {
     fn build(&self, app: &mut App) {
         let ctx = app.world.resource::<GpuContext>().clone();
         app.world.init_resource::<ShadowRaster>();
+        app.world.init_resource::<MergeStart>();
         let flags = ctx.adapter.get_downlevel_capabilities().flags;
         if !flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS | wgpu::DownlevelFlags::FRAGMENT_STORAGE) {
             return;
@@ -188,35 +190,47 @@ impl ShadowDisks {
             bind_group_layouts: &[Some(&merge_layout)],
             immediate_size: 0,
         });
-        let merge = ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("shadow disks merge"),
-            layout: Some(&merge_pipeline_layout),
-            vertex: wgpu::VertexState {
-                module: &module,
-                entry_point: Some("vs_merge"),
-                compilation_options: Default::default(),
-                buffers: &[],
-            },
-            primitive: wgpu::PrimitiveState::default(),
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: SHADOW_FORMAT,
-                depth_write_enabled: Some(true),
-                // First in its pass, over every texel: what it writes stands
-                // in for the clear.
-                depth_compare: Some(wgpu::CompareFunction::Always),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
-            multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_merge"),
-                compilation_options: Default::default(),
-                targets: &[],
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+        // After the meshes through the depth test, or first in place of the
+        // clear, untested (MergeStart::Cover).
+        let make_merge = |label: &str, cover: bool| {
+            let constants = [("COVER", f64::from(u8::from(cover)))];
+            ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+                label: Some(label),
+                layout: Some(&merge_pipeline_layout),
+                vertex: wgpu::VertexState {
+                    module: &module,
+                    entry_point: Some("vs_merge"),
+                    compilation_options: Default::default(),
+                    buffers: &[],
+                },
+                primitive: wgpu::PrimitiveState::default(),
+                depth_stencil: Some(wgpu::DepthStencilState {
+                    format: SHADOW_FORMAT,
+                    depth_write_enabled: Some(true),
+                    depth_compare: Some(if cover {
+                        wgpu::CompareFunction::Always
+                    } else {
+                        wgpu::CompareFunction::LessEqual
+                    }),
+                    stencil: Default::default(),
+                    bias: Default::default(),
+                }),
+                multisample: Default::default(),
+                fragment: Some(wgpu::FragmentState {
+                    module: &module,
+                    entry_point: Some("fs_merge"),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &constants,
+                        ..Default::default()
+                    },
+                    targets: &[],
+                }),
+                multiview_mask: None,
+                cache: None,
+            })
+        };
+        let merge = make_merge("shadow disks merge", false);
+        let cover = make_merge("shadow disks merge, covering", true);
         let disks = Self {
             layout,
             merge_layout,
@@ -232,6 +246,7 @@ impl ShadowDisks {
         };
         let merge = ShadowMerge {
             pipeline: Some(merge),
+            cover: Some(cover),
             ..ShadowMerge::default()
         };
         (disks, merge)
@@ -243,6 +258,7 @@ impl ShadowDisks {
 pub struct DiskInputs<'w> {
     ctx: Res<'w, GpuContext>,
     raster: Res<'w, ShadowRaster>,
+    start: Res<'w, MergeStart>,
     maps: Res<'w, ShadowMaps>,
     lights: Res<'w, PreparedLights>,
     settings: Res<'w, ShadowSettings>,
@@ -263,6 +279,7 @@ pub fn record_shadow_disks(
     let DiskInputs {
         ctx,
         raster,
+        start,
         maps,
         lights,
         settings,
@@ -271,6 +288,7 @@ pub fn record_shadow_disks(
     } = inputs;
     let disks = &mut *disks;
     merge.layers.clear();
+    merge.covers = start.covers();
     let Some(encoder) = encoder.get() else { return };
     let Some(min_casters) = raster.min_casters(ctx.info.device_type) else {
         return;
