@@ -433,11 +433,16 @@ fn splat_shade(@builtin(global_invocation_id) g: vec3<u32>) {
     shaded[2u * pixel + 1u] = vec4<u32>(held, 0u, 0u, 0u);
 }
 
-// A triangle over the whole target.
+// Vertex `index` of a triangle over the whole target, at NDC depth `depth`.
+fn over_target(index: u32, depth: f32) -> vec4<f32> {
+    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
+    return vec4<f32>(uv * 2.0 - 1.0, depth, 1.0);
+}
+
+// A triangle over the whole target (its fragments write their own depth).
 @vertex
 fn vs_splat_merge(@builtin(vertex_index) index: u32) -> @builtin(position) vec4<f32> {
-    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
-    return vec4<f32>(uv * 2.0 - 1.0, 0.0, 1.0);
+    return over_target(index, 0.0);
 }
 
 struct MergeFragment {
@@ -474,8 +479,7 @@ fn fs_splat_merge(@builtin(position) at: vec4<f32>) -> MergeFragment {
 // A triangle over the whole target, at the far plane (the clear's depth).
 @vertex
 fn vs_splat_background(@builtin(vertex_index) index: u32) -> @builtin(position) vec4<f32> {
-    let uv = vec2<f32>(f32((index << 1u) & 2u), f32(index & 2u));
-    return vec4<f32>(uv * 2.0 - 1.0, 1.0, 1.0);
+    return over_target(index, 1.0);
 }
 
 struct BackgroundFragment {

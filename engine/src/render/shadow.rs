@@ -191,6 +191,36 @@ pub struct ShadowPipeline {
     bias: (i32, u32),
 }
 
+/// A shadow map's depth state: written, tested with `compare`, no bias (a
+/// fragment that writes its depth brings its own).
+pub(super) fn depth_written(compare: wgpu::CompareFunction) -> wgpu::DepthStencilState {
+    wgpu::DepthStencilState {
+        format: SHADOW_FORMAT,
+        depth_write_enabled: Some(true),
+        depth_compare: Some(compare),
+        stencil: Default::default(),
+        bias: Default::default(),
+    }
+}
+
+/// A fragment stage that writes depth alone: `entry_point` of `module`,
+/// with its pipeline `constants`.
+pub(super) fn depth_fragment<'a>(
+    module: &'a wgpu::ShaderModule,
+    entry_point: &'a str,
+    constants: &'a [(&'a str, f64)],
+) -> wgpu::FragmentState<'a> {
+    wgpu::FragmentState {
+        module,
+        entry_point: Some(entry_point),
+        compilation_options: wgpu::PipelineCompilationOptions {
+            constants,
+            ..Default::default()
+        },
+        targets: &[],
+    }
+}
+
 impl ShadowPipeline {
     fn new(ctx: &GpuContext, object_layout: &wgpu::BindGroupLayout, view_layout: &wgpu::BindGroupLayout) -> Self {
         let mut groups = [None, None];
@@ -230,23 +260,9 @@ impl ShadowPipeline {
             layout: Some(layout),
             vertex: exact::vertex_state(module, "vs_shadow_sphere"),
             primitive: exact::PRIMITIVE,
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: SHADOW_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::LessEqual),
-                stencil: Default::default(),
-                bias: Default::default(),
-            }),
+            depth_stencil: Some(depth_written(wgpu::CompareFunction::LessEqual)),
             multisample: Default::default(),
-            fragment: Some(wgpu::FragmentState {
-                module,
-                entry_point: Some("fs_shadow_sphere"),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &constants,
-                    ..Default::default()
-                },
-                targets: &[],
-            }),
+            fragment: Some(depth_fragment(module, "fs_shadow_sphere", &constants)),
             multiview_mask: None,
             cache: None,
         })

@@ -42,7 +42,7 @@ use super::lights::PreparedLights;
 use super::objects::ObjectBuffer;
 use super::schedule::{RenderSet, frame_drawn};
 use super::shaders;
-use super::shadow::{SHADOW_FORMAT, ShadowMaps, ShadowMerge, shadow_pass};
+use super::shadow::{ShadowMaps, ShadowMerge, depth_fragment, depth_written, shadow_pass};
 use super::timing::GpuTimer;
 use super::upload::DirtyUpload;
 use crate::app::{App, Plugin, Render};
@@ -204,27 +204,13 @@ impl ShadowDisks {
                     buffers: &[],
                 },
                 primitive: wgpu::PrimitiveState::default(),
-                depth_stencil: Some(wgpu::DepthStencilState {
-                    format: SHADOW_FORMAT,
-                    depth_write_enabled: Some(true),
-                    depth_compare: Some(if cover {
-                        wgpu::CompareFunction::Always
-                    } else {
-                        wgpu::CompareFunction::LessEqual
-                    }),
-                    stencil: Default::default(),
-                    bias: Default::default(),
-                }),
+                depth_stencil: Some(depth_written(if cover {
+                    wgpu::CompareFunction::Always
+                } else {
+                    wgpu::CompareFunction::LessEqual
+                })),
                 multisample: Default::default(),
-                fragment: Some(wgpu::FragmentState {
-                    module: &module,
-                    entry_point: Some("fs_merge"),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &constants,
-                        ..Default::default()
-                    },
-                    targets: &[],
-                }),
+                fragment: Some(depth_fragment(&module, "fs_merge", &constants)),
                 multiview_mask: None,
                 cache: None,
             })
