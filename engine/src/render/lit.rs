@@ -260,8 +260,8 @@ impl LitTargets {
 /// This frame's exact spheres in the lit pass when
 /// [`super::lit_splats`] took them to compute: the merge's pipelines and
 /// bind group (group 2), drawn before the meshes in place of the spheres'
-/// polygons and of the pass's clear. Default: none (the spheres are drawn as
-/// fragments, after a clear).
+/// polygons (and, where `covers`, of the pass's clear). Default: none (the
+/// spheres are drawn as fragments).
 #[derive(Resource, Default)]
 pub struct SplatMerge {
     /// The merge into this frame's target format and samples.
