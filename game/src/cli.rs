@@ -407,9 +407,9 @@ impl PerfShadowRaster {
 /// How `bench perf`'s passes with a merge over their whole target start.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfMergeStart {
-    /// A clear, then the merge through the depth test (the default).
+    /// A clear, then the merge through the depth test.
     Clear,
-    /// No clear: the merge writes every texel or sample first.
+    /// No clear: the merge writes every texel or sample first (the default).
     Cover,
 }
 
@@ -577,10 +577,10 @@ pub struct BenchArgs {
     pub lit_raster: PerfLitRaster,
     /// `perf`: how a pass whose merge covers its whole target (a shadow map
     /// whose disks ran in compute, a lit pass whose spheres were splatted)
-    /// starts: `clear` (a clear, then the merge through the depth test: the
-    /// renderer's default) or `cover` (no clear: the merge writes every
-    /// texel or sample first).
-    #[arg(long, value_enum, default_value_t = PerfMergeStart::Clear)]
+    /// starts: `cover` (no clear: the merge writes every texel or sample
+    /// first; the renderer's default) or `clear` (a clear, then the merge
+    /// through the depth test).
+    #[arg(long, value_enum, default_value_t = PerfMergeStart::Cover)]
     pub merge_start: PerfMergeStart,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]

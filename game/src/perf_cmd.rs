@@ -473,8 +473,8 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             LitRaster::Fragment => "as fragments",
         },
         match knobs.merge_start {
-            MergeStart::Clear => "",
-            MergeStart::Cover => " (each merge over a whole target in place of its clear)",
+            MergeStart::Cover => "",
+            MergeStart::Clear => " (each merge after a clear of its target, not over it)",
         },
         match knobs.order {
             DrawOrder::AsListed => "in storage order",

@@ -39,14 +39,19 @@ impl SkipMode {
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum MergeStart {
     /// The pass clears its target, then its merge writes what compute kept,
-    /// through the depth test (measured on the H100 and H200).
-    #[default]
+    /// through the depth test. Each texel is written twice. The
+    /// default until the H200 call of 2026-12-24 20:23 measured
+    /// [`MergeStart::Cover`] against it.
     Clear,
     /// No clear: the merge writes every texel or sample first, untested,
     /// what compute kept or what the clear would have left, and the pass
-    /// loads and stores its target. It writes each texel once instead of
-    /// twice, where a clear costs about as much as a triangle over the
-    /// target (a GPU with few fragment units). Not yet measured on a GPU.
+    /// loads and stores its target. Each texel is written once, where a
+    /// clear costs about as much as a triangle over the target (a GPU with
+    /// few fragment units). The default: on the H200, 10 000 spheres took
+    /// 4.13–4.15 ms a frame against the clear's 5.21–5.23, the shadow pass
+    /// 0.62 against 1.22 and the lit pass 1.60 against 2.16
+    /// (docs/perf/merge-start.md).
+    #[default]
     Cover,
 }
 
