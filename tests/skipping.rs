@@ -9,12 +9,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
+use std::time::Duration;
+
 use engine::core::components::*;
 use engine::core::motion::{ColorCycle, Orbit, Spin, Wander};
 use engine::core::scene::{DefaultScene, spawn_default_scene};
 use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::context::GpuContext;
-use engine::render::data::FrameStats;
+use engine::render::data::{FrameStats, SubmitCpu};
 use engine::render::gpu_types::{GpuLights, GpuObject, GpuShadowViewSlot, GpuView};
 use engine::render::shadow::ShadowMaps;
 use engine::render::{RenderSettings, SkipMode};
@@ -167,7 +169,18 @@ fn paused_and_unchanged_means_no_uploads_no_passes_and_the_last_image() {
         let a = r.render_at(2.0).unwrap();
         let s = r.stats();
         assert!(s.passes > 0 && s.bytes_uploaded > 0);
+        // A drawn frame times its hand-over to the GPU and what follows it.
+        let drawn = *r.world().resource::<SubmitCpu>();
+        assert!(
+            drawn.submit > Duration::ZERO && drawn.finish > Duration::ZERO && drawn.after > Duration::ZERO,
+            "{drawn:?}"
+        );
         let (again, seen, timed) = observe_frame(&mut r, 2.0);
+        assert_eq!(
+            *r.world().resource::<SubmitCpu>(),
+            SubmitCpu::default(),
+            "an unchanged frame submitted nothing, so timed nothing"
+        );
         assert!(
             seen.nothing_new(),
             "the device saw new objects in an unchanged frame: {seen:?}"

@@ -144,10 +144,14 @@ fn measured(
     let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
     eprintln!(
-        "  → GPU {} ms ({}), CPU {:.3} ms, {:.1} fps, {} triangles, {} hidden spheres left out",
+        "  → GPU {} ms ({}), CPU {:.3} ms (update {:.3}, finish {:.3}, submit {:.3}, after {:.3}), {:.1} fps, {} triangles, {} hidden spheres left out",
         ms(c.gpu_ms),
         passes.join(", "),
         c.cpu_ms,
+        c.update_ms,
+        c.finish_ms,
+        c.submit_ms,
+        c.after_ms,
         c.fps,
         c.stats.triangles,
         c.hidden
@@ -304,9 +308,7 @@ fn lines_from_csv(text: &str) -> Result<Vec<Line>, String> {
             gpu_ms: f[2].parse().ok(),
             cpu_ms: num(3)?,
             fps: num(4)?,
-            stats: Default::default(),
-            hidden: 0,
-            timed_frames: 0,
+            ..Default::default()
         };
         cost.stats.work.draws = num(5)? as u32;
         cost.stats.work.triangles = num(6)? as u64;
@@ -371,13 +373,9 @@ fn peer_line(run: PeerRun, n: u32) -> Line {
         what: format!("{n} spheres"),
         work: f64::from(n),
         cost: FrameCost {
-            gpu_passes: Default::default(),
-            gpu_ms: None,
             cpu_ms: run.ms,
             fps: run.fps,
-            stats: Default::default(),
-            hidden: 0,
-            timed_frames: 0,
+            ..Default::default()
         },
     }
 }

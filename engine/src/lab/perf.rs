@@ -1,5 +1,6 @@
 //! Frame cost, measured headless: per-pass GPU time from timestamp queries,
-//! CPU time of update + prepare + encode + submit, and frames per second
+//! CPU time of update + prepare + encode + submit (with the update, the
+//! encoder's finish and the submit apart), and frames per second
 //! including the wait for the GPU to finish. Used by `game bench perf` and
 //! `game bench accuracy`. The benchmark's second layout of many spheres, the
 //! field, is [`crate::core::field::spawn_field`].
@@ -13,7 +14,7 @@ pub use crate::core::field::spawn_field;
 use crate::error::EngineError;
 use crate::headless::{HeadlessOptions, HeadlessRenderer};
 use crate::render::context::GpuContext;
-use crate::render::data::FrameStats;
+use crate::render::data::{FrameStats, SubmitCpu};
 use crate::render::gpu_occlusion::OcclusionCounts;
 use crate::render::timing::GpuTimings;
 
@@ -34,7 +35,7 @@ pub const WARM_UP_SECONDS: f64 = 0.5;
 pub const FRAMES_IN_FLIGHT: usize = 2;
 
 /// What one configuration costs per frame.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
 pub struct FrameCost {
     /// Mean GPU milliseconds per pass label ("shadow" sums both maps), over timed frames.
     pub gpu_passes: BTreeMap<&'static str, f64>,
@@ -42,6 +43,14 @@ pub struct FrameCost {
     pub gpu_ms: Option<f64>,
     /// Mean CPU milliseconds per frame: the update and render schedules (no GPU wait).
     pub cpu_ms: f64,
+    /// The part of `cpu_ms` in the update schedule.
+    pub update_ms: f64,
+    /// The part of `cpu_ms` in `CommandEncoder::finish` ([`SubmitCpu`]).
+    pub finish_ms: f64,
+    /// The part of `cpu_ms` in `Queue::submit` ([`SubmitCpu`]).
+    pub submit_ms: f64,
+    /// The part of `cpu_ms` after the submit ([`SubmitCpu::after`]).
+    pub after_ms: f64,
     /// Frames per second over the timed frames, the final wait for the GPU included.
     pub fps: f64,
     /// Counters of the last frame (draws, triangles, passes).
@@ -76,6 +85,7 @@ pub fn measure(
     let frames = frames.max(1);
     let mut passes: BTreeMap<&'static str, f64> = BTreeMap::new();
     let (mut timed, mut cpu) = (0u32, 0.0);
+    let (mut update, mut finish, mut submit, mut after) = (0.0, 0.0, 0.0, 0.0);
     // Warm up for WARM_UP frames and at least WARM_UP_SECONDS; every frame,
     // warm-up included, is 1/60 s after the last, so none is skipped as unchanged.
     let warm_start = Instant::now();
@@ -95,8 +105,14 @@ pub fn measure(
     for i in 0..frames {
         let t0 = Instant::now();
         r.set_time(1.0 + f64::from(k + i) / 60.0)?;
+        let t1 = Instant::now();
         r.render()?;
         cpu += t0.elapsed().as_secs_f64() * 1e3;
+        update += (t1 - t0).as_secs_f64() * 1e3;
+        let handed = *r.world().resource::<SubmitCpu>();
+        finish += handed.finish.as_secs_f64() * 1e3;
+        submit += handed.submit.as_secs_f64() * 1e3;
+        after += handed.after.as_secs_f64() * 1e3;
         r.wait_for_queue(FRAMES_IN_FLIGHT);
         let t = r.world().resource::<GpuTimings>();
         // Timings arrive a few frames late: count each measured frame once.
@@ -124,6 +140,10 @@ pub fn measure(
         gpu_ms: (timed > 0).then(|| passes.values().sum()),
         gpu_passes: passes,
         cpu_ms: cpu / f64::from(frames),
+        update_ms: update / f64::from(frames),
+        finish_ms: finish / f64::from(frames),
+        submit_ms: submit / f64::from(frames),
+        after_ms: after / f64::from(frames),
         fps: f64::from(frames) / wall.max(1e-9),
         stats: r.stats(),
         hidden,

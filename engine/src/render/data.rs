@@ -325,6 +325,26 @@ impl FrameNeed {
 #[derive(Resource, Debug, Default)]
 pub struct LastSubmission(pub Option<wgpu::SubmissionIndex>);
 
+/// The CPU time of the last frame's hand-over to the GPU and of what
+/// follows it, measured by `schedule::submit_frame` and
+/// `schedule::finish_frame`: `finish` is `CommandEncoder::finish` (wgpu
+/// validates and encodes the recorded passes there), `submit` is
+/// `Queue::submit` (the staged uploads' copies, and wgpu's clean-up of
+/// finished frames), `after` the rest of the frame (present, the
+/// readbacks' polls, the stats). All zero when the frame submitted
+/// nothing. What `bench perf` splits its CPU column by.
+#[derive(Resource, Debug, Default, Clone, Copy, PartialEq)]
+pub struct SubmitCpu {
+    /// `CommandEncoder::finish`.
+    pub finish: std::time::Duration,
+    /// `Queue::submit`.
+    pub submit: std::time::Duration,
+    /// From the end of the submit to the end of the frame.
+    pub after: std::time::Duration,
+    /// When the submit returned, for `after`.
+    pub submitted: Option<std::time::Instant>,
+}
+
 /// What a system did for the frame. Each system adds up its own and sends
 /// it as a message; `schedule::gather_stats` sums the frame's messages into
 /// [`FrameStats`]. No system writes another's counters.

@@ -15,7 +15,8 @@ use bevy_ecs::prelude::*;
 
 use super::context::GpuContext;
 use super::data::{
-    FrameCount, FrameEncoder, FrameNeed, FrameStats, FrameTarget, LastSubmission, NeedReason, RenderSettings, Work,
+    FrameCount, FrameEncoder, FrameNeed, FrameStats, FrameTarget, LastSubmission, NeedReason, RenderSettings,
+    SubmitCpu, Work,
 };
 use crate::app::{App, Plugin, Render};
 use crate::core::components::*;
@@ -122,6 +123,7 @@ impl Plugin for SchedulePlugin {
         app.world.init_resource::<FrameEncoder>();
         app.world.init_resource::<FrameStats>();
         app.world.init_resource::<LastSubmission>();
+        app.world.init_resource::<SubmitCpu>();
         app.world.init_resource::<Messages<Work>>();
         // Work messages are summed and needs are OR-ed: in what order systems
         // send or raise them does not matter, so those conflicts are no
@@ -229,14 +231,30 @@ pub fn begin_frame(
     });
 }
 
-/// Submits the frame's commands, if it recorded any. The CPU does not wait here.
+/// Submits the frame's commands, if it recorded any, and times the two
+/// halves of that ([`SubmitCpu`]). The CPU does not wait here.
 pub fn submit_frame(
     ctx: Res<GpuContext>,
     mut encoder: ResMut<FrameEncoder>,
     mut last: ResMut<LastSubmission>,
+    mut cpu: ResMut<SubmitCpu>,
     mut work: MessageWriter<Work>,
 ) {
-    last.0 = encoder.0.take().map(|encoder| ctx.queue.submit([encoder.finish()]));
+    *cpu = SubmitCpu::default();
+    last.0 = encoder.0.take().map(|encoder| {
+        let t0 = std::time::Instant::now();
+        let commands = encoder.finish();
+        let t1 = std::time::Instant::now();
+        let index = ctx.queue.submit([commands]);
+        let t2 = std::time::Instant::now();
+        *cpu = SubmitCpu {
+            finish: t1 - t0,
+            submit: t2 - t1,
+            after: std::time::Duration::ZERO,
+            submitted: Some(t2),
+        };
+        index
+    });
     if last.0.is_some() {
         work.write(Work {
             submits: 1,
@@ -256,7 +274,11 @@ pub fn gather_stats(count: Res<FrameCount>, mut messages: ResMut<Messages<Work>>
     *stats = FrameStats { frame: count.0, work };
 }
 
-/// After the frame: nothing is needed until something says so.
-pub fn finish_frame(mut need: ResMut<FrameNeed>) {
+/// After the frame: nothing is needed until something says so. Closes
+/// [`SubmitCpu::after`].
+pub fn finish_frame(mut need: ResMut<FrameNeed>, mut cpu: ResMut<SubmitCpu>) {
     need.finish();
+    if let Some(submitted) = cpu.submitted.take() {
+        cpu.after = submitted.elapsed();
+    }
 }
