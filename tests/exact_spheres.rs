@@ -15,7 +15,7 @@ use engine::headless::{HeadlessOptions, HeadlessRenderer};
 use engine::render::batches::Batches;
 use engine::render::capture::{Capture, CapturePixels};
 use engine::render::context::GpuContext;
-use engine::render::data::{FrameStats, MergeStart};
+use engine::render::data::{CommandPart, CommandSplit, FrameEncoder, FrameStats, MergeStart};
 use engine::render::draw_list::{DrawList, MeshKey};
 use engine::render::draw_order::DrawOrder;
 use engine::render::gpu_occlusion::{HiddenSpheres, OcclusionCounts};
@@ -1036,5 +1036,94 @@ fn intersecting_spheres_meet_where_each_sample_sees_the_nearer() {
                 panic!("{report}; see {}", a.display());
             }
         }
+    }
+}
+
+#[test]
+fn a_frame_split_into_a_command_buffer_a_part_is_the_frame_of_one_bit_for_bit() {
+    // Split by part, the occlusion test and the shadow maps, the lit pass
+    // and the copies each record into an encoder of their own; the three
+    // are finished side by side on the engine's pool and submitted in
+    // order in one submit. The GPU then runs the same commands in the same
+    // order as from one encoder, so the frame is the same, bit for bit: with
+    // the compute paths (the occlusion test, the disks, the splats) where
+    // the adapter has them, so every part records passes of both kinds.
+    for ctx in adapters() {
+        let name = ctx.describe();
+        let run = |split: CommandSplit| {
+            let mut r = renderer(&ctx, 4);
+            engine::core::scene::spawn_default_scene(r.world());
+            r.world().insert_resource(split);
+            r.world().insert_resource(LitRaster::Compute);
+            r.world().insert_resource(ShadowRaster::Compute);
+            r.world().resource_mut::<SphereSpawner>().spawn = 300;
+            r.render_at(0.9).unwrap();
+            let capture = r.render_at(1.0).unwrap();
+            let stats = *r.world().resource::<FrameStats>();
+            (capture.pixels, stats, splatted(&mut r))
+        };
+        let (one, one_stats, one_splats) = run(CommandSplit::One);
+        let (parts, part_stats, part_splats) = run(CommandSplit::ByPart);
+        assert_eq!(
+            (one_stats.submits, one_stats.command_buffers),
+            (1, 1),
+            "{name}: one encoder"
+        );
+        // The shadows, the lit pass, and the rest (the capture's copy).
+        assert_eq!(
+            (part_stats.submits, part_stats.command_buffers),
+            (1, 3),
+            "{name}: by part"
+        );
+        assert!(part_stats.shadow_passes > 0 && part_stats.lit_passes > 0, "{name}");
+        assert_eq!(part_splats, one_splats, "{name}: the same spheres splatted");
+        assert_eq!(
+            (part_stats.passes, part_stats.draws, part_stats.instances),
+            (one_stats.passes, one_stats.draws, one_stats.instances),
+            "{name}: the same passes and draws"
+        );
+        assert!(
+            parts == one,
+            "{name}: the frame split by part differs from one encoder's"
+        );
+    }
+}
+
+#[test]
+fn the_frame_encoder_opens_one_encoder_a_part_in_order_and_only_when_asked() {
+    for ctx in adapters() {
+        let name = ctx.describe();
+        let mut e = FrameEncoder::default();
+        assert!(e.get(CommandPart::Lit).is_none(), "{name}: no frame, no encoder");
+        assert!(e.take().is_empty(), "{name}");
+        // The first encoder, never handed out, is kept for the lit pass; a
+        // part asked for after a later one records into the later one's.
+        e.begin(&ctx.device, CommandSplit::ByPart);
+        assert!(e.is_recording());
+        assert!(e.get(CommandPart::Lit).is_some());
+        assert!(e.get(CommandPart::Shadows).is_some());
+        assert!(e.get(CommandPart::Rest).is_some());
+        assert!(e.get(CommandPart::Lit).is_some());
+        let split = e.take();
+        assert_eq!(split.len(), 2, "{name}: lit, then the rest");
+        assert!(!e.is_recording() && e.get(CommandPart::Rest).is_none(), "{name}: taken");
+        // Every part, in order: three.
+        e.begin(&ctx.device, CommandSplit::ByPart);
+        for part in [CommandPart::Shadows, CommandPart::Lit, CommandPart::Rest] {
+            assert!(e.get(part).is_some());
+        }
+        assert_eq!(e.take().len(), 3, "{name}");
+        // A frame that records nothing still has its one encoder.
+        e.begin(&ctx.device, CommandSplit::ByPart);
+        assert_eq!(e.take().len(), 1, "{name}");
+        // One encoder whatever the parts.
+        e.begin(&ctx.device, CommandSplit::One);
+        for part in [CommandPart::Shadows, CommandPart::Lit, CommandPart::Rest] {
+            assert!(e.get(part).is_some());
+        }
+        let one = e.take();
+        assert_eq!(one.len(), 1, "{name}");
+        ctx.queue
+            .submit(one.into_iter().chain(split).map(wgpu::CommandEncoder::finish));
     }
 }

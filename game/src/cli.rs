@@ -413,6 +413,27 @@ pub enum PerfMergeStart {
     Cover,
 }
 
+/// How `bench perf` splits a frame's commands into command buffers.
+#[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PerfEncoders {
+    /// One encoder for the frame, finished on the submitting thread.
+    One,
+    /// One a part of the frame (shadows, lit, the rest), finished side by
+    /// side (the default).
+    Parts,
+}
+
+impl PerfEncoders {
+    /// The renderer's setting.
+    pub fn split(self) -> engine::render::data::CommandSplit {
+        use engine::render::data::CommandSplit;
+        match self {
+            Self::One => CommandSplit::One,
+            Self::Parts => CommandSplit::ByPart,
+        }
+    }
+}
+
 impl PerfMergeStart {
     /// The renderer's setting.
     pub fn start(self) -> engine::render::data::MergeStart {
@@ -582,6 +603,12 @@ pub struct BenchArgs {
     /// through the depth test).
     #[arg(long, value_enum, default_value_t = PerfMergeStart::Cover)]
     pub merge_start: PerfMergeStart,
+    /// `perf`: how a frame's commands are split into command buffers:
+    /// `parts` (one a part of the frame: the shadow maps, the lit pass, the
+    /// rest, finished side by side on the engine's pool; the renderer's
+    /// default) or `one` (one encoder, finished on the submitting thread).
+    #[arg(long, value_enum, default_value_t = PerfEncoders::Parts)]
+    pub encoders: PerfEncoders,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]
     pub budgets: Vec<f64>,

@@ -28,7 +28,7 @@ use engine::core::scene::spawn_default_scene;
 use engine::core::spawner::SphereSpawner;
 use engine::lab::perf::{FrameCost, spawn_field};
 use engine::render::context::GpuContext;
-use engine::render::data::MergeStart;
+use engine::render::data::{CommandSplit, MergeStart};
 use engine::render::draw_order::DrawOrder;
 use engine::render::gpu_occlusion::HiddenSpheres;
 use engine::render::lit_splats::LitRaster;
@@ -120,6 +120,19 @@ struct Knobs {
     shadow_raster: ShadowRaster,
     lit_raster: LitRaster,
     merge_start: MergeStart,
+    split: CommandSplit,
+}
+
+/// Each encoder's finish of a frame, side by side ("0.120 / 0.310 / 0.050"):
+/// one figure with one encoder.
+fn finish_each(c: &FrameCost) -> String {
+    let parts = c
+        .finish_each_ms
+        .iter()
+        .rposition(|&ms| ms > 0.0)
+        .map_or(1, |last| last + 1);
+    let each: Vec<String> = c.finish_each_ms[..parts].iter().map(|ms| format!("{ms:.3}")).collect();
+    each.join(" / ")
 }
 
 /// [`engine::lab::perf::measure`], with its result printed as it comes, so a
@@ -140,16 +153,18 @@ fn measured(
         w.insert_resource(knobs.shadow_raster);
         w.insert_resource(knobs.lit_raster);
         w.insert_resource(knobs.merge_start);
+        w.insert_resource(knobs.split);
     };
     let c = engine::lab::perf::measure(ctx, size, knobs.msaa, frames, &setup)?;
     let passes: Vec<String> = c.gpu_passes.iter().map(|(p, v)| format!("{p} {v:.3}")).collect();
     eprintln!(
-        "  → GPU {} ms ({}), CPU {:.3} ms (update {:.3}, finish {:.3}, submit {:.3}, after {:.3}), {:.1} fps, {} triangles, {} hidden spheres left out",
+        "  → GPU {} ms ({}), CPU {:.3} ms (update {:.3}, finish {:.3} [{}], submit {:.3}, after {:.3}), {:.1} fps, {} triangles, {} hidden spheres left out",
         ms(c.gpu_ms),
         passes.join(", "),
         c.cpu_ms,
         c.update_ms,
         c.finish_ms,
+        finish_each(&c),
         c.submit_ms,
         c.after_ms,
         c.fps,
@@ -434,6 +449,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         shadow_raster: args.shadow_raster.raster(),
         lit_raster: args.lit_raster.raster(),
         merge_start: args.merge_start.start(),
+        split: args.encoders.split(),
     };
     let sizes: Vec<(u32, u32)> = if !args.sizes.is_empty() {
         args.sizes.iter().map(|s| (s.0, s.1)).collect()
@@ -458,7 +474,7 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
     let host = engine::lab::host::StealMeter::start();
     eprintln!("adapter: {}; {frames} timed frames per line", ctx.describe());
     let mut text = format!(
-        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), the lit pass's exact spheres {}{}, instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
+        "Adapter: {}. Default scene, {msaa}× MSAA, two {MAP}² shadow maps (exact spheres' depths {}), the lit pass's exact spheres {}{}{}, instances {}, {}{}, {frames} animated frames after {} of warm-up (and at least {} s).{}\n\n",
         ctx.describe(),
         match knobs.shadow_raster {
             ShadowRaster::Auto => "rasterised in compute where a map has 8 192 or more, on a GPU",
@@ -473,6 +489,10 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
         match knobs.merge_start {
             MergeStart::Cover => "",
             MergeStart::Clear => " (each merge after a clear of its target, not over it)",
+        },
+        match knobs.split {
+            CommandSplit::ByPart => "",
+            CommandSplit::One => " (the frame's commands in one encoder)",
         },
         match knobs.order {
             DrawOrder::AsListed => "in storage order",

@@ -47,6 +47,9 @@ pub struct FrameCost {
     pub update_ms: f64,
     /// The part of `cpu_ms` in `CommandEncoder::finish` ([`SubmitCpu`]).
     pub finish_ms: f64,
+    /// Each encoder's own finish ([`SubmitCpu::finish_each`]), side by side
+    /// when the frame has several.
+    pub finish_each_ms: [f64; 3],
     /// The part of `cpu_ms` in `Queue::submit` ([`SubmitCpu`]).
     pub submit_ms: f64,
     /// The part of `cpu_ms` after the submit ([`SubmitCpu::after`]).
@@ -86,6 +89,7 @@ pub fn measure(
     let mut passes: BTreeMap<&'static str, f64> = BTreeMap::new();
     let (mut timed, mut cpu) = (0u32, 0.0);
     let (mut update, mut finish, mut submit, mut after) = (0.0, 0.0, 0.0, 0.0);
+    let mut finish_each = [0.0; 3];
     // Warm up for WARM_UP frames and at least WARM_UP_SECONDS; every frame,
     // warm-up included, is 1/60 s after the last, so none is skipped as unchanged.
     let warm_start = Instant::now();
@@ -111,6 +115,9 @@ pub fn measure(
         update += (t1 - t0).as_secs_f64() * 1e3;
         let handed = *r.world().resource::<SubmitCpu>();
         finish += handed.finish.as_secs_f64() * 1e3;
+        for (sum, each) in finish_each.iter_mut().zip(handed.finish_each) {
+            *sum += each.as_secs_f64() * 1e3;
+        }
         submit += handed.submit.as_secs_f64() * 1e3;
         after += handed.after.as_secs_f64() * 1e3;
         r.wait_for_queue(FRAMES_IN_FLIGHT);
@@ -142,6 +149,7 @@ pub fn measure(
         cpu_ms: cpu / f64::from(frames),
         update_ms: update / f64::from(frames),
         finish_ms: finish / f64::from(frames),
+        finish_each_ms: finish_each.map(|sum| sum / f64::from(frames)),
         submit_ms: submit / f64::from(frames),
         after_ms: after / f64::from(frames),
         fps: f64::from(frames) / wall.max(1e-9),

@@ -7,7 +7,7 @@
 use bevy_ecs::prelude::*;
 
 use super::context::GpuContext;
-use super::data::{FrameEncoder, FrameNeed, FrameTarget, NeedReason, Work};
+use super::data::{CommandPart, FrameEncoder, FrameNeed, FrameTarget, NeedReason, Work};
 use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use crate::app::{App, Plugin, Render};
@@ -144,7 +144,7 @@ pub fn encode_capture(
         return;
     }
     request.0 = false;
-    let (Some(texture), Some(encoder)) = (target.texture.as_ref(), encoder.get()) else {
+    let (Some(texture), Some(encoder)) = (target.texture.as_ref(), encoder.get(CommandPart::Rest)) else {
         log::error!("capture asked for, but this frame has no readable target");
         return;
     };

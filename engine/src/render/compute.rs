@@ -12,7 +12,7 @@ use bevy_ecs::prelude::*;
 use super::bindings;
 use super::capture::finish_capture;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, FrameNeed, RenderSettings, Work};
+use super::data::{CommandPart, FrameEncoder, FrameNeed, RenderSettings, Work};
 use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use super::shaders;
@@ -259,7 +259,7 @@ pub fn dispatch_compute(
     if !job.wants_dispatch() {
         return;
     }
-    let Some(encoder) = encoder.get() else {
+    let Some(encoder) = encoder.get(CommandPart::Rest) else {
         return;
     };
     {

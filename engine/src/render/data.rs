@@ -211,14 +211,111 @@ pub struct ScaledTarget {
     pub format: Option<wgpu::TextureFormat>,
 }
 
-/// The command encoder of the frame being recorded.
+/// Which part of the frame a recording system's commands belong to, in the
+/// order the parts record. With [`CommandSplit::ByPart`] each part is a
+/// command buffer of its own.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum CommandPart {
+    /// The occlusion test and the shadow maps (`RenderSet::Cull`, `RenderSet::Shadow`).
+    Shadows,
+    /// The lit pass, its splats and the upscale (`RenderSet::Lit`).
+    Lit,
+    /// What records after the lit pass: the overlay, the compute job, the
+    /// readback copies and the timestamps' resolve.
+    Rest,
+}
+
+impl CommandPart {
+    fn label(self) -> &'static str {
+        match self {
+            Self::Shadows => "frame: shadows",
+            Self::Lit => "frame: lit",
+            Self::Rest => "frame: rest",
+        }
+    }
+}
+
+/// How the frame's commands are split into command buffers. wgpu 30 records
+/// a pass as a list and validates and encodes it for the driver in
+/// `CommandEncoder::finish`; several encoders can be finished on several
+/// threads at once, and one submit takes them in order.
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CommandSplit {
+    /// One encoder for the whole frame, finished on the submitting thread.
+    One,
+    /// One encoder a [`CommandPart`] that records anything, finished side
+    /// by side on the engine's pool at the submit.
+    #[default]
+    ByPart,
+}
+
+/// The command encoders of the frame being recorded: the one recording now,
+/// and those of the [`CommandPart`]s before it, sealed.
 #[derive(Resource, Default)]
-pub struct FrameEncoder(pub Option<wgpu::CommandEncoder>);
+pub struct FrameEncoder {
+    device: Option<wgpu::Device>,
+    split: CommandSplit,
+    /// The encoder recording now, the part it records and whether a
+    /// system has been handed it.
+    current: Option<(wgpu::CommandEncoder, CommandPart, bool)>,
+    sealed: Vec<wgpu::CommandEncoder>,
+}
 
 impl FrameEncoder {
-    /// The encoder; `None` outside a frame, or in a frame that records nothing.
-    pub fn get(&mut self) -> Option<&mut wgpu::CommandEncoder> {
-        self.0.as_mut()
+    /// Opens a frame that records, split as `split`; what was left of the
+    /// frame before is dropped.
+    pub fn begin(&mut self, device: &wgpu::Device, split: CommandSplit) {
+        let first = CommandPart::Shadows;
+        let encoder = Self::open(device, split, first);
+        *self = Self {
+            device: Some(device.clone()),
+            split,
+            current: Some((encoder, first, false)),
+            sealed: Vec::new(),
+        };
+    }
+
+    fn open(device: &wgpu::Device, split: CommandSplit, part: CommandPart) -> wgpu::CommandEncoder {
+        let label = match split {
+            CommandSplit::One => "frame",
+            CommandSplit::ByPart => part.label(),
+        };
+        device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) })
+    }
+
+    /// The encoder that `part`'s commands record into; `None` outside a
+    /// frame, or in a frame that records nothing. Split by part, asking for
+    /// a later part than the one recording seals that one (unless nothing
+    /// was handed out of it, which is then kept for the new part) and opens
+    /// the next; asking for an earlier one records into the current
+    /// encoder, so commands stay in the order they were recorded.
+    pub fn get(&mut self, part: CommandPart) -> Option<&mut wgpu::CommandEncoder> {
+        let (device, split) = (self.device.as_ref()?, self.split);
+        let moves_on = split == CommandSplit::ByPart && self.current.as_ref().is_some_and(|c| c.1 < part);
+        if moves_on && let Some((encoder, _, used)) = self.current.take() {
+            if used {
+                self.sealed.push(encoder);
+                self.current = Some((Self::open(device, split, part), part, true));
+            } else {
+                self.current = Some((encoder, part, true));
+            }
+        }
+        let (encoder, _, used) = self.current.as_mut()?;
+        *used = true;
+        Some(encoder)
+    }
+
+    /// Whether the frame records.
+    pub fn is_recording(&self) -> bool {
+        self.current.is_some()
+    }
+
+    /// Every encoder of the frame, in the order they recorded, closing it.
+    pub fn take(&mut self) -> Vec<wgpu::CommandEncoder> {
+        let mut all = std::mem::take(&mut self.sealed);
+        all.extend(self.current.take().map(|(encoder, ..)| encoder));
+        self.device = None;
+        all
     }
 }
 
@@ -335,8 +432,12 @@ pub struct LastSubmission(pub Option<wgpu::SubmissionIndex>);
 /// nothing. What `bench perf` splits its CPU column by.
 #[derive(Resource, Debug, Default, Clone, Copy, PartialEq)]
 pub struct SubmitCpu {
-    /// `CommandEncoder::finish`.
+    /// `CommandEncoder::finish`: of every encoder, side by side when there
+    /// are several, until the last is done.
     pub finish: std::time::Duration,
+    /// Each encoder's own finish, on the thread that ran it, in the order
+    /// submitted (at most one a [`CommandPart`]; zero past the last).
+    pub finish_each: [std::time::Duration; 3],
     /// `Queue::submit`.
     pub submit: std::time::Duration,
     /// From the end of the submit to the end of the frame.
@@ -387,8 +488,10 @@ pub struct Work {
     pub readbacks: u32,
     /// Times the CPU waited for the GPU.
     pub gpu_waits: u32,
-    /// Command buffers submitted.
+    /// Queue submissions.
     pub submits: u32,
+    /// Command buffers in them ([`CommandSplit`]).
+    pub command_buffers: u32,
     /// Readback copies recorded (pixels, compute results).
     pub readbacks_recorded: u32,
     /// Lights beyond [`crate::core::limits::MAX_LIGHTS`], not shaded (an error is logged).
@@ -453,6 +556,7 @@ impl std::ops::AddAssign for Work {
         self.readbacks += o.readbacks;
         self.gpu_waits += o.gpu_waits;
         self.submits += o.submits;
+        self.command_buffers += o.command_buffers;
         self.readbacks_recorded += o.readbacks_recorded;
         self.lights_unshaded += o.lights_unshaded;
         self.shadows_unmapped += o.shadows_unmapped;

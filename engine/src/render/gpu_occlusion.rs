@@ -29,7 +29,7 @@ use super::batches::{Batches, GPU_COUNTERS, GpuCullPlan, PACK_BLOCK};
 use super::bindings;
 use super::capture::finish_capture;
 use super::context::GpuContext;
-use super::data::{FrameCount, FrameEncoder, Work};
+use super::data::{CommandPart, FrameCount, FrameEncoder, Work};
 use super::exact;
 use super::gpu_types::GpuCullView;
 #[cfg(doc)]
@@ -257,7 +257,9 @@ pub fn record_occlusion(
     let plan = &batches.gpu_plan;
     let occlusion = &mut *occlusion;
     packed.clear();
-    let Some(encoder) = encoder.get() else { return };
+    let Some(encoder) = encoder.get(CommandPart::Shadows) else {
+        return;
+    };
     if plan.views.is_empty() {
         return;
     }

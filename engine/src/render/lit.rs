@@ -13,7 +13,7 @@ use bevy_ecs::prelude::*;
 use super::batches::{Batch, Batches, InstancedDraws};
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, FrameTarget, RenderSettings, ScaledTarget, Work};
+use super::data::{CommandPart, FrameEncoder, FrameTarget, RenderSettings, ScaledTarget, Work};
 use super::exact;
 use super::lights::PreparedLights;
 use super::meshes::{MESH_PRIMITIVE, mesh_vertex_state};
@@ -505,7 +505,7 @@ pub fn lit_pass(
     } = state;
     let (target, targets) = (&keys.target, &keys.targets);
     let (Some(encoder), Some(output), Some(depth), Some(group)) = (
-        encoder.get(),
+        encoder.get(CommandPart::Lit),
         // At a render scale below 1, the smaller image that is upscaled after.
         scaled.view.as_ref().or(target.view.as_ref()),
         targets.depth.as_ref(),

@@ -57,7 +57,7 @@ use glam::{DVec3, Vec4};
 use super::batches::Batches;
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, MergeStart, Work};
+use super::data::{CommandPart, FrameEncoder, MergeStart, Work};
 use super::draw_list::MeshKey;
 use super::gpu_types::{GpuSplatJob, GpuSplatView};
 use super::lit::{LitBindGroup, LitPipelines, LitTargets, MergePipelines, SplatMerge, lit_pass};
@@ -512,7 +512,9 @@ pub fn record_lit_splats(
     } = inputs;
     let splats = &mut *splats;
     *merge = SplatMerge::default();
-    let Some(encoder) = encoder.get() else { return };
+    let Some(encoder) = encoder.get(CommandPart::Lit) else {
+        return;
+    };
     let (Some(min_spheres), Some((_, camera)), Some(group0)) =
         (raster.min_spheres(ctx.info.device_type), view.camera, lit_group.group())
     else {

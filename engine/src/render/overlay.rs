@@ -7,7 +7,7 @@
 use bevy_ecs::prelude::*;
 
 use super::context::GpuContext;
-use super::data::{FrameEncoder, FrameNeed, FrameTarget, NeedReason, Work};
+use super::data::{CommandPart, FrameEncoder, FrameNeed, FrameTarget, NeedReason, Work};
 use super::schedule::{RenderSet, frame_drawn};
 use super::timing::GpuTimer;
 use crate::app::{App, Plugin, Render};
@@ -60,7 +60,7 @@ pub fn overlay_pass(
     mut encoder: ResMut<FrameEncoder>,
     mut work: MessageWriter<Work>,
 ) {
-    let (Some(encoder), Some(output)) = (encoder.get(), target.view.as_ref()) else {
+    let (Some(encoder), Some(output)) = (encoder.get(CommandPart::Rest), target.view.as_ref()) else {
         return;
     };
     if renderer.renderer.as_ref().is_none_or(|(_, f)| *f != target.format) {

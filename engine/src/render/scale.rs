@@ -13,7 +13,7 @@ use bevy_ecs::prelude::*;
 
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, FrameTarget, RenderSettings, ScaledTarget, Work};
+use super::data::{CommandPart, FrameEncoder, FrameTarget, RenderSettings, ScaledTarget, Work};
 use super::schedule::{PrepareSet, RenderSet, frame_drawn};
 use super::shaders;
 use super::timing::GpuTimer;
@@ -207,7 +207,7 @@ pub fn upscale_pass(
     mut work: MessageWriter<Work>,
 ) {
     let (Some(encoder), Some(output), Some(group), Some(pipeline)) = (
-        encoder.get(),
+        encoder.get(CommandPart::Lit),
         target.view.as_ref(),
         scaled.group.as_ref(),
         pipelines.cache.get(&target.format),

@@ -15,8 +15,8 @@ use bevy_ecs::prelude::*;
 
 use super::context::GpuContext;
 use super::data::{
-    FrameCount, FrameEncoder, FrameNeed, FrameStats, FrameTarget, LastSubmission, NeedReason, RenderSettings,
-    SubmitCpu, Work,
+    CommandSplit, FrameCount, FrameEncoder, FrameNeed, FrameStats, FrameTarget, LastSubmission, NeedReason,
+    RenderSettings, SubmitCpu, Work,
 };
 use crate::app::{App, Plugin, Render};
 use crate::core::components::*;
@@ -121,6 +121,7 @@ impl Plugin for SchedulePlugin {
         app.world.init_resource::<FrameNeed>();
         app.world.init_resource::<FrameCount>();
         app.world.init_resource::<FrameEncoder>();
+        app.world.init_resource::<CommandSplit>();
         app.world.init_resource::<FrameStats>();
         app.world.init_resource::<LastSubmission>();
         app.world.init_resource::<SubmitCpu>();
@@ -217,22 +218,26 @@ pub fn detect_changes(
     }
 }
 
-/// Starts a frame: its number, and a fresh encoder when it records anything.
+/// Starts a frame: its number, and a fresh encoder when it records anything
+/// (split into command buffers as [`CommandSplit`] says).
 pub fn begin_frame(
     ctx: Res<GpuContext>,
     need: Res<FrameNeed>,
+    split: Res<CommandSplit>,
     mut count: ResMut<FrameCount>,
     mut encoder: ResMut<FrameEncoder>,
 ) {
     count.0 += 1;
-    encoder.0 = need.recording().then(|| {
-        ctx.device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") })
-    });
+    encoder.take();
+    if need.recording() {
+        encoder.begin(&ctx.device, *split);
+    }
 }
 
-/// Submits the frame's commands, if it recorded any, and times the two
-/// halves of that ([`SubmitCpu`]). The CPU does not wait here.
+/// Submits the frame's commands, if it recorded any, in one submit, and
+/// times the two halves of that ([`SubmitCpu`]). Several encoders
+/// ([`CommandSplit::ByPart`]) are finished side by side on the engine's
+/// pool. The CPU does not wait here.
 pub fn submit_frame(
     ctx: Res<GpuContext>,
     mut encoder: ResMut<FrameEncoder>,
@@ -241,14 +246,29 @@ pub fn submit_frame(
     mut work: MessageWriter<Work>,
 ) {
     *cpu = SubmitCpu::default();
-    last.0 = encoder.0.take().map(|encoder| {
+    let encoders = encoder.take();
+    let count = encoders.len() as u32;
+    last.0 = (count > 0).then(|| {
+        let timed = |encoder: wgpu::CommandEncoder| {
+            let t = std::time::Instant::now();
+            (encoder.finish(), t.elapsed())
+        };
         let t0 = std::time::Instant::now();
-        let commands = encoder.finish();
+        let finished = if count == 1 {
+            encoders.into_iter().map(timed).collect()
+        } else {
+            crate::fork_join::global().map(encoders, timed)
+        };
         let t1 = std::time::Instant::now();
-        let index = ctx.queue.submit([commands]);
+        let mut finish_each = [std::time::Duration::ZERO; 3];
+        for (each, (_, took)) in finish_each.iter_mut().zip(&finished) {
+            *each = *took;
+        }
+        let index = ctx.queue.submit(finished.into_iter().map(|(commands, _)| commands));
         let t2 = std::time::Instant::now();
         *cpu = SubmitCpu {
             finish: t1 - t0,
+            finish_each,
             submit: t2 - t1,
             after: std::time::Duration::ZERO,
             submitted: Some(t2),
@@ -258,6 +278,7 @@ pub fn submit_frame(
     if last.0.is_some() {
         work.write(Work {
             submits: 1,
+            command_buffers: count,
             ..Work::default()
         });
     }

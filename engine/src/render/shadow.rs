@@ -14,7 +14,7 @@ use bytemuck::Zeroable;
 use super::batches::InstancedDraws;
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, RenderSettings, Work};
+use super::data::{CommandPart, FrameEncoder, RenderSettings, Work};
 use super::draw_list::{DrawList, MeshKey};
 use super::exact;
 use super::gpu_types::{GpuShadowView, GpuShadowViewSlot, MAX_SHADOW_LIGHTS, UNIFORM_STRIDE};
@@ -477,7 +477,7 @@ pub fn shadow_pass(
         draws,
         merge,
     } = draws;
-    let Some(encoder) = encoder.get() else {
+    let Some(encoder) = encoder.get(CommandPart::Shadows) else {
         return;
     };
     if maps.active_layers == 0 {

@@ -35,7 +35,7 @@ use bytemuck::Zeroable;
 use super::batches::Batches;
 use super::bindings;
 use super::context::GpuContext;
-use super::data::{FrameEncoder, MergeStart, Work};
+use super::data::{CommandPart, FrameEncoder, MergeStart, Work};
 use super::draw_list::MeshKey;
 use super::gpu_types::{GpuDiskJob, GpuMergeView, GpuMergeViewSlot, MAX_SHADOW_LIGHTS};
 use super::lights::PreparedLights;
@@ -275,7 +275,9 @@ pub fn record_shadow_disks(
     let disks = &mut *disks;
     merge.layers.clear();
     merge.covers = start.covers();
-    let Some(encoder) = encoder.get() else { return };
+    let Some(encoder) = encoder.get(CommandPart::Shadows) else {
+        return;
+    };
     let Some(min_casters) = raster.min_casters(ctx.info.device_type) else {
         return;
     };

@@ -9,7 +9,7 @@ use bevy_ecs::prelude::*;
 
 use super::capture::encode_capture;
 use super::context::GpuContext;
-use super::data::{FrameCount, FrameEncoder};
+use super::data::{CommandPart, FrameCount, FrameEncoder};
 use super::readback::{MapFlag, MapState};
 use super::schedule::RenderSet;
 use crate::app::{App, Plugin, Render};
@@ -184,9 +184,11 @@ pub fn begin_timing(mut timer: ResMut<GpuTimer>) {
 /// Submit, before the queue submission: resolve the frame's timestamps into its readback buffer.
 pub fn resolve_timing(mut timer: ResMut<GpuTimer>, mut encoder: ResMut<FrameEncoder>, frame: Res<FrameCount>) {
     let timer = &mut *timer;
-    let (Some(slot), Some((set, resolve)), Some(encoder)) =
-        (timer.current.take(), timer.queries.as_ref(), encoder.get())
-    else {
+    let (Some(slot), Some((set, resolve)), Some(encoder)) = (
+        timer.current.take(),
+        timer.queries.as_ref(),
+        encoder.get(CommandPart::Rest),
+    ) else {
         return;
     };
     if timer.labels.is_empty() {
