@@ -416,10 +416,9 @@ pub enum PerfMergeStart {
 /// How `bench perf` splits a frame's commands into command buffers.
 #[derive(ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PerfEncoders {
-    /// One encoder for the frame, finished on the submitting thread.
+    /// One encoder for the frame, finished on the submitting thread (the default).
     One,
-    /// One a part of the frame (shadows, lit, the rest), finished side by
-    /// side (the default).
+    /// One a part of the frame (shadows, lit, the rest), finished side by side.
     Parts,
 }
 
@@ -604,10 +603,11 @@ pub struct BenchArgs {
     #[arg(long, value_enum, default_value_t = PerfMergeStart::Cover)]
     pub merge_start: PerfMergeStart,
     /// `perf`: how a frame's commands are split into command buffers:
-    /// `parts` (one a part of the frame: the shadow maps, the lit pass, the
-    /// rest, finished side by side on the engine's pool; the renderer's
-    /// default) or `one` (one encoder, finished on the submitting thread).
-    #[arg(long, value_enum, default_value_t = PerfEncoders::Parts)]
+    /// `one` (one encoder, finished on the submitting thread; the
+    /// renderer's default) or `parts` (one a part of the frame: the shadow
+    /// maps, the lit pass, the rest, finished side by side on the engine's
+    /// pool).
+    #[arg(long, value_enum, default_value_t = PerfEncoders::One)]
     pub encoders: PerfEncoders,
     /// `budget`: the budgets to run, milliseconds (e.g. 1,2,4,8 on a GPU).
     #[arg(long, value_delimiter = ',', default_values_t = [30.0, 60.0, 120.0], value_parser = parse_budget)]

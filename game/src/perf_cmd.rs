@@ -491,8 +491,8 @@ pub fn run(args: &BenchArgs) -> Result<(), AppError> {
             MergeStart::Clear => " (each merge after a clear of its target, not over it)",
         },
         match knobs.split {
-            CommandSplit::ByPart => "",
-            CommandSplit::One => " (the frame's commands in one encoder)",
+            CommandSplit::One => "",
+            CommandSplit::ByPart => " (the frame's commands in an encoder a part, finished side by side)",
         },
         match knobs.order {
             DrawOrder::AsListed => "in storage order",

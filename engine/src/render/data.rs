@@ -239,13 +239,22 @@ impl CommandPart {
 /// a pass as a list and validates and encodes it for the driver in
 /// `CommandEncoder::finish`; several encoders can be finished on several
 /// threads at once, and one submit takes them in order.
+///
+/// Measured on two H100 hosts (2026-12-24 22:05 and 22:17,
+/// docs/perf/command-split.md), 100 000 exact spheres: one encoder's finish
+/// took 0.30–0.37 ms; the three parts side by side 0.26–0.33, each part
+/// slower beside the others (0.17–0.23 + 0.22–0.29 + 0.03–0.04) than its
+/// share alone, and the submit of three buffers 0.03–0.04 ms longer. Net,
+/// 0.02 ms of the frame, for more CPU time in all: so one encoder stays
+/// the default.
 #[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum CommandSplit {
-    /// One encoder for the whole frame, finished on the submitting thread.
+    /// One encoder for the whole frame, finished on the submitting thread
+    /// (the default).
+    #[default]
     One,
     /// One encoder a [`CommandPart`] that records anything, finished side
     /// by side on the engine's pool at the submit.
-    #[default]
     ByPart,
 }
 
